@@ -1,0 +1,11 @@
+//! esd-replay: replay robot-assisted ESD recordings, infer, compare with ground truth, log to Rerun.
+//!
+//! The library does the work; the binary (`src/main.rs`, `src/cli/`) only parses and dispatches.
+
+pub mod corrupt;
+pub mod error;
+pub mod ground_truth;
+pub mod metrics;
+pub mod recording;
+
+pub use error::{Error, Result};
