@@ -1,0 +1,154 @@
+//! The decoded messages of the recording profile, independent of their wire encoding.
+
+use super::annotation::DissectionAnnotation;
+
+/// Pixel layout of an uncompressed image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum PixelEncoding {
+    Rgb8,
+    Bgr8,
+    Rgba8,
+    Bgra8,
+    Mono8,
+}
+
+impl PixelEncoding {
+    pub fn parse(name: &str) -> Option<PixelEncoding> {
+        Some(match name {
+            "rgb8" => PixelEncoding::Rgb8,
+            "bgr8" => PixelEncoding::Bgr8,
+            "rgba8" => PixelEncoding::Rgba8,
+            "bgra8" => PixelEncoding::Bgra8,
+            "mono8" | "8UC1" => PixelEncoding::Mono8,
+            _ => return None,
+        })
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PixelEncoding::Rgb8 => "rgb8",
+            PixelEncoding::Bgr8 => "bgr8",
+            PixelEncoding::Rgba8 => "rgba8",
+            PixelEncoding::Bgra8 => "bgra8",
+            PixelEncoding::Mono8 => "mono8",
+        }
+    }
+
+    pub fn bytes_per_pixel(self) -> u32 {
+        match self {
+            PixelEncoding::Rgb8 | PixelEncoding::Bgr8 => 3,
+            PixelEncoding::Rgba8 | PixelEncoding::Bgra8 => 4,
+            PixelEncoding::Mono8 => 1,
+        }
+    }
+}
+
+/// The pixels of an image message, as recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImagePayload {
+    /// Encoded bytes (`format` is `jpeg` or `png`), kept as recorded so they can be logged unchanged.
+    Compressed { format: String, data: Vec<u8> },
+    /// Uncompressed rows; `encoding` is the recorded name (`rgb8`, `bgr8`, ...).
+    Raw {
+        width: u32,
+        height: u32,
+        encoding: String,
+        step: u32,
+        data: Vec<u8>,
+    },
+}
+
+/// An endoscope frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageMsg {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub payload: ImagePayload,
+}
+
+/// `sensor_msgs/msg/JointState`: one arm's joints (radians or metres) and gripper.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointStateMsg {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub name: Vec<String>,
+    pub position: Vec<f64>,
+    pub velocity: Vec<f64>,
+    pub effort: Vec<f64>,
+}
+
+/// An instrument tip pose in the camera frame (metres; quaternion x, y, z, w).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TipPoseMsg {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub position_m: [f64; 3],
+    pub orientation_xyzw: [f64; 4],
+}
+
+/// A pinhole camera model (`sensor_msgs/msg/CameraInfo`, `foxglove.CameraCalibration`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraModelMsg {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub width: u32,
+    pub height: u32,
+    pub distortion_model: String,
+    pub d: Vec<f64>,
+    /// Intrinsics, row-major 3x3.
+    pub k: [f64; 9],
+    /// Rectification rotation, row-major 3x3.
+    pub r: [f64; 9],
+    /// Projection, row-major 3x4.
+    pub p: [f64; 12],
+}
+
+impl CameraModelMsg {
+    /// An undistorted pinhole model with the given focal lengths and principal point (ROS pixel
+    /// convention: the centre of the top-left pixel is (0, 0)).
+    pub fn pinhole(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
+        CameraModelMsg {
+            stamp_ns: 0,
+            frame_id: "endoscope_optical".into(),
+            width,
+            height,
+            distortion_model: "plumb_bob".into(),
+            d: vec![0.0; 5],
+            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }
+    }
+
+    /// Projects a point in the camera frame (metres, z forward) to image pixels in the profile's
+    /// convention (pixel centres at i + 0.5). Distortion is ignored (the profile records rectified
+    /// frames); `None` behind the camera.
+    pub fn project_to_image_px(&self, point_in_camera_m: [f64; 3]) -> Option<[f64; 2]> {
+        let [x, y, z] = point_in_camera_m;
+        if z.is_nan() || z <= 1e-9 || !x.is_finite() || !y.is_finite() {
+            return None;
+        }
+        let [fx, _, cx, _, fy, cy, ..] = self.k;
+        Some([fx * x / z + cx + 0.5, fy * y / z + cy + 0.5])
+    }
+
+    /// The point at depth `z_m` that projects to `image_px` (the inverse of `project_to_image_px`).
+    pub fn back_project(&self, image_px: [f64; 2], z_m: f64) -> [f64; 3] {
+        let [fx, _, cx, _, fy, cy, ..] = self.k;
+        [
+            (image_px[0] - 0.5 - cx) * z_m / fx,
+            (image_px[1] - 0.5 - cy) * z_m / fy,
+            z_m,
+        ]
+    }
+}
+
+/// One decoded message of a role the replay understands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Message {
+    Image(ImageMsg),
+    JointState(JointStateMsg),
+    TipPose(TipPoseMsg),
+    CameraModel(CameraModelMsg),
+    Annotation(DissectionAnnotation),
+}
