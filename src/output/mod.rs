@@ -1,0 +1,3 @@
+//! Outputs: files written atomically (and, later, Rerun recordings and report serialisers).
+
+pub mod atomic;

@@ -1,0 +1,83 @@
+//! Precomputed noise fields (fBm and ridged Perlin from the `noise` crate) sampled bilinearly.
+
+use noise::{Fbm, MultiFractal, NoiseFn, Perlin, RidgedMulti};
+
+/// A scalar field on a grid covering a rectangle of tissue space, sampled with bilinear filtering.
+pub struct Field {
+    width: usize,
+    height: usize,
+    /// Tissue pixels per grid cell.
+    cell_px: f64,
+    origin_px: [f64; 2],
+    values: Vec<f32>,
+}
+
+/// What a field looks like.
+#[derive(Clone, Copy)]
+pub enum Pattern {
+    /// Smooth fractal noise in about [-1, 1].
+    Fbm { octaves: usize },
+    /// Ridged noise: thin bright ridges (vessel-like networks), in about [-1, 1].
+    Ridged { octaves: usize },
+    /// fBm stretched along x by `anisotropy` (fibre-like streaks).
+    Streaks { anisotropy: f64 },
+}
+
+impl Field {
+    /// Fills a field over `[origin, origin + size]` tissue pixels, `cell_px` pixels per sample, with
+    /// features of about `feature_px` pixels.
+    pub fn new(
+        pattern: Pattern,
+        seed: u32,
+        origin_px: [f64; 2],
+        size_px: [f64; 2],
+        cell_px: f64,
+        feature_px: f64,
+    ) -> Field {
+        let width = (size_px[0] / cell_px).ceil() as usize + 2;
+        let height = (size_px[1] / cell_px).ceil() as usize + 2;
+        let freq = cell_px / feature_px;
+        let mut values = vec![0.0f32; width * height];
+        let mut fill = |f: &dyn Fn(f64, f64) -> f64| {
+            for (j, row) in values.chunks_mut(width).enumerate() {
+                for (i, v) in row.iter_mut().enumerate() {
+                    *v = f(i as f64 * freq, j as f64 * freq) as f32;
+                }
+            }
+        };
+        match pattern {
+            Pattern::Fbm { octaves } => {
+                let n = Fbm::<Perlin>::new(seed).set_octaves(octaves);
+                fill(&|x, y| n.get([x, y]));
+            }
+            Pattern::Ridged { octaves } => {
+                let n = RidgedMulti::<Perlin>::new(seed).set_octaves(octaves);
+                fill(&|x, y| n.get([x, y]));
+            }
+            Pattern::Streaks { anisotropy } => {
+                let n = Fbm::<Perlin>::new(seed).set_octaves(3);
+                fill(&|x, y| n.get([x / anisotropy, y]));
+            }
+        }
+        Field {
+            width,
+            height,
+            cell_px,
+            origin_px,
+            values,
+        }
+    }
+
+    /// The value at a tissue point (clamped to the grid).
+    #[inline]
+    pub fn sample(&self, p: [f64; 2]) -> f32 {
+        let gx = ((p[0] - self.origin_px[0]) / self.cell_px).clamp(0.0, (self.width - 2) as f64);
+        let gy = ((p[1] - self.origin_px[1]) / self.cell_px).clamp(0.0, (self.height - 2) as f64);
+        let (i, j) = (gx as usize, gy as usize);
+        let (fx, fy) = ((gx - i as f64) as f32, (gy - j as f64) as f32);
+        let at = |i: usize, j: usize| self.values[j * self.width + i];
+        let top = at(i, j) + (at(i + 1, j) - at(i, j)) * fx;
+        let bottom = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fx;
+        top + (bottom - top) * fy
+    }
+}

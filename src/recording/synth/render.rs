@@ -1,0 +1,286 @@
+//! Rasterises one synthetic endoscope frame: tissue layers, instruments, light, smoke, lens mask.
+
+use image::RgbImage;
+
+use super::scene::{Clip, Instrument, Scene, SceneState, smoothstep};
+
+type Rgb = [f64; 3];
+
+const MUCOSA: Rgb = [0.80, 0.46, 0.40];
+const FLAP: Rgb = [0.66, 0.70, 0.84];
+const SUBMUCOSA: Rgb = [0.70, 0.80, 0.93];
+const SUB_FIBRE: Rgb = [0.90, 0.93, 0.97];
+const MUSCLE: Rgb = [0.60, 0.17, 0.15];
+const MUSCLE_LIGHT: Rgb = [0.74, 0.30, 0.26];
+const VESSEL: Rgb = [0.52, 0.12, 0.16];
+const SHADOW: Rgb = [0.22, 0.07, 0.07];
+const BURN: Rgb = [0.30, 0.19, 0.12];
+const SMOKE: Rgb = [0.88, 0.86, 0.84];
+const SHEATH: Rgb = [0.13, 0.15, 0.19];
+const ELECTRODE: Rgb = [0.80, 0.82, 0.85];
+const STEEL: Rgb = [0.62, 0.64, 0.67];
+
+#[inline]
+fn mix(a: Rgb, b: Rgb, t: f64) -> Rgb {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+#[inline]
+fn scale(a: Rgb, k: f64) -> Rgb {
+    [a[0] * k, a[1] * k, a[2] * k]
+}
+
+/// The tissue colour at a tissue point (before light and instruments).
+fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64) -> Rgb {
+    let f = &clip.fields;
+    let c = clip.to_clip(q);
+    let d = clip.distance_to_boundary(c);
+    let mottle = f64::from(f.mottle.sample(q));
+    // Vessels: the zero crossings of smooth noise form a continuous branching network.
+    let vessels = f64::from(f.vessels.sample(q)).abs();
+    let vessel_w = smoothstep(0.035, 0.012, vessels);
+
+    // Normal mucosa, at the pocket's entrance and beyond the flap.
+    let mut mucosa = mix(MUCOSA, scale(MUCOSA, 0.82), 0.5 + 0.5 * mottle);
+    mucosa = mix(mucosa, VESSEL, 0.55 * vessel_w);
+
+    // The dissection front is V-shaped: furthest ahead on the boundary, at the knife.
+    let front = state.knife_u - 0.3 * h * (1.0 - (-d.abs() / (0.12 * h)).exp());
+    let cut = smoothstep(front + 0.006 * h, front - 0.006 * h, c[0]);
+    let band = clip.band_top_px;
+    let fibre = f64::from(f.fibres.sample([c[1], c[0]]));
+    // Above the cut: the lifted flap's underside (submucosa with vessels).
+    let mut flap = mix(FLAP, scale(FLAP, 0.86), 0.5 + 0.5 * mottle);
+    flap = mix(flap, VESSEL, 0.35 * vessel_w);
+    // The submucosa being dissected: stretched fibres across the gap, or the open gap once cut.
+    let intact = mix(SUBMUCOSA, SUB_FIBRE, smoothstep(0.1, 0.6, fibre));
+    let gap = mix(SHADOW, scale(SUBMUCOSA, 0.55), smoothstep(0.0, -band, d));
+    let sub = mix(intact, gap, cut);
+    // Below: the muscle layer, exposed where cut, shining through the submucosa where not.
+    let stripes = f64::from(f.fibres.sample(c));
+    let mut muscle = mix(MUSCLE, MUSCLE_LIGHT, smoothstep(-0.4, 0.6, stripes));
+    let burn = f64::from(f.burns.sample(c));
+    muscle = mix(
+        muscle,
+        BURN,
+        cut * smoothstep(0.25, 0.45, burn) * smoothstep(0.05 * h, 0.0, d),
+    );
+    let covered = mix(muscle, SUBMUCOSA, 0.55);
+    let muscle = mix(covered, muscle, cut);
+
+    let mut colour = if d < -band {
+        mix(sub, flap, smoothstep(-band, -band - 0.01 * h, d))
+    } else if d < 0.0 {
+        sub
+    } else {
+        mix(sub, muscle, smoothstep(0.0, 0.004 * h, d))
+    };
+    // The cut line is a dark crevice.
+    colour = scale(
+        colour,
+        1.0 - 0.45 * cut * (-(d / (0.006 * h)).powi(2)).exp(),
+    );
+
+    if let Some((dist, along)) = clip.branch_distance(c) {
+        let hw = clip.branch.map_or(0.0, |b| b.half_width_px);
+        let inside = smoothstep(hw, hw * 0.6, dist) * smoothstep(-0.1, 0.05, along);
+        let lateral = mix(SUBMUCOSA, SUB_FIBRE, smoothstep(0.2, 0.7, fibre));
+        colour = mix(colour, lateral, inside);
+    }
+
+    // The pocket fades into normal mucosa beyond the ends of the cut line and above the flap.
+    let w_px = clip.u_end - clip.u_start;
+    let pocket = smoothstep(clip.u_start - 0.25 * w_px, clip.u_start, c[0])
+        * smoothstep(clip.u_end + 0.25 * w_px, clip.u_end, c[0])
+        * smoothstep(-band - 0.45 * h, -band - 0.25 * h, d);
+    mix(mucosa, colour, pocket)
+}
+
+/// An instrument's outline in one frame: a tapered shaft, a thin tip part, optional jaws.
+struct Shape {
+    entry: [f64; 2],
+    tip: [f64; 2],
+    axis: [f64; 2],
+    len: f64,
+    radius_entry: f64,
+    radius_tip: f64,
+    tip_len: f64,
+    body: Rgb,
+    tip_colour: Rgb,
+    /// Unit directions and length of the jaws (grasper only).
+    jaws: Option<([[f64; 2]; 2], f64)>,
+    /// Bounding box (min x, min y, max x, max y), pixels.
+    bbox: [f64; 4],
+}
+
+impl Shape {
+    fn new(inst: &Instrument, body: Rgb, tip_colour: Rgb, tip_len: f64) -> Shape {
+        let (e, t) = (inst.entry_px, inst.tip_px);
+        let axis = [t[0] - e[0], t[1] - e[1]];
+        let len = (axis[0] * axis[0] + axis[1] * axis[1]).sqrt().max(1e-6);
+        let dir = [axis[0] / len, axis[1] / len];
+        let jaw_len = 2.5 * inst.radius_tip_px;
+        let jaws = (inst.opening_rad > 0.0).then(|| {
+            let jaw = |sign: f64| {
+                let (sn, cs) = (sign * inst.opening_rad).sin_cos();
+                [dir[0] * cs - dir[1] * sn, dir[0] * sn + dir[1] * cs]
+            };
+            ([jaw(-1.0), jaw(1.0)], jaw_len)
+        });
+        let r = inst.radius_entry_px.max(inst.radius_tip_px) + jaw_len + 2.0;
+        Shape {
+            entry: e,
+            tip: t,
+            axis,
+            len,
+            radius_entry: inst.radius_entry_px,
+            radius_tip: inst.radius_tip_px,
+            tip_len,
+            body,
+            tip_colour,
+            jaws,
+            bbox: [
+                e[0].min(t[0]) - r,
+                e[1].min(t[1]) - r,
+                e[0].max(t[0]) + r,
+                e[1].max(t[1]) + r,
+            ],
+        }
+    }
+
+    /// Coverage and shaded colour at pixel `p`, if the instrument covers it.
+    #[inline]
+    fn at(&self, p: [f64; 2]) -> Option<(f64, Rgb)> {
+        if p[0] < self.bbox[0] || p[0] > self.bbox[2] || p[1] < self.bbox[1] || p[1] > self.bbox[3]
+        {
+            return None;
+        }
+        let (e, a) = (self.entry, self.axis);
+        let s =
+            (((p[0] - e[0]) * a[0] + (p[1] - e[1]) * a[1]) / (self.len * self.len)).clamp(0.0, 1.0);
+        let closest = [e[0] + s * a[0], e[1] + s * a[1]];
+        let dist = ((p[0] - closest[0]).powi(2) + (p[1] - closest[1]).powi(2)).sqrt();
+        let (radius, colour) = if (1.0 - s) * self.len < self.tip_len {
+            (self.radius_tip * 0.35, self.tip_colour)
+        } else {
+            (
+                self.radius_entry + (self.radius_tip - self.radius_entry) * s,
+                self.body,
+            )
+        };
+        let mut best = (dist, radius, colour);
+        if let Some((dirs, jaw_len)) = self.jaws {
+            let rel = [p[0] - self.tip[0], p[1] - self.tip[1]];
+            let rj = self.radius_tip * 0.35;
+            for jd in dirs {
+                let along = (rel[0] * jd[0] + rel[1] * jd[1]).clamp(0.0, jaw_len);
+                let dj =
+                    ((rel[0] - along * jd[0]).powi(2) + (rel[1] - along * jd[1]).powi(2)).sqrt();
+                if dj / rj < best.0 / best.1 {
+                    best = (dj, rj, self.tip_colour);
+                }
+            }
+        }
+        let (dist, radius, colour) = best;
+        if dist >= radius + 1.0 {
+            return None;
+        }
+        let alpha = (radius + 0.5 - dist).clamp(0.0, 1.0);
+        let n = (dist / radius).min(1.0);
+        // Cylinder shading with a specular stripe.
+        let shade = 0.35 + 0.65 * (1.0 - n * n).sqrt() + 0.6 * (-((n - 0.35) / 0.12).powi(2)).exp();
+        Some((alpha, scale(colour, shade)))
+    }
+}
+
+/// Renders the frame at `state` into `image` (its size is the scene's), using all cores.
+pub fn render(scene: &Scene, state: &SceneState, image: &mut RgbImage) {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(h.max(1));
+    let rows_per = h.div_ceil(threads).max(1);
+    let buffer: &mut [u8] = image;
+    std::thread::scope(|s| {
+        for (chunk, rows) in buffer.chunks_mut(rows_per * w * 3).enumerate() {
+            s.spawn(move || {
+                for (j, row) in rows.chunks_mut(w * 3).enumerate() {
+                    render_row(scene, state, chunk * rows_per + j, row);
+                }
+            });
+        }
+    });
+}
+
+fn render_row(scene: &Scene, state: &SceneState, y: usize, row: &mut [u8]) {
+    let (w, h) = (
+        f64::from(scene.config.width),
+        f64::from(scene.config.height),
+    );
+    let clip = &scene.clips[state.clip];
+    let tissue_from_image = state.image_from_tissue.inverse();
+    let py = y as f64 + 0.5;
+    let corner = 0.2 * h;
+    let knife = Shape::new(&state.knife, SHEATH, ELECTRODE, 0.035 * h);
+    let grasper = Shape::new(&state.grasper, STEEL, STEEL, 0.0);
+    let shadow_offset = [0.02 * h, 0.03 * h];
+    for (x, out) in row.chunks_exact_mut(3).enumerate() {
+        let p = [x as f64 + 0.5, py];
+        // The endoscope's rounded-rectangle field of view.
+        let dx = (corner - p[0]).max(p[0] - (w - corner)).max(0.0);
+        let dy = (corner - p[1]).max(p[1] - (h - corner)).max(0.0);
+        let outside = (dx * dx + dy * dy).sqrt() - corner;
+        if outside > 1.0 {
+            out.copy_from_slice(&[0, 0, 0]);
+            continue;
+        }
+        let q = tissue_from_image.apply(p);
+        let mut colour = tissue(clip, state, q, h);
+
+        // Instruments' shadows on the tissue, then the instruments.
+        let behind = [p[0] - shadow_offset[0], p[1] - shadow_offset[1]];
+        if grasper.at(behind).is_some() || knife.at(behind).is_some() {
+            colour = scale(colour, 0.7);
+        }
+        let light = {
+            let r2 =
+                ((p[0] - w / 2.0) / (0.62 * w)).powi(2) + ((p[1] - h / 2.0) / (0.62 * h)).powi(2);
+            (1.08 - 0.75 * r2).max(0.05)
+        };
+        colour = scale(colour, light);
+        // Relief: light from the lens over the mottled surface, and wet specular highlights.
+        let f = &clip.fields;
+        let relief =
+            f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - f.mottle.sample(q));
+        colour = scale(colour, 1.0 - 1.5 * relief);
+        let gloss = f64::from(f.gloss.sample(q));
+        let highlight = smoothstep(0.62, 0.8, gloss) * (light * light * light).min(1.0);
+        colour = mix(colour, [1.0, 1.0, 1.0], 0.8 * highlight);
+
+        if let Some((a, c)) = grasper.at(p) {
+            colour = mix(colour, scale(c, light.max(0.4)), a);
+        }
+        if let Some((a, c)) = knife.at(p) {
+            colour = mix(colour, scale(c, light.max(0.5)), a);
+        }
+
+        // Surgical smoke drifting upwards.
+        if state.smoke > 0.005 {
+            let sq = [q[0], q[1] + 0.08 * h * state.t_s];
+            let n = f64::from(clip.fields.smoke.sample(sq));
+            colour = mix(
+                colour,
+                SMOKE,
+                (state.smoke * (0.6 + 0.8 * n)).clamp(0.0, 0.6),
+            );
+        }
+        let edge = smoothstep(1.0, -2.0, outside);
+        for (o, c) in out.iter_mut().zip(colour) {
+            *o = (c * edge * 255.0).clamp(0.0, 255.0) as u8;
+        }
+    }
+}
