@@ -6,6 +6,7 @@ pub mod corrupt;
 pub mod error;
 pub mod ground_truth;
 pub mod metrics;
+pub mod output;
 pub mod recording;
 
 pub use error::{Error, Result};

@@ -1,0 +1,102 @@
+//! The command line: clap definitions and dispatch, one module per subcommand.
+
+mod inspect;
+mod synth;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Replays robot-assisted ESD recordings (MCAP): dissection-trajectory and safety-margin
+/// confidence models on every frame, ground truth and error curves, into Rerun recordings.
+#[derive(Parser)]
+#[command(
+    name = "esd-replay",
+    version,
+    about,
+    max_term_width = 100,
+    args_override_self = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a synthetic but realistic ESD recording (the demo and test data).
+    Synth(synth::Args),
+    /// Describe a recording: channels, schemas, counts, time range, images, annotations, roles.
+    Inspect(inspect::Args),
+}
+
+/// A bad argument found after parsing (exit code 2, like clap's own usage errors).
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Synth(args) => synth::run(args),
+        Command::Inspect(args) => inspect::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let usage = e.downcast_ref::<UsageError>().is_some()
+                || matches!(
+                    e.downcast_ref::<esd_replay::Error>(),
+                    Some(esd_replay::Error::InvalidArgument(_))
+                );
+            ExitCode::from(if usage { 2 } else { 1 })
+        }
+    }
+}
+
+/// Parses `WxH` (e.g. `1300x1024`); both sides at least 1.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("expected WIDTHxHEIGHT, got {s:?}"))
+    };
+    let (w, h) = (parse(w)?, parse(h)?);
+    if w == 0 || h == 0 {
+        return Err(format!("width and height must be positive, got {s:?}"));
+    }
+    Ok((w, h))
+}
+
+/// Parses a positive, finite number.
+pub fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a positive number, got {s:?}")),
+    }
+}
+
+/// A progress bar on a terminal, nothing when stderr is not one.
+pub fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(len),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
+        "{what} {{bar:40}} {{pos}}/{{len}} frames  {{per_sec}}  ETA {{eta}}"
+    )) {
+        bar.set_style(style);
+    }
+    bar
+}

@@ -1,0 +1,73 @@
+//! `esd-replay synth`: arguments and dispatch to `recording::synth`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use esd_replay::output::atomic::AtomicFile;
+use esd_replay::recording::profile::WireEncoding;
+use esd_replay::recording::synth::{SynthOptions, synthesize};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output MCAP file.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Number of endoscope frames.
+    #[arg(long, default_value_t = 300)]
+    frames: u32,
+    /// Frame rate (frames per second).
+    #[arg(long, default_value = "10", value_parser = super::parse_positive)]
+    fps: f64,
+    /// Seed: the same seed gives the same file, byte for byte.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Frame size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1300x1024", value_parser = super::parse_size)]
+    size: (u32, u32),
+    /// Message encoding of the recording.
+    #[arg(long, value_enum, default_value_t = WireEncoding::Protobuf)]
+    encoding: WireEncoding,
+    /// Seconds between annotated frames (0: none).
+    #[arg(long, default_value_t = 1.0)]
+    annotate_every: f64,
+    /// JPEG quality of the frames (1-100).
+    #[arg(long, default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100))]
+    jpeg_quality: u8,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let options = SynthOptions::default()
+        .with_frames(args.frames)
+        .with_fps(args.fps)
+        .with_seed(args.seed)
+        .with_size(args.size.0, args.size.1)
+        .with_encoding(args.encoding)
+        .with_annotate_every_s(args.annotate_every)
+        .with_jpeg_quality(args.jpeg_quality);
+    options.validate()?;
+    let out = AtomicFile::create(&args.output)?;
+    let bar = super::progress_bar(u64::from(args.frames), "synth");
+    let (writer, summary) =
+        synthesize(&options, out.writer()?, |n| bar.set_position(u64::from(n)))?;
+    bar.finish_and_clear();
+    let path = out.commit(writer)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        eprintln!(
+            "wrote {}: {} frames ({}x{}, {} fps, {:?}), {} annotated, {} clips",
+            path.display(),
+            summary.frames,
+            options.width,
+            options.height,
+            options.fps,
+            options.encoding,
+            summary.annotations,
+            summary.clips
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
