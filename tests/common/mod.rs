@@ -1,0 +1,97 @@
+//! Helpers shared by the integration tests: the binary, temporary folders, the Python tooling.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use esd_replay::recording::codec::Unsupported;
+use esd_replay::recording::messages::Message;
+use esd_replay::recording::source::{McapFile, SchemaRegistry};
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_esd-replay"))
+}
+
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().expect("the binary runs");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({}):\nstdout: {}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Writes a small synthetic recording.
+pub fn synth(path: &Path, extra: &[&str]) {
+    run_ok(
+        bin()
+            .arg("synth")
+            .arg("-o")
+            .arg(path)
+            .args(["--frames", "12", "--size", "160x128", "--seed", "3"])
+            .args(extra),
+    );
+}
+
+/// Every decodable message of a file with its topic and log time, via the library.
+pub fn decode_all(path: &Path) -> Vec<(String, u64, Message)> {
+    let file = McapFile::open(path).expect("opens");
+    let mut registry = SchemaRegistry::default();
+    let mut out = Vec::new();
+    for msg in file.messages().expect("stream") {
+        let msg = msg.expect("message reads");
+        match registry.decoder(&msg.channel) {
+            Ok(d) => out.push((
+                msg.channel.topic.clone(),
+                msg.log_time,
+                d.decode(&msg.data).expect("decodes"),
+            )),
+            Err(Unsupported::UnknownSchema) => {}
+            Err(Unsupported::Invalid(why)) => panic!("{}: {why}", msg.channel.topic),
+        }
+    }
+    out
+}
+
+/// The Python interpreter of the interop tests' environment (official MCAP/Rerun tooling),
+/// created by `tests/python/setup.sh` on first use; `ESD_REPLAY_PYTHON` overrides it.
+pub fn python() -> PathBuf {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            if let Ok(p) = std::env::var("ESD_REPLAY_PYTHON") {
+                return PathBuf::from(p);
+            }
+            let root = repo_root();
+            let status = Command::new("bash")
+                .arg(root.join("tests/python/setup.sh"))
+                .status()
+                .expect("bash runs");
+            assert!(status.success(), "tests/python/setup.sh failed");
+            root.join(".venv/bin/python")
+        })
+        .clone()
+}
+
+/// Runs a script of `tests/python/` with the interop environment; returns its stdout.
+pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(python())
+        .arg(repo_root().join("tests/python").join(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8")
+}
