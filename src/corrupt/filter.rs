@@ -102,9 +102,15 @@ pub(crate) fn correlate_cols(
     out
 }
 
+/// Kernel weights below this are left out of [`correlate_2d`].
+const NEGLIGIBLE_TAP: f32 = 1e-12;
+
 /// Dense 2-D correlation of a `w x h` plane with a square odd `ks x ks` kernel (row-major),
 /// anchored at its centre, like `cv2.filter2D(plane, -1, kernel, borderType=...)`.
-/// Exact-zero taps are skipped.
+///
+/// Taps below [`NEGLIGIBLE_TAP`] at the ends of each kernel row are skipped: together they move
+/// an output by less than 1e-7 of a grey level, and they are often subnormal (the defocus disk blurred with sigma 0.1 has
+/// corner weights near e^-100), which would make the loop several times slower.
 pub(crate) fn correlate_2d(
     plane: &[f32],
     w: usize,
@@ -127,8 +133,8 @@ pub(crate) fn correlate_2d(
     let runs: Vec<(usize, usize, usize)> = (0..ks)
         .filter_map(|ky| {
             let krow = &kernel[ky * ks..(ky + 1) * ks];
-            let first = krow.iter().position(|&v| v != 0.0)?;
-            let last = krow.iter().rposition(|&v| v != 0.0)?;
+            let first = krow.iter().position(|&v| v.abs() >= NEGLIGIBLE_TAP)?;
+            let last = krow.iter().rposition(|&v| v.abs() >= NEGLIGIBLE_TAP)?;
             Some((ky, first, last))
         })
         .collect();
@@ -138,13 +144,23 @@ pub(crate) fn correlate_2d(
         for &(ky, first, last) in &runs {
             let sy = border.index(y as isize + ky as isize - r as isize, h);
             let src = &padded[sy * pw..(sy + 1) * pw];
-            for kx in first..=last {
-                let kv = kernel[ky * ks + kx];
-                if kv == 0.0 {
-                    continue;
+            let k = &kernel[ky * ks..(ky + 1) * ks];
+            // Four taps per pass over the row, then the remainder one at a time.
+            let mut kx = first;
+            while kx + 3 <= last {
+                let (a, b, c, d) = (k[kx], k[kx + 1], k[kx + 2], k[kx + 3]);
+                let s0 = &src[kx..kx + w];
+                let s1 = &src[kx + 1..kx + 1 + w];
+                let s2 = &src[kx + 2..kx + 2 + w];
+                let s3 = &src[kx + 3..kx + 3 + w];
+                for ((((o, &p), &q), &u), &v) in dst.iter_mut().zip(s0).zip(s1).zip(s2).zip(s3) {
+                    *o += a * p + b * q + c * u + d * v;
                 }
-                for (d, &s) in dst.iter_mut().zip(&src[kx..kx + w]) {
-                    *d += kv * s;
+                kx += 4;
+            }
+            for (t, &kv) in k.iter().enumerate().take(last + 1).skip(kx) {
+                for (o, &p) in dst.iter_mut().zip(&src[t..t + w]) {
+                    *o += kv * p;
                 }
             }
         }
