@@ -79,7 +79,8 @@ fn wibbled_mean(sum: f64, wibble: f64, rng: &mut impl Rng) -> f64 {
 
 /// `clip((x + s * plasma[:h, :w]) * M / (M + s))` with `M = max(x)`; the plasma side is the
 /// next power of two of `max(h, w, 3)` (the reference takes the max over the array's shape,
-/// channel axis included).
+/// channel axis included). Like the reference, the whole `side x side` map is built (as `f64`:
+/// 32 MiB for a 1300 x 1024 frame), because its min-max normalisation spans all of it.
 pub(crate) fn fog(x: &mut Buf, s: Severity, rng: &mut ChaCha8Rng) {
     let (strength, decay) = FOG[s.index()];
     let side = x.h.max(x.w).max(3).next_power_of_two();
