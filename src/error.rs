@@ -26,6 +26,8 @@ pub enum Error {
     Encode { what: String, message: String },
     #[error("image: {0}")]
     Image(#[from] image::ImageError),
+    #[error(transparent)]
+    Corrupt(#[from] crate::corrupt::CorruptError),
 }
 
 impl Error {
