@@ -1,0 +1,284 @@
+//! Aggregates of per-frame metrics: summaries (count, mean, median, p90, max) per clip and per
+//! run, and the worst frames by a chosen metric. Non-finite values are skipped and counted.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use super::{ConfidenceErrors, TrajectoryMetrics};
+
+/// One frame's metrics, as the pipeline records them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// Frame index in the run.
+    pub frame: u64,
+    /// Clip id of the frame's annotation, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryMetrics>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<ConfidenceErrors>,
+}
+
+/// Every metric a frame can carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Metric {
+    /// ADE in image pixels.
+    #[serde(rename = "ade")]
+    Ade,
+    #[serde(rename = "fde")]
+    Fde,
+    #[serde(rename = "frechet")]
+    Frechet,
+    /// ADE in the paper's 128 x 128 frame.
+    #[serde(rename = "ade_128")]
+    Ade128,
+    #[serde(rename = "fde_128")]
+    Fde128,
+    #[serde(rename = "frechet_128")]
+    Frechet128,
+    /// Confidence MAE, 0..255 scale.
+    #[serde(rename = "mae")]
+    Mae,
+    #[serde(rename = "mse")]
+    Mse,
+    /// Margin IoU (higher is better).
+    #[serde(rename = "iou")]
+    Iou,
+}
+
+impl Metric {
+    pub const ALL: [Metric; 9] = [
+        Metric::Ade,
+        Metric::Fde,
+        Metric::Frechet,
+        Metric::Ade128,
+        Metric::Fde128,
+        Metric::Frechet128,
+        Metric::Mae,
+        Metric::Mse,
+        Metric::Iou,
+    ];
+
+    /// The name used in reports and on the command line (the serde name).
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Ade => "ade",
+            Metric::Fde => "fde",
+            Metric::Frechet => "frechet",
+            Metric::Ade128 => "ade_128",
+            Metric::Fde128 => "fde_128",
+            Metric::Frechet128 => "frechet_128",
+            Metric::Mae => "mae",
+            Metric::Mse => "mse",
+            Metric::Iou => "iou",
+        }
+    }
+
+    /// Whether a larger value is a worse frame (false only for IoU).
+    pub fn higher_is_worse(self) -> bool {
+        self != Metric::Iou
+    }
+
+    /// The metric's value in `rec`; `None` when the frame has no such metric (it may be NaN).
+    pub fn of(self, rec: &FrameRecord) -> Option<f64> {
+        let t = rec.trajectory.as_ref();
+        let c = rec.confidence.as_ref();
+        match self {
+            Metric::Ade => t.map(|t| t.image_px.ade),
+            Metric::Fde => t.map(|t| t.image_px.fde),
+            Metric::Frechet => t.map(|t| t.image_px.frechet),
+            Metric::Ade128 => t.map(|t| t.model_128.ade),
+            Metric::Fde128 => t.map(|t| t.model_128.fde),
+            Metric::Frechet128 => t.map(|t| t.model_128.frechet),
+            Metric::Mae => c.map(|c| c.mae),
+            Metric::Mse => c.map(|c| c.mse),
+            Metric::Iou => c.map(|c| c.iou),
+        }
+    }
+}
+
+impl fmt::Display for Metric {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Metric {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Metric::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown metric {s:?}; one of {}", names.join(", "))
+            })
+    }
+}
+
+/// Summary statistics of one metric over a set of frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Finite values summarised.
+    pub count: usize,
+    /// Non-finite values (NaN, ±∞) left out.
+    pub skipped: usize,
+    /// `None` when `count` is 0.
+    pub mean: Option<f64>,
+    pub median: Option<f64>,
+    /// 90th percentile.
+    pub p90: Option<f64>,
+    pub max: Option<f64>,
+}
+
+impl Summary {
+    /// Summarises `values`, skipping (and counting) the non-finite ones. Median and p90 are
+    /// linearly interpolated between order statistics (numpy's default `linear` method).
+    pub fn from_values(values: impl IntoIterator<Item = f64>) -> Summary {
+        let mut v = Vec::new();
+        let mut skipped = 0;
+        for x in values {
+            if x.is_finite() {
+                v.push(x);
+            } else {
+                skipped += 1;
+            }
+        }
+        v.sort_by(f64::total_cmp);
+        let count = v.len();
+        Summary {
+            count,
+            skipped,
+            mean: (count > 0).then(|| v.iter().sum::<f64>() / count as f64),
+            median: percentile(&v, 0.5),
+            p90: percentile(&v, 0.9),
+            max: v.last().copied(),
+        }
+    }
+}
+
+/// The `q`-quantile (`q` in [0, 1], clamped) of ascending `sorted` values, linearly
+/// interpolated at rank `q · (n - 1)`; `None` for no values.
+pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+    let n = sorted.len();
+    if n == 0 {
+        return None;
+    }
+    let q = if q.is_nan() { 0.5 } else { q.clamp(0.0, 1.0) };
+    let rank = q * (n - 1) as f64;
+    let lo = rank.floor() as usize;
+    let hi = (lo + 1).min(n - 1);
+    let f = rank - lo as f64;
+    Some(sorted[lo] + f * (sorted[hi] - sorted[lo]))
+}
+
+/// A summary of every metric that at least one of `records` carries.
+pub fn summarize_metrics<'a>(
+    records: impl IntoIterator<Item = &'a FrameRecord> + Clone,
+) -> BTreeMap<Metric, Summary> {
+    let mut out = BTreeMap::new();
+    for m in Metric::ALL {
+        let values: Vec<f64> = records
+            .clone()
+            .into_iter()
+            .filter_map(|r| m.of(r))
+            .collect();
+        if !values.is_empty() {
+            out.insert(m, Summary::from_values(values));
+        }
+    }
+    out
+}
+
+/// One of the worst frames by a metric.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorstFrame {
+    pub frame: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clip: Option<String>,
+    pub value: f64,
+}
+
+/// The `k` worst frames by `metric` (largest first, or smallest first for IoU), earlier frames
+/// first on a tie. Frames without the metric or with a non-finite value are left out.
+pub fn worst_k(records: &[FrameRecord], metric: Metric, k: usize) -> Vec<WorstFrame> {
+    let mut v: Vec<(f64, &FrameRecord)> = records
+        .iter()
+        .filter_map(|r| metric.of(r).filter(|x| x.is_finite()).map(|x| (x, r)))
+        .collect();
+    v.sort_by(|a, b| {
+        let by_value = if metric.higher_is_worse() {
+            b.0.total_cmp(&a.0)
+        } else {
+            a.0.total_cmp(&b.0)
+        };
+        by_value.then(a.1.frame.cmp(&b.1.frame))
+    });
+    v.into_iter()
+        .take(k)
+        .map(|(value, r)| WorstFrame {
+            frame: r.frame,
+            clip: r.clip.clone(),
+            value,
+        })
+        .collect()
+}
+
+/// The metrics of one clip.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClipSummary {
+    /// `None` for frames without a clip id.
+    pub clip: Option<String>,
+    pub frames: usize,
+    pub metrics: BTreeMap<Metric, Summary>,
+}
+
+/// The metrics of a run: over all frames, per clip (in order of first appearance), and the
+/// worst frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub frames: usize,
+    pub metrics: BTreeMap<Metric, Summary>,
+    pub clips: Vec<ClipSummary>,
+    pub worst_by: Metric,
+    pub worst: Vec<WorstFrame>,
+}
+
+/// Aggregates `records` per run and per clip, and lists the `k` worst frames by `worst_by`.
+pub fn summarize(records: &[FrameRecord], worst_by: Metric, k: usize) -> RunSummary {
+    let mut order: Vec<Option<&str>> = Vec::new();
+    let mut groups: BTreeMap<Option<&str>, Vec<&FrameRecord>> = BTreeMap::new();
+    for r in records {
+        let key = r.clip.as_deref();
+        groups
+            .entry(key)
+            .or_insert_with(|| {
+                order.push(key);
+                Vec::new()
+            })
+            .push(r);
+    }
+    let clips = order
+        .into_iter()
+        .map(|key| {
+            let recs = &groups[&key];
+            ClipSummary {
+                clip: key.map(str::to_string),
+                frames: recs.len(),
+                metrics: summarize_metrics(recs.iter().copied()),
+            }
+        })
+        .collect();
+    RunSummary {
+        frames: records.len(),
+        metrics: summarize_metrics(records),
+        clips,
+        worst_by,
+        worst: worst_k(records, worst_by, k),
+    }
+}
