@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use esd_replay::recording::inspect::{inspect, render_text};
-use esd_replay::recording::source::McapFile;
+use esd_replay::recording::stream::Recording;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -16,8 +16,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let file = McapFile::open(&args.recording)?;
-    let report = inspect(&file)?;
+    let recording = Recording::open(&[&args.recording])?;
+    let report = inspect(&recording)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

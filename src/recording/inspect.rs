@@ -1,16 +1,18 @@
-//! `inspect`: what a recording holds for the replay — channels, counts, time range, images, roles.
+//! `inspect`: what a recording holds for the replay — channels, counts, time range, images,
+//! annotations, roles, and every problem found reading it.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
-use std::io::Cursor;
 
 use serde::Serialize;
 
 use crate::error::Result;
-use crate::recording::codec::Unsupported;
-use crate::recording::messages::{ImagePayload, Message};
+use crate::recording::assemble::{AssembleOptions, Frames};
+use crate::recording::messages::ImagePayload;
 use crate::recording::profile::Role;
-use crate::recording::source::{ChannelInfo, McapFile, SchemaRegistry, resolve_roles};
+use crate::recording::source::problems::{Problem, ProblemKind};
+use crate::recording::source::{ChannelInfo, ReadMode};
+use crate::recording::stream::Recording;
 
 /// One channel's line of the report.
 #[derive(Debug, Clone, Serialize)]
@@ -27,7 +29,7 @@ pub struct ChannelReport {
     pub role: Option<Role>,
 }
 
-/// The endoscope images of the image role.
+/// The endoscope frames the replay will use.
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct ImageReport {
     pub topic: String,
@@ -35,6 +37,8 @@ pub struct ImageReport {
     pub width: u32,
     pub height: u32,
     pub formats: BTreeSet<String>,
+    /// Frames with the kinematics of both arms and the camera model.
+    pub frames_with_kinematics: u64,
 }
 
 /// The expert annotations.
@@ -42,6 +46,8 @@ pub struct ImageReport {
 pub struct AnnotationReport {
     pub topic: String,
     pub count: u64,
+    /// Annotations attached to a frame.
+    pub matched: u64,
     pub clips: BTreeSet<String>,
     pub max_trajectories: usize,
     pub max_margins: usize,
@@ -61,217 +67,105 @@ pub struct InspectReport {
     pub size_bytes: u64,
     pub profile: String,
     pub library: String,
-    pub indexed: bool,
-    pub chunks: u64,
+    pub read_mode: ReadMode,
     pub messages: u64,
     pub time_range: Option<TimeRange>,
     pub channels: Vec<ChannelReport>,
     pub roles: BTreeMap<Role, String>,
     pub image: Option<ImageReport>,
     pub annotations: Option<AnnotationReport>,
-    pub problems: Vec<String>,
+    /// Count of each kind of problem.
+    pub problem_counts: BTreeMap<ProblemKind, u64>,
+    /// The first problem of each kind per topic, with its location.
+    pub problems: Vec<Problem>,
 }
 
-fn read_header(bytes: &[u8]) -> (String, String) {
-    let mut reader = mcap::read::LinearReader::new(bytes).ok();
-    if let Some(Ok(mcap::records::Record::Header(h))) = reader.as_mut().and_then(|r| r.next()) {
-        return (h.profile, h.library);
-    }
-    (String::new(), String::new())
-}
-
-fn image_size(payload: &ImagePayload) -> Option<(u32, u32)> {
-    match payload {
-        ImagePayload::Compressed { data, .. } => image::ImageReader::new(Cursor::new(data))
-            .with_guessed_format()
-            .ok()?
-            .into_dimensions()
-            .ok(),
-        ImagePayload::Raw { width, height, .. } => Some((*width, *height)),
-    }
-}
-
-/// Reads the whole file once and reports on it.
-pub fn inspect(file: &McapFile) -> Result<InspectReport> {
-    let bytes = file.bytes();
-    let mut problems = Vec::new();
-    let summary = match file.summary() {
-        Ok(s) => s,
-        Err(e) => {
-            problems.push(format!(
-                "summary unreadable ({e}); counted by a linear scan"
-            ));
-            None
-        }
-    };
-    let (profile, library) = read_header(bytes);
-    let mut registry = SchemaRegistry::default();
-    let mut channels: BTreeMap<u16, ChannelReport> = BTreeMap::new();
-    let mut images: BTreeMap<String, ImageReport> = BTreeMap::new();
-    let mut annotations = AnnotationReport::default();
-    let mut messages = 0u64;
-    let mut pending = Vec::new();
-    let stream = file.messages()?;
-    for item in stream {
-        let msg = match item {
-            Ok(m) => m,
-            Err(e) => {
-                problems.push(format!("reading stopped after {messages} messages: {e}"));
-                break;
-            }
-        };
-        messages += 1;
-        let entry = channels
-            .entry(msg.channel.id)
-            .or_insert_with(|| ChannelReport {
-                channel: ChannelInfo::of(&msg.channel),
-                messages: 0,
-                decode_errors: 0,
-                first_log_time_ns: None,
-                last_log_time_ns: None,
-                rate_hz: None,
-                decoder: String::new(),
-                role: None,
-            });
-        entry.messages += 1;
-        entry.first_log_time_ns = Some(
-            entry
-                .first_log_time_ns
-                .map_or(msg.log_time, |t| t.min(msg.log_time)),
-        );
-        entry.last_log_time_ns = Some(
-            entry
-                .last_log_time_ns
-                .map_or(msg.log_time, |t| t.max(msg.log_time)),
-        );
-        let decoder = match registry.decoder(&msg.channel) {
-            Ok(d) => {
-                entry.decoder = "ok".into();
-                d
-            }
-            Err(Unsupported::UnknownSchema) => {
-                entry.decoder = "unknown schema (skipped)".into();
-                continue;
-            }
-            Err(Unsupported::Invalid(why)) => {
-                entry.decoder = why.clone();
-                continue;
-            }
-        };
-        match decoder.decode(&msg.data) {
-            Ok(decoded) => pending.push((msg.channel.topic.clone(), decoded)),
-            Err(e) => {
-                entry.decode_errors += 1;
-                if entry.decode_errors == 1 {
-                    problems.push(format!(
-                        "{}: message at log time {} does not decode: {e}",
-                        msg.channel.topic, msg.log_time
-                    ));
-                }
-            }
-        }
-        // Only images and annotations are summarised further; keep memory flat.
-        if pending.len() > 64 {
-            summarise(&mut pending, &mut images, &mut annotations);
-        }
-    }
-    summarise(&mut pending, &mut images, &mut annotations);
-
-    let infos: Vec<ChannelInfo> = channels.values().map(|c| c.channel.clone()).collect();
-    let roles = resolve_roles(&infos, &BTreeMap::new());
-    for c in channels.values_mut() {
-        c.role = roles
-            .iter()
-            .find(|(_, t)| **t == c.channel.topic)
-            .map(|(r, _)| *r);
-        if let (Some(a), Some(b)) = (c.first_log_time_ns, c.last_log_time_ns)
-            && c.messages > 1
-            && b > a
-        {
-            c.rate_hz = Some((c.messages - 1) as f64 / ((b - a) as f64 * 1e-9));
-        }
-    }
-    // Images and annotations of the channels that play those roles only.
-    let image = roles.get(&Role::Image).and_then(|t| images.remove(t));
-    let annotations =
-        (roles.get(&Role::Annotation) == Some(&annotations.topic)).then_some(annotations);
-
-    let start = channels.values().filter_map(|c| c.first_log_time_ns).min();
-    let end = channels.values().filter_map(|c| c.last_log_time_ns).max();
-    let time_range = start.zip(end).map(|(s, e)| TimeRange {
-        start_ns: s,
-        end_ns: e,
-        duration_s: (e - s) as f64 * 1e-9,
+/// Reads the whole recording once, as the replay will, and reports on it.
+pub fn inspect(recording: &Recording) -> Result<InspectReport> {
+    let file = &recording.files[0];
+    let (profile, library) = file.header().unwrap_or_default();
+    let mut frames = Frames::new(
+        recording,
+        AssembleOptions::default().with_all_channels(true),
+    );
+    let roles = frames.roles().clone();
+    let annotation_count = frames.annotation_count() as u64;
+    let mut image = roles.get(&Role::Image).map(|t| ImageReport {
+        topic: t.clone(),
+        ..ImageReport::default()
     });
-    if let Some(stats) = summary.as_ref().and_then(|s| s.stats.as_ref())
-        && stats.message_count != messages
-    {
-        problems.push(format!(
-            "the summary counts {} messages, the file holds {messages}",
-            stats.message_count
-        ));
-    }
-    for role in [Role::Image] {
-        if !roles.contains_key(&role) {
-            problems.push(format!("no channel for the {} role", role.name()));
+    let mut annotations = roles.get(&Role::Annotation).map(|t| AnnotationReport {
+        topic: t.clone(),
+        count: annotation_count,
+        ..AnnotationReport::default()
+    });
+    for frame in frames.by_ref() {
+        if let Some(i) = image.as_mut() {
+            i.frames += 1;
+            if i.width == 0 {
+                (i.width, i.height) = (frame.width, frame.height);
+            }
+            i.formats.insert(match &frame.image.payload {
+                ImagePayload::Compressed { format, .. } => format.clone(),
+                ImagePayload::Raw { encoding, .. } => encoding.clone(),
+            });
+            let complete = frame.joints_left.is_some()
+                && frame.joints_right.is_some()
+                && frame.camera.is_some();
+            i.frames_with_kinematics += u64::from(complete);
+        }
+        if let (Some(r), Some(a)) = (annotations.as_mut(), &frame.annotation) {
+            r.matched += 1;
+            r.clips.extend(a.clip.clone());
+            r.max_trajectories = r.max_trajectories.max(a.trajectories.len());
+            r.max_margins = r.max_margins.max(a.safety_margins.len());
         }
     }
+    let problems = frames.problems();
+    let mut channels: Vec<ChannelReport> = frames
+        .channel_counts()
+        .values()
+        .map(|c| ChannelReport {
+            channel: c.channel.clone(),
+            messages: c.messages,
+            decode_errors: c.decode_errors,
+            first_log_time_ns: c.first_log_time_ns,
+            last_log_time_ns: c.last_log_time_ns,
+            rate_hz: match (c.first_log_time_ns, c.last_log_time_ns) {
+                (Some(a), Some(b)) if c.messages > 1 && b > a => {
+                    Some((c.messages - 1) as f64 / ((b - a) as f64 * 1e-9))
+                }
+                _ => None,
+            },
+            decoder: c.decoder.clone(),
+            role: roles
+                .iter()
+                .find(|(_, t)| **t == c.channel.topic)
+                .map(|(r, _)| *r),
+        })
+        .collect();
+    channels.sort_by_key(|c| c.channel.id);
+    let start = channels.iter().filter_map(|c| c.first_log_time_ns).min();
+    let end = channels.iter().filter_map(|c| c.last_log_time_ns).max();
     Ok(InspectReport {
         path: file.path().display().to_string(),
-        size_bytes: bytes.len() as u64,
+        size_bytes: file.bytes().len() as u64,
         profile,
         library,
-        indexed: summary
-            .as_ref()
-            .is_some_and(|s| !s.chunk_indexes.is_empty()),
-        chunks: summary.as_ref().map_or(0, |s| s.chunk_indexes.len() as u64),
-        messages,
-        time_range,
-        channels: channels.into_values().collect(),
+        read_mode: recording.stream(&Default::default()).modes()[0],
+        messages: channels.iter().map(|c| c.messages).sum(),
+        time_range: start.zip(end).map(|(s, e)| TimeRange {
+            start_ns: s,
+            end_ns: e,
+            duration_s: (e - s) as f64 * 1e-9,
+        }),
+        channels,
         roles,
         image,
         annotations,
-        problems,
+        problem_counts: problems.counts,
+        problems: problems.first,
     })
-}
-
-fn summarise(
-    pending: &mut Vec<(String, Message)>,
-    images: &mut BTreeMap<String, ImageReport>,
-    annotations: &mut AnnotationReport,
-) {
-    for (topic, msg) in pending.drain(..) {
-        match msg {
-            Message::Image(img) => {
-                let report = images.entry(topic.clone()).or_insert_with(|| ImageReport {
-                    topic,
-                    ..ImageReport::default()
-                });
-                report.frames += 1;
-                if report.width == 0
-                    && let Some((w, h)) = image_size(&img.payload)
-                {
-                    report.width = w;
-                    report.height = h;
-                }
-                report.formats.insert(match &img.payload {
-                    ImagePayload::Compressed { format, .. } => format.clone(),
-                    ImagePayload::Raw { encoding, .. } => encoding.clone(),
-                });
-            }
-            Message::Annotation(a) => {
-                annotations.topic = topic;
-                annotations.count += 1;
-                if let Some(clip) = a.clip {
-                    annotations.clips.insert(clip);
-                }
-                annotations.max_trajectories =
-                    annotations.max_trajectories.max(a.trajectories.len());
-                annotations.max_margins = annotations.max_margins.max(a.safety_margins.len());
-            }
-            _ => {}
-        }
-    }
 }
 
 /// The report as a terminal table.
@@ -285,23 +179,14 @@ pub fn render_text(r: &InspectReport) -> String {
     );
     let _ = writeln!(
         out,
-        "profile:   {}   library: {}",
+        "profile:   {}   library: {}   read: {:?}",
         if r.profile.is_empty() {
             "-"
         } else {
             &r.profile
         },
-        r.library
-    );
-    let _ = writeln!(
-        out,
-        "layout:    {} chunks, {}",
-        r.chunks,
-        if r.indexed {
-            "indexed"
-        } else {
-            "no index (linear reading)"
-        }
+        r.library,
+        r.read_mode
     );
     if let Some(t) = &r.time_range {
         let _ = writeln!(
@@ -338,20 +223,22 @@ pub fn render_text(r: &InspectReport) -> String {
         let formats: Vec<&str> = i.formats.iter().map(String::as_str).collect();
         let _ = writeln!(
             out,
-            "\nimages:    {} frames of {}x{} ({}) on {}",
+            "\nframes:    {} of {}x{} ({}) on {}, {} with both arms' kinematics and the camera model",
             i.frames,
             i.width,
             i.height,
             formats.join(", "),
-            i.topic
+            i.topic,
+            i.frames_with_kinematics
         );
     }
     match &r.annotations {
         Some(a) => {
             let _ = writeln!(
                 out,
-                "annotated: {} frames in {} clips (up to {} trajectories, {} margins per frame)",
+                "annotated: {} annotations, {} matched to frames, {} clips (up to {} trajectories, {} margins per frame)",
                 a.count,
+                a.matched,
                 a.clips.len(),
                 a.max_trajectories,
                 a.max_margins
@@ -370,8 +257,12 @@ pub fn render_text(r: &InspectReport) -> String {
             r.roles.get(&role).map_or("(none)", String::as_str)
         );
     }
-    if !r.problems.is_empty() {
+    if !r.problem_counts.is_empty() {
         let _ = writeln!(out, "\nproblems:");
+        for (kind, n) in &r.problem_counts {
+            let _ = writeln!(out, "  {n:>6} {kind:?}");
+        }
+        let _ = writeln!(out, "first of each:");
         for p in &r.problems {
             let _ = writeln!(out, "  - {p}");
         }

@@ -1,10 +1,12 @@
 //! Recordings: the MCAP profile, message codecs, the recording source and the synthetic writer.
 
 pub mod annotation;
+pub mod assemble;
 pub mod codec;
 pub mod inspect;
 pub mod messages;
 pub mod profile;
 pub mod source;
+pub mod stream;
 pub mod synth;
 pub mod writer;

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use esd_replay::recording::codec::Unsupported;
 use esd_replay::recording::messages::Message;
-use esd_replay::recording::source::{McapFile, SchemaRegistry};
+use esd_replay::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
 pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_esd-replay"))
@@ -46,18 +46,19 @@ pub fn decode_all(path: &Path) -> Vec<(String, u64, Message)> {
     let file = McapFile::open(path).expect("opens");
     let mut registry = SchemaRegistry::default();
     let mut out = Vec::new();
-    for msg in file.messages().expect("stream") {
-        let msg = msg.expect("message reads");
+    let mut source = Source::new(&file, ReadOptions::default());
+    for msg in source.by_ref() {
         match registry.decoder(&msg.channel) {
             Ok(d) => out.push((
                 msg.channel.topic.clone(),
-                msg.log_time,
+                msg.log_time_ns,
                 d.decode(&msg.data).expect("decodes"),
             )),
             Err(Unsupported::UnknownSchema) => {}
             Err(Unsupported::Invalid(why)) => panic!("{}: {why}", msg.channel.topic),
         }
     }
+    assert!(source.problems().is_empty(), "{:?}", source.problems());
     out
 }
 

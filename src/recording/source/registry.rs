@@ -1,68 +1,34 @@
-//! Opening MCAP files: memory-mapped bytes, the summary, message iteration, the schema registry.
+//! The schema registry (one decoder per schema of a file) and the roles channels play.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
 
-use crate::error::{Error, Result};
 use crate::recording::codec::{Decoder, MessageKind, Unsupported};
 use crate::recording::profile::Role;
 
-/// A memory-mapped MCAP file.
-pub struct McapFile {
-    path: PathBuf,
-    map: memmap2::Mmap,
-}
+use super::ChannelMeta;
 
-impl McapFile {
-    pub fn open(path: impl AsRef<Path>) -> Result<McapFile> {
-        let path = path.as_ref().to_path_buf();
-        let file = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
-        // SAFETY: the map is read-only; a file truncated under us by another process is outside
-        // what the tool guards against (as for every reader of memory-mapped recordings).
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(&path, e))?;
-        Ok(McapFile { path, map })
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    pub fn bytes(&self) -> &[u8] {
-        &self.map
-    }
-
-    /// The summary section, if the file has a readable one.
-    pub fn summary(&self) -> Result<Option<mcap::Summary>> {
-        Ok(mcap::Summary::read(&self.map)?)
-    }
-
-    /// Every message in file order.
-    pub fn messages(&self) -> Result<mcap::MessageStream<'_>> {
-        Ok(mcap::MessageStream::new(&self.map)?)
-    }
-}
-
-/// The schema registry of one file: one decoder per schema, shared by its channels.
+/// The schema registry of one file: one decoder per schema (and message encoding), shared by the
+/// channels that use it.
 #[derive(Default)]
 pub struct SchemaRegistry {
-    by_schema: HashMap<u16, std::result::Result<Decoder, Unsupported>>,
+    by_schema: HashMap<(u16, String), std::result::Result<Decoder, Unsupported>>,
 }
 
 impl SchemaRegistry {
     /// The decoder for a channel (built on first use of its schema).
-    pub fn decoder(
-        &mut self,
-        channel: &mcap::Channel<'_>,
-    ) -> &std::result::Result<Decoder, Unsupported> {
-        let schema_id = channel.schema.as_ref().map_or(0, |s| s.id);
-        self.by_schema
-            .entry(schema_id)
-            .or_insert_with(|| match &channel.schema {
-                Some(s) => {
-                    Decoder::for_channel(&s.name, &s.encoding, &s.data, &channel.message_encoding)
-                }
-                None => Err(Unsupported::UnknownSchema),
-            })
+    pub fn decoder(&mut self, channel: &ChannelMeta) -> &std::result::Result<Decoder, Unsupported> {
+        let key = (channel.schema_id, channel.message_encoding.clone());
+        self.by_schema.entry(key).or_insert_with(|| {
+            if channel.schema_id == 0 || channel.schema_name.is_empty() {
+                return Err(Unsupported::UnknownSchema);
+            }
+            Decoder::for_channel(
+                &channel.schema_name,
+                &channel.schema_encoding,
+                &channel.schema_data,
+                &channel.message_encoding,
+            )
+        })
     }
 }
 
@@ -79,19 +45,13 @@ pub struct ChannelInfo {
 }
 
 impl ChannelInfo {
-    pub fn of(channel: &mcap::Channel<'_>) -> ChannelInfo {
-        let (schema, schema_encoding) = channel
-            .schema
-            .as_ref()
-            .map_or((String::new(), String::new()), |s| {
-                (s.name.clone(), s.encoding.clone())
-            });
+    pub fn of(channel: &ChannelMeta) -> ChannelInfo {
         ChannelInfo {
             id: channel.id,
             topic: channel.topic.clone(),
-            kind: MessageKind::from_schema_name(&schema),
-            schema,
-            schema_encoding,
+            kind: MessageKind::from_schema_name(&channel.schema_name),
+            schema: channel.schema_name.clone(),
+            schema_encoding: channel.schema_encoding.clone(),
             message_encoding: channel.message_encoding.clone(),
         }
     }

@@ -1,0 +1,642 @@
+//! Frame assembly: each endoscope image with the latest kinematics and camera model at or before it,
+//! its expert annotation, an imported GT map, and the context frames the trajectory model needs.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::io::Cursor;
+use std::sync::Arc;
+
+use crate::ground_truth;
+use crate::recording::annotation::DissectionAnnotation;
+use crate::recording::messages::{
+    CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, PixelEncoding, TipPoseMsg,
+};
+use crate::recording::profile::Role;
+use crate::recording::source::problems::{Location, ProblemKind, ProblemLog};
+use crate::recording::source::{
+    ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles,
+};
+use crate::recording::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
+
+/// A time given on the command line: seconds from the recording's start, or absolute nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeBound {
+    SecondsFromStart(f64),
+    AbsoluteNs(u64),
+}
+
+impl TimeBound {
+    /// `12.5` is seconds from the start; an integer of 13 digits or more is absolute nanoseconds.
+    pub fn parse(s: &str) -> Result<TimeBound, String> {
+        let s = s.trim();
+        if s.len() >= 13
+            && let Ok(ns) = s.parse::<u64>()
+        {
+            return Ok(TimeBound::AbsoluteNs(ns));
+        }
+        match s.parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => Ok(TimeBound::SecondsFromStart(v)),
+            _ => Err(format!(
+                "expected seconds from the start or absolute nanoseconds, got {s:?}"
+            )),
+        }
+    }
+
+    fn resolve(self, start_ns: u64) -> u64 {
+        match self {
+            TimeBound::AbsoluteNs(ns) => ns,
+            TimeBound::SecondsFromStart(s) => start_ns.saturating_add((s * 1e9).round() as u64),
+        }
+    }
+}
+
+/// Which frames to assemble, and how.
+#[derive(Debug, Clone)]
+pub struct AssembleOptions {
+    /// `--topics role=topic` overrides.
+    pub topics: BTreeMap<Role, String>,
+    pub start: Option<TimeBound>,
+    pub end: Option<TimeBound>,
+    /// Keep every N-th frame (1: all).
+    pub every: u32,
+    /// Context frames before each frame, seconds (the trajectory model's t-1 s, t-2 s), oldest first.
+    pub context_offsets_s: Vec<f64>,
+    /// Read (and count) every channel, not only those that play a role (`inspect`).
+    pub all_channels: bool,
+}
+
+impl Default for AssembleOptions {
+    fn default() -> Self {
+        AssembleOptions {
+            topics: BTreeMap::new(),
+            start: None,
+            end: None,
+            every: 1,
+            context_offsets_s: vec![2.0, 1.0],
+            all_channels: false,
+        }
+    }
+}
+
+impl AssembleOptions {
+    pub fn with_topics(mut self, topics: BTreeMap<Role, String>) -> Self {
+        self.topics = topics;
+        self
+    }
+    pub fn with_range(mut self, start: Option<TimeBound>, end: Option<TimeBound>) -> Self {
+        self.start = start;
+        self.end = end;
+        self
+    }
+    pub fn with_every(mut self, every: u32) -> Self {
+        self.every = every.max(1);
+        self
+    }
+    pub fn with_all_channels(mut self, all: bool) -> Self {
+        self.all_channels = all;
+        self
+    }
+    pub fn with_context_offsets_s(mut self, offsets: Vec<f64>) -> Self {
+        self.context_offsets_s = offsets;
+        self
+    }
+}
+
+/// A context frame: an earlier image and its log time.
+#[derive(Debug, Clone)]
+pub struct ContextFrame {
+    pub log_time_ns: u64,
+    pub image: Arc<ImageMsg>,
+}
+
+/// Everything the workers need for one frame.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Position among the delivered frames.
+    pub index: u64,
+    /// Position among all usable images of the image role (before `--every`).
+    pub image_index: u64,
+    pub file: usize,
+    pub log_time_ns: u64,
+    pub image: Arc<ImageMsg>,
+    /// Image size from its header (or raw fields).
+    pub width: u32,
+    pub height: u32,
+    /// One per context offset, oldest first; the earliest frame repeated at the start.
+    pub context: Vec<ContextFrame>,
+    pub joints_left: Option<Arc<JointStateMsg>>,
+    pub joints_right: Option<Arc<JointStateMsg>>,
+    pub tip_left: Option<TipPoseMsg>,
+    pub tip_right: Option<TipPoseMsg>,
+    pub camera: Option<Arc<CameraModelMsg>>,
+    pub annotation: Option<Arc<DissectionAnnotation>>,
+    /// An imported ground-truth confidence map (mono8) recorded for this image.
+    pub gt_confidence: Option<Arc<ImageMsg>>,
+}
+
+/// The size of an image, or why it cannot be used.
+pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), String> {
+    let (w, h) = match &image.payload {
+        ImagePayload::Compressed { format, data } => {
+            let reader = image::ImageReader::new(Cursor::new(data))
+                .with_guessed_format()
+                .map_err(|e| e.to_string())?;
+            if reader.format().is_none() {
+                return Err(format!(
+                    "{format:?} data of {} bytes is no known image",
+                    data.len()
+                ));
+            }
+            reader
+                .into_dimensions()
+                .map_err(|e| format!("{format}: {e}"))?
+        }
+        ImagePayload::Raw {
+            width,
+            height,
+            encoding,
+            step,
+            data,
+        } => {
+            let enc = PixelEncoding::parse(encoding)
+                .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
+            let row = u64::from(*width) * u64::from(enc.bytes_per_pixel());
+            if u64::from(*step) < row {
+                return Err(format!("step {step} is shorter than a row of {row} bytes"));
+            }
+            let need = u64::from(*step) * u64::from(height.saturating_sub(1)) + row;
+            if (data.len() as u64) < need {
+                return Err(format!(
+                    "{width}x{height} {encoding} needs {need} bytes, the message has {}",
+                    data.len()
+                ));
+            }
+            (*width, *height)
+        }
+    };
+    if w == 0 || h == 0 {
+        return Err(format!("zero-sized image ({w}x{h})"));
+    }
+    Ok((w, h))
+}
+
+/// What was read in the first pass: channels, start time, annotations by image timestamp.
+struct Prepass {
+    channels: Vec<ChannelInfo>,
+    start_ns: u64,
+    annotations: BTreeMap<u64, Arc<DissectionAnnotation>>,
+}
+
+/// The frames of a recording, in log-time order.
+pub struct Frames<'a> {
+    stream: MessageStream<'a>,
+    roles: BTreeMap<Role, String>,
+    role_of_topic: HashMap<String, Role>,
+    options: AssembleOptions,
+    start_ns: u64,
+    range: (u64, u64),
+    annotations: BTreeMap<u64, Arc<DissectionAnnotation>>,
+    matched: BTreeSet<u64>,
+    latest_joints: [Option<Arc<JointStateMsg>>; 2],
+    latest_tips: [Option<TipPoseMsg>; 2],
+    latest_camera: Option<Arc<CameraModelMsg>>,
+    gt_maps: BTreeMap<u64, Arc<ImageMsg>>,
+    history: VecDeque<ContextFrame>,
+    /// The newest image, held until the next one shows whether an annotation is nearer to it.
+    pending: Option<Frame>,
+    previous_image_ns: Option<u64>,
+    ready: VecDeque<Frame>,
+    image_count: u64,
+    in_range_seen: u64,
+    delivered: u64,
+    problems: ProblemLog,
+    finished: bool,
+}
+
+impl<'a> Frames<'a> {
+    pub fn new(recording: &'a Recording, options: AssembleOptions) -> Frames<'a> {
+        let pre = prepass(recording, &options);
+        let roles = resolve_roles(&pre.channels, &options.topics);
+        let mut problems = ProblemLog::default();
+        for role in [
+            Role::Image,
+            Role::CameraInfo,
+            Role::JointsLeft,
+            Role::JointsRight,
+            Role::TipLeft,
+            Role::TipRight,
+        ] {
+            if !roles.contains_key(&role) {
+                let detail = match options.topics.get(&role) {
+                    Some(t) => format!(
+                        "no channel of a fitting schema on {t:?} for the {} role",
+                        role.name()
+                    ),
+                    None => format!("no channel for the {} role", role.name()),
+                };
+                problems.report(ProblemKind::MissingChannel, Location::default(), detail);
+            }
+        }
+        for (t, a) in &pre.annotations {
+            for p in ground_truth::validate(a) {
+                problems.report(
+                    ProblemKind::BadAnnotation,
+                    Location {
+                        topic: roles.get(&Role::Annotation).cloned(),
+                        log_time_ns: Some(*t),
+                        ..Location::default()
+                    },
+                    p.to_string(),
+                );
+            }
+        }
+        let range = (
+            options.start.map_or(0, |b| b.resolve(pre.start_ns)),
+            options.end.map_or(u64::MAX, |b| b.resolve(pre.start_ns)),
+        );
+        let lead_ns = options
+            .context_offsets_s
+            .iter()
+            .fold(0.0f64, |a, b| a.max(*b))
+            .mul_add(1e9, 0.5e9) as u64;
+        let read = ReadOptions {
+            start_ns: (range.0 > 0).then(|| range.0.saturating_sub(lead_ns)),
+            end_ns: (range.1 < u64::MAX).then_some(range.1),
+            topics: (!options.all_channels).then(|| {
+                roles
+                    .iter()
+                    .filter(|(r, _)| **r != Role::Annotation)
+                    .map(|(_, t)| t.clone())
+                    .collect()
+            }),
+        };
+        let role_of_topic = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
+        Frames {
+            stream: recording.stream(&read),
+            roles,
+            role_of_topic,
+            options,
+            start_ns: pre.start_ns,
+            range,
+            annotations: pre.annotations,
+            matched: BTreeSet::new(),
+            latest_joints: [None, None],
+            latest_tips: [None, None],
+            latest_camera: None,
+            gt_maps: BTreeMap::new(),
+            history: VecDeque::new(),
+            pending: None,
+            previous_image_ns: None,
+            ready: VecDeque::new(),
+            image_count: 0,
+            in_range_seen: 0,
+            delivered: 0,
+            problems,
+            finished: false,
+        }
+    }
+
+    /// Which topic plays each role.
+    pub fn roles(&self) -> &BTreeMap<Role, String> {
+        &self.roles
+    }
+
+    /// Log time of the recording's first message.
+    pub fn start_ns(&self) -> u64 {
+        self.start_ns
+    }
+
+    /// Annotations in the recording (whether or not their frames are selected).
+    pub fn annotation_count(&self) -> usize {
+        self.annotations.len()
+    }
+
+    /// Reading, decoding and assembly problems so far.
+    pub fn problems(&self) -> ProblemLog {
+        let mut all = self.stream.problems();
+        all.merge(self.problems.clone());
+        all
+    }
+
+    pub fn channel_counts(&self) -> &BTreeMap<(usize, u16), ChannelCount> {
+        &self.stream.counts
+    }
+
+    fn location(&self, file: usize, topic: &str, log_time_ns: u64, file_offset: u64) -> Location {
+        Location {
+            file: self.stream.file_name(file).to_owned(),
+            topic: Some(topic.to_owned()),
+            log_time_ns: Some(log_time_ns),
+            file_offset: Some(file_offset),
+        }
+    }
+
+    fn on_message(&mut self, m: DecodedMessage) {
+        let Some(role) = self.role_of_topic.get(&m.channel.topic).copied() else {
+            return;
+        };
+        // Messages at the pending frame's own time still count as "at or before" it.
+        let same_time = self
+            .pending
+            .as_ref()
+            .is_some_and(|p| p.log_time_ns == m.log_time_ns);
+        let (file, channel, offset) = (m.file, m.channel, m.file_offset);
+        let location = |s: &Self| s.location(file, &channel.topic, m.log_time_ns, offset);
+        match (role, m.message) {
+            (Role::JointsLeft | Role::JointsRight, Message::JointState(j)) => {
+                let j = Arc::new(j);
+                let left = role == Role::JointsLeft;
+                if same_time && let Some(p) = self.pending.as_mut() {
+                    *(if left {
+                        &mut p.joints_left
+                    } else {
+                        &mut p.joints_right
+                    }) = Some(j.clone());
+                }
+                self.latest_joints[usize::from(!left)] = Some(j);
+            }
+            (Role::TipLeft | Role::TipRight, Message::TipPose(t)) => {
+                let left = role == Role::TipLeft;
+                if same_time && let Some(p) = self.pending.as_mut() {
+                    *(if left {
+                        &mut p.tip_left
+                    } else {
+                        &mut p.tip_right
+                    }) = Some(t.clone());
+                }
+                self.latest_tips[usize::from(!left)] = Some(t);
+            }
+            (Role::CameraInfo, Message::CameraModel(c)) => {
+                let c = Arc::new(c);
+                if same_time && let Some(p) = self.pending.as_mut() {
+                    p.camera = Some(c.clone());
+                }
+                self.latest_camera = Some(c);
+            }
+            (Role::GtConfidence, Message::Image(img)) => {
+                let img = Arc::new(img);
+                if same_time && let Some(p) = self.pending.as_mut() {
+                    p.gt_confidence = Some(img.clone());
+                }
+                self.gt_maps.insert(m.log_time_ns, img);
+            }
+            (Role::Image, Message::Image(img)) => {
+                let location = location(self);
+                if self.previous_image_ns == Some(m.log_time_ns) {
+                    self.problems.report(
+                        ProblemKind::DuplicateFrame,
+                        location,
+                        "a second image at the same log time; dropped",
+                    );
+                    return;
+                }
+                let (width, height) = match image_size(&img) {
+                    Ok(size) => size,
+                    Err(why) => {
+                        self.problems.report(ProblemKind::BadImage, location, why);
+                        return;
+                    }
+                };
+                self.on_image(file, m.log_time_ns, Arc::new(img), width, height);
+            }
+            (Role::Annotation, Message::Annotation(_)) => {}
+            (role, _) => {
+                let loc = location(self);
+                self.problems.report(
+                    ProblemKind::InvalidSchema,
+                    loc,
+                    format!("message does not fit the {} role", role.name()),
+                );
+            }
+        }
+    }
+
+    fn on_image(&mut self, file: usize, t: u64, image: Arc<ImageMsg>, width: u32, height: u32) {
+        let previous = self.previous_image_ns.replace(t);
+        if let Some(p) = self.pending.take() {
+            self.release(p, previous.map(|_| t));
+        }
+        self.history.push_back(ContextFrame {
+            log_time_ns: t,
+            image: image.clone(),
+        });
+        let keep_ns = (self
+            .options
+            .context_offsets_s
+            .iter()
+            .fold(0.0f64, |a, b| a.max(*b))
+            * 1e9) as u64
+            + 1_000_000_000;
+        while self
+            .history
+            .front()
+            .is_some_and(|f| f.log_time_ns + keep_ns < t)
+        {
+            self.history.pop_front();
+        }
+        let context = self
+            .options
+            .context_offsets_s
+            .iter()
+            .map(|o| {
+                let target = t as i128 - (*o * 1e9) as i128;
+                self.history
+                    .iter()
+                    .min_by_key(|f| (f.log_time_ns as i128 - target).abs())
+                    .cloned()
+                    .unwrap_or(ContextFrame {
+                        log_time_ns: t,
+                        image: image.clone(),
+                    })
+            })
+            .collect();
+        while self.gt_maps.first_key_value().is_some_and(|(k, _)| *k < t) {
+            self.gt_maps.pop_first();
+        }
+        self.pending = Some(Frame {
+            index: 0,
+            image_index: self.image_count,
+            file,
+            log_time_ns: t,
+            width,
+            height,
+            context,
+            joints_left: self.latest_joints[0].clone(),
+            joints_right: self.latest_joints[1].clone(),
+            tip_left: self.latest_tips[0].clone(),
+            tip_right: self.latest_tips[1].clone(),
+            camera: self.latest_camera.clone(),
+            annotation: None,
+            gt_confidence: self.gt_maps.get(&t).cloned(),
+            image,
+        });
+        self.image_count += 1;
+    }
+
+    /// Attaches the annotation and queues the frame if it is selected. `next_ns` is the next
+    /// image's time (None at the end).
+    fn release(&mut self, mut frame: Frame, next_ns: Option<u64>) {
+        let t = frame.log_time_ns;
+        if let Some(a) = self.annotations.get(&t) {
+            frame.annotation = Some(a.clone());
+            self.matched.insert(t);
+        } else {
+            // The nearest image within half a frame period takes an annotation with no exact match.
+            let prev = self
+                .history
+                .iter()
+                .rev()
+                .map(|f| f.log_time_ns)
+                .find(|x| *x < t);
+            let half = [prev.map(|p| t - p), next_ns.map(|n| n - t)]
+                .into_iter()
+                .flatten()
+                .min()
+                .map_or(0, |d| d / 2);
+            let lo = prev.map_or(t.saturating_sub(half), |p| p + (t - p) / 2);
+            let hi = next_ns.map_or(t + half, |n| t + (n - t) / 2);
+            let candidate = self
+                .annotations
+                .range(lo.max(t.saturating_sub(half))..=hi.min(t + half))
+                .filter(|(k, _)| !self.matched.contains(k))
+                .min_by_key(|(k, _)| k.abs_diff(t))
+                .map(|(k, a)| (*k, a.clone()));
+            if let Some((k, a)) = candidate {
+                self.problems.report(
+                    ProblemKind::InexactAnnotation,
+                    Location {
+                        topic: self.roles.get(&Role::Annotation).cloned(),
+                        log_time_ns: Some(t),
+                        ..Location::default()
+                    },
+                    format!(
+                        "annotation for {k} matched to the image at {t} ({} ns away)",
+                        k.abs_diff(t)
+                    ),
+                );
+                frame.annotation = Some(a);
+                self.matched.insert(k);
+            }
+        }
+        if t < self.range.0 || t > self.range.1 {
+            return;
+        }
+        let selected_index = self.in_range_seen;
+        self.in_range_seen += 1;
+        if selected_index.is_multiple_of(u64::from(self.options.every)) {
+            frame.index = self.delivered;
+            self.delivered += 1;
+            self.ready.push_back(frame);
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(p) = self.pending.take() {
+            self.release(p, None);
+        }
+        let topic = self.roles.get(&Role::Annotation).cloned();
+        let unmatched: Vec<u64> = self
+            .annotations
+            .keys()
+            .filter(|k| !self.matched.contains(k) && **k >= self.range.0 && **k <= self.range.1)
+            .copied()
+            .collect();
+        for k in unmatched {
+            self.problems.report(
+                ProblemKind::UnmatchedAnnotation,
+                Location {
+                    topic: topic.clone(),
+                    log_time_ns: Some(k),
+                    ..Location::default()
+                },
+                "no image within half a frame period of the annotated timestamp",
+            );
+        }
+        self.finished = true;
+    }
+}
+
+impl Iterator for Frames<'_> {
+    type Item = Frame;
+
+    fn next(&mut self) -> Option<Frame> {
+        loop {
+            if let Some(f) = self.ready.pop_front() {
+                return Some(f);
+            }
+            if self.finished {
+                return None;
+            }
+            match self.stream.next() {
+                Some(m) => self.on_message(m),
+                None => self.finish(),
+            }
+        }
+    }
+}
+
+fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
+    let mut channels: Vec<ChannelInfo> = Vec::new();
+    let mut by_topic: BTreeMap<String, BTreeMap<u64, Arc<DissectionAnnotation>>> = BTreeMap::new();
+    let mut start_ns = u64::MAX;
+    for file in &recording.files {
+        let mut registry = SchemaRegistry::default();
+        let probe = Source::new(file, ReadOptions::default());
+        // Indexed files: channels and start time from the summary, and only the chunks that hold
+        // annotations are read. Others are read through once.
+        let annotation_topics: Option<BTreeSet<String>> =
+            (probe.mode() == ReadMode::Indexed).then(|| {
+                probe
+                    .channels()
+                    .iter()
+                    .filter(|c| c.schema_name == crate::recording::annotation::SCHEMA_NAME)
+                    .map(|c| c.topic.clone())
+                    .collect()
+            });
+        let mut seen: BTreeSet<u16> = BTreeSet::new();
+        for c in probe.channels() {
+            seen.insert(c.id);
+            channels.push(ChannelInfo::of(&c));
+        }
+        if let Some(t) = probe.start_time_ns() {
+            start_ns = start_ns.min(t);
+        }
+        let source = match annotation_topics {
+            Some(topics) => Source::new(
+                file,
+                ReadOptions {
+                    topics: Some(topics),
+                    ..ReadOptions::default()
+                },
+            ),
+            None => probe,
+        };
+        for raw in source {
+            start_ns = start_ns.min(raw.log_time_ns);
+            if seen.insert(raw.channel.id) {
+                channels.push(ChannelInfo::of(&raw.channel));
+            }
+            if raw.channel.schema_name != crate::recording::annotation::SCHEMA_NAME {
+                continue;
+            }
+            // Decoding problems are reported by the main pass; here they are only skipped.
+            if let Ok(d) = registry.decoder(&raw.channel)
+                && let Ok(Message::Annotation(a)) = d.decode(&raw.data)
+            {
+                by_topic
+                    .entry(raw.channel.topic.clone())
+                    .or_default()
+                    .insert(a.image_timestamp_ns, Arc::new(a));
+            }
+        }
+    }
+    let roles = resolve_roles(&channels, &options.topics);
+    let annotations = roles
+        .get(&Role::Annotation)
+        .and_then(|t| by_topic.remove(t))
+        .unwrap_or_default();
+    Prepass {
+        channels,
+        start_ns: if start_ns == u64::MAX { 0 } else { start_ns },
+        annotations,
+    }
+}

@@ -1,0 +1,430 @@
+//! The recording source: memory-mapped MCAP files streamed in log-time order — through the summary's
+//! chunk index when there is one, linearly otherwise — with every problem counted, never fatal.
+
+pub mod problems;
+mod registry;
+mod walk;
+
+use std::cmp::Reverse;
+use std::collections::{BTreeSet, BinaryHeap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::error::{Error, Result};
+use problems::{Location, ProblemKind, ProblemLog};
+pub use registry::{ChannelInfo, SchemaRegistry, resolve_roles};
+use walk::{Catalog, Ctx, Step};
+
+/// A memory-mapped MCAP file.
+pub struct McapFile {
+    path: PathBuf,
+    map: memmap2::Mmap,
+}
+
+impl McapFile {
+    pub fn open(path: impl AsRef<Path>) -> Result<McapFile> {
+        let path = path.as_ref().to_path_buf();
+        let file = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
+        // SAFETY: the map is read-only; a file truncated under us by another process is outside
+        // what the tool guards against (as for every reader of memory-mapped recordings).
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(&path, e))?;
+        Ok(McapFile { path, map })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn bytes(&self) -> &[u8] {
+        &self.map
+    }
+
+    /// The file header's profile and library, if the header reads.
+    pub fn header(&self) -> Option<(String, String)> {
+        let bytes = self.bytes();
+        if !bytes.starts_with(walk::MAGIC) {
+            return None;
+        }
+        let len = u64::from_le_bytes(bytes.get(9..17)?.try_into().ok()?);
+        let body = bytes.get(17..17usize.checked_add(len.try_into().ok()?)?)?;
+        match mcap::read::parse_record(mcap::records::op::HEADER, body) {
+            Ok(mcap::records::Record::Header(h)) => Some((h.profile, h.library)),
+            _ => None,
+        }
+    }
+}
+
+/// A channel with its schema, shared by its messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelMeta {
+    pub id: u16,
+    pub topic: String,
+    pub schema_id: u16,
+    pub schema_name: String,
+    pub schema_encoding: String,
+    pub schema_data: Arc<[u8]>,
+    pub message_encoding: String,
+}
+
+/// One message as stored: its channel, log time, payload and where it was found.
+#[derive(Debug, Clone)]
+pub struct RawMessage {
+    pub channel: Arc<ChannelMeta>,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+    /// Offset of the record (or of the chunk holding it) in the file.
+    pub file_offset: u64,
+}
+
+/// Which messages to read.
+#[derive(Debug, Clone, Default)]
+pub struct ReadOptions {
+    /// Only messages with `start_ns <= log time`.
+    pub start_ns: Option<u64>,
+    /// Only messages with `log time <= end_ns`.
+    pub end_ns: Option<u64>,
+    /// Only these topics (all when `None`).
+    pub topics: Option<BTreeSet<String>>,
+}
+
+impl ReadOptions {
+    fn wants(&self, topic: &str, log_time_ns: u64) -> bool {
+        self.start_ns.is_none_or(|s| log_time_ns >= s)
+            && self.end_ns.is_none_or(|e| log_time_ns <= e)
+            && self.topics.as_ref().is_none_or(|t| t.contains(topic))
+    }
+}
+
+/// How a file is being read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadMode {
+    /// Chunks visited through the summary's chunk index, merged in log-time order.
+    Indexed,
+    /// Records read from start to end (no usable summary, or a damaged one).
+    Linear,
+}
+
+/// A log-time-ordered stream of one file's messages.
+pub struct Source<'a> {
+    file: &'a McapFile,
+    name: String,
+    options: ReadOptions,
+    mode: ReadMode,
+    catalog: Catalog,
+    problems: ProblemLog,
+    /// Indexed: chunk indexes still to load, sorted by start time (reversed: pop from the end).
+    chunks: Vec<mcap::records::ChunkIndex>,
+    /// Linear: the next record offset, or `None` once the data section is over.
+    next_offset: Option<usize>,
+    /// Messages loaded but not yet yielded, by (log time, load order).
+    heap: BinaryHeap<Reverse<(u64, u64, usize)>>,
+    pending: Vec<Option<RawMessage>>,
+    free: Vec<usize>,
+    sequence: u64,
+    last_time_per_channel: HashMap<u16, u64>,
+    expected_messages: Option<u64>,
+    stats_start_ns: Option<u64>,
+    delivered: u64,
+}
+
+impl<'a> Source<'a> {
+    pub fn new(file: &'a McapFile, options: ReadOptions) -> Source<'a> {
+        let name = file.path().display().to_string();
+        let mut problems = ProblemLog::default();
+        let bytes = file.bytes();
+        let summary = match mcap::Summary::read(bytes) {
+            Ok(s) => s,
+            Err(e) => {
+                problems.report(
+                    ProblemKind::NoSummary,
+                    Location {
+                        file: name.clone(),
+                        ..Location::default()
+                    },
+                    format!("summary unreadable ({e}); reading linearly"),
+                );
+                None
+            }
+        };
+        let usable = summary.as_ref().filter(|s| {
+            !s.chunk_indexes.is_empty()
+                && s.chunk_indexes.iter().all(|c| {
+                    c.chunk_start_offset.saturating_add(c.chunk_length) <= bytes.len() as u64
+                })
+        });
+        let mut source = Source {
+            file,
+            name,
+            options,
+            mode: ReadMode::Linear,
+            catalog: Catalog::default(),
+            problems,
+            chunks: Vec::new(),
+            next_offset: None,
+            heap: BinaryHeap::new(),
+            pending: Vec::new(),
+            free: Vec::new(),
+            sequence: 0,
+            last_time_per_channel: HashMap::new(),
+            expected_messages: None,
+            stats_start_ns: None,
+            delivered: 0,
+        };
+        match usable {
+            Some(summary) => {
+                source.mode = ReadMode::Indexed;
+                source.catalog = Catalog::from_summary(summary);
+                let wanted_channels: Option<BTreeSet<u16>> =
+                    source.options.topics.as_ref().map(|t| {
+                        summary
+                            .channels
+                            .values()
+                            .filter(|c| t.contains(&c.topic))
+                            .map(|c| c.id)
+                            .collect()
+                    });
+                let mut chunks: Vec<_> = summary
+                    .chunk_indexes
+                    .iter()
+                    .filter(|c| {
+                        source
+                            .options
+                            .start_ns
+                            .is_none_or(|s| c.message_end_time >= s)
+                            && source
+                                .options
+                                .end_ns
+                                .is_none_or(|e| c.message_start_time <= e)
+                            && wanted_channels.as_ref().is_none_or(|w| {
+                                c.message_index_offsets.is_empty()
+                                    || c.message_index_offsets.keys().any(|id| w.contains(id))
+                            })
+                    })
+                    .cloned()
+                    .collect();
+                chunks.sort_by_key(|c| Reverse((c.message_start_time, c.chunk_start_offset)));
+                source.chunks = chunks;
+                let unfiltered = source.options.start_ns.is_none()
+                    && source.options.end_ns.is_none()
+                    && source.options.topics.is_none();
+                source.stats_start_ns = summary.stats.as_ref().map(|s| s.message_start_time);
+                source.expected_messages = summary
+                    .stats
+                    .as_ref()
+                    .filter(|_| unfiltered)
+                    .map(|s| s.message_count);
+            }
+            None => {
+                if summary.as_ref().is_some_and(|s| {
+                    s.chunk_indexes.iter().any(|c| {
+                        c.chunk_start_offset.saturating_add(c.chunk_length) > bytes.len() as u64
+                    })
+                }) {
+                    source.problems.report(
+                        ProblemKind::NoSummary,
+                        Location {
+                            file: source.name.clone(),
+                            ..Location::default()
+                        },
+                        "chunk index points past the end of the file; reading linearly",
+                    );
+                }
+                if bytes.starts_with(walk::MAGIC) {
+                    source.next_offset = Some(walk::MAGIC.len());
+                } else {
+                    source.problems.report(
+                        ProblemKind::BadRecord,
+                        Location {
+                            file: source.name.clone(),
+                            file_offset: Some(0),
+                            ..Location::default()
+                        },
+                        "not an MCAP file (no magic bytes)",
+                    );
+                }
+            }
+        }
+        source
+    }
+
+    pub fn mode(&self) -> ReadMode {
+        self.mode
+    }
+
+    /// The channels known so far (all of them in indexed mode).
+    pub fn channels(&self) -> Vec<Arc<ChannelMeta>> {
+        let mut c: Vec<_> = self.catalog.channels.values().cloned().collect();
+        c.sort_by_key(|c| c.id);
+        c
+    }
+
+    /// The first message's log time according to the summary (indexed files).
+    pub fn start_time_ns(&self) -> Option<u64> {
+        self.stats_start_ns
+    }
+
+    pub fn problems(&self) -> &ProblemLog {
+        &self.problems
+    }
+
+    pub fn take_problems(&mut self) -> ProblemLog {
+        std::mem::take(&mut self.problems)
+    }
+
+    fn push(&mut self, message: RawMessage) {
+        if !self
+            .options
+            .wants(&message.channel.topic, message.log_time_ns)
+        {
+            return;
+        }
+        let slot = match self.free.pop() {
+            Some(i) => {
+                self.pending[i] = Some(message);
+                i
+            }
+            None => {
+                self.pending.push(Some(message));
+                self.pending.len() - 1
+            }
+        };
+        let t = self.pending[slot].as_ref().map_or(0, |m| m.log_time_ns);
+        self.heap.push(Reverse((t, self.sequence, slot)));
+        self.sequence += 1;
+    }
+
+    /// Loads more messages; false when nothing is left to load.
+    fn load(&mut self) -> bool {
+        let bytes = self.file.bytes();
+        let mut loaded = Vec::new();
+        let mut ctx = Ctx {
+            file: &self.name,
+            problems: &mut self.problems,
+        };
+        match self.mode {
+            ReadMode::Indexed => {
+                let Some(chunk) = self.chunks.pop() else {
+                    return false;
+                };
+                let start = chunk.chunk_start_offset as usize;
+                let end = start + chunk.chunk_length as usize;
+                let record = &bytes[start..end];
+                if record.first() != Some(&mcap::records::op::CHUNK) || record.len() < 9 {
+                    ctx.report(
+                        ProblemKind::BadRecord,
+                        start,
+                        "chunk index does not point at a chunk",
+                    );
+                } else {
+                    walk::read_chunk(
+                        &record[9..],
+                        start,
+                        true,
+                        &mut self.catalog,
+                        &mut loaded,
+                        &mut ctx,
+                    );
+                }
+            }
+            ReadMode::Linear => {
+                let Some(offset) = self.next_offset else {
+                    return false;
+                };
+                self.next_offset = match walk::read_record(
+                    bytes,
+                    offset,
+                    &mut self.catalog,
+                    &mut loaded,
+                    &mut ctx,
+                ) {
+                    Step::Next(next) => Some(next),
+                    Step::End => None,
+                };
+                // File order within a chunk is not always log-time order.
+                loaded.sort_by_key(|m| m.log_time_ns);
+            }
+        }
+        for m in loaded {
+            self.push(m);
+        }
+        true
+    }
+
+    /// The log time before which every message is already loaded.
+    fn safe_until(&self) -> Option<u64> {
+        match self.mode {
+            ReadMode::Indexed => self.chunks.last().map(|c| c.message_start_time),
+            // Linear reading yields in file order: one record (chunk) at a time.
+            ReadMode::Linear => None,
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(expected) = self.expected_messages.take()
+            && self.delivered < expected
+        {
+            self.problems.report(
+                ProblemKind::BadRecord,
+                Location {
+                    file: self.name.clone(),
+                    ..Location::default()
+                },
+                format!(
+                    "the summary counts {expected} messages, {} could be read",
+                    self.delivered
+                ),
+            );
+        }
+    }
+}
+
+impl Iterator for Source<'_> {
+    type Item = RawMessage;
+
+    fn next(&mut self) -> Option<RawMessage> {
+        loop {
+            if let Some(Reverse((t, _, slot))) = self.heap.peek().copied() {
+                let ready = match self.mode {
+                    ReadMode::Indexed => self.safe_until().is_none_or(|s| t <= s),
+                    ReadMode::Linear => true,
+                };
+                if ready {
+                    self.heap.pop();
+                    let message = self.pending[slot].take()?;
+                    self.free.push(slot);
+                    self.delivered += 1;
+                    let last = self
+                        .last_time_per_channel
+                        .entry(message.channel.id)
+                        .or_insert(0);
+                    if message.log_time_ns < *last {
+                        self.problems.report(
+                            ProblemKind::NonMonotonicTime,
+                            Location {
+                                file: self.name.clone(),
+                                topic: Some(message.channel.topic.clone()),
+                                log_time_ns: Some(message.log_time_ns),
+                                file_offset: Some(message.file_offset),
+                            },
+                            format!("log time goes back {} ns", *last - message.log_time_ns),
+                        );
+                    }
+                    *last = (*last).max(message.log_time_ns);
+                    return Some(message);
+                }
+            }
+            if !self.load() {
+                if self.heap.is_empty() {
+                    self.finish();
+                    return None;
+                }
+                // Nothing left to load: drain in order.
+                self.chunks.clear();
+                if self.mode == ReadMode::Linear {
+                    continue;
+                }
+            }
+        }
+    }
+}

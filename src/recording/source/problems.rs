@@ -1,0 +1,129 @@
+//! Problems found while reading recordings: counted per kind, each reported once with its location.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+/// What went wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemKind {
+    /// The file ends inside a record (cut short).
+    Truncated,
+    /// A chunk whose uncompressed data does not match its CRC.
+    BadChunkCrc,
+    /// A record that does not parse (wrong length, bad compression, garbage).
+    BadRecord,
+    /// Bytes skipped to find the next readable record.
+    SkippedBytes,
+    /// The summary section is missing or unreadable; the file was read linearly.
+    NoSummary,
+    /// A message on a channel whose schema is not part of the profile (listed and skipped).
+    UnknownSchema,
+    /// A channel of a profile schema that cannot be decoded (bad descriptor set, encoding mismatch).
+    InvalidSchema,
+    /// A message referring to a channel that was never declared.
+    UnknownChannel,
+    /// A message payload that does not decode (invalid protobuf/CDR/JSON).
+    DecodeFailed,
+    /// An image that cannot be used (undecodable, zero-sized, size not matching its data).
+    BadImage,
+    /// An annotation with unusable geometry (fewer than 2 trajectory points, degenerate or
+    /// self-intersecting polygon, outside the image).
+    BadAnnotation,
+    /// An annotation whose image was not found (no image within half a frame period).
+    UnmatchedAnnotation,
+    /// An annotation matched to the nearest image rather than an exact timestamp.
+    InexactAnnotation,
+    /// A message earlier than one before it on the same channel.
+    NonMonotonicTime,
+    /// An image with the same log time as the previous one on its topic (dropped).
+    DuplicateFrame,
+    /// A role with no channel (e.g. no joint states): the replay goes on without it.
+    MissingChannel,
+}
+
+/// Where a problem was found.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Location {
+    pub file: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub topic: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log_time_ns: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub file_offset: Option<u64>,
+}
+
+/// One reported problem.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Problem {
+    pub kind: ProblemKind,
+    #[serde(flatten)]
+    pub location: Location,
+    pub detail: String,
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let l = &self.location;
+        write!(f, "{:?} in {}", self.kind, l.file)?;
+        if let Some(t) = &l.topic {
+            write!(f, " on {t}")?;
+        }
+        if let Some(t) = l.log_time_ns {
+            write!(f, " at log time {t}")?;
+        }
+        if let Some(o) = l.file_offset {
+            write!(f, " (offset {o})")?;
+        }
+        write!(f, ": {}", self.detail)
+    }
+}
+
+/// Counts of every problem, with the first occurrence of each kind per topic kept for the report.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ProblemLog {
+    pub counts: BTreeMap<ProblemKind, u64>,
+    pub first: Vec<Problem>,
+}
+
+impl ProblemLog {
+    pub fn report(&mut self, kind: ProblemKind, location: Location, detail: impl Into<String>) {
+        let count = self.counts.entry(kind).or_insert(0);
+        *count += 1;
+        let seen = self.first.iter().any(|p| {
+            p.kind == kind && p.location.topic == location.topic && p.location.file == location.file
+        });
+        if !seen {
+            self.first.push(Problem {
+                kind,
+                location,
+                detail: detail.into(),
+            });
+        }
+    }
+
+    pub fn count(&self, kind: ProblemKind) -> u64 {
+        self.counts.get(&kind).copied().unwrap_or(0)
+    }
+
+    pub fn total(&self) -> u64 {
+        self.counts.values().sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.counts.is_empty()
+    }
+
+    pub fn merge(&mut self, other: ProblemLog) {
+        for (k, v) in other.counts {
+            *self.counts.entry(k).or_insert(0) += v;
+        }
+        for p in other.first {
+            if !self.first.contains(&p) {
+                self.first.push(p);
+            }
+        }
+    }
+}

@@ -1,0 +1,357 @@
+//! The MCAP byte walker: top-level records by offset, chunks (also cut-short ones), resynchronisation
+//! after damage. Everything it cannot read becomes a problem; everything it can is kept.
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use mcap::records::{self, ChunkHeader, Record, op};
+
+use super::problems::{Location, ProblemKind, ProblemLog};
+use super::{ChannelMeta, RawMessage};
+
+pub const MAGIC: &[u8] = mcap::MAGIC;
+
+/// Schemas and channels seen so far (from the summary or as records are met).
+#[derive(Default)]
+pub struct Catalog {
+    schemas: HashMap<u16, (String, String, Arc<[u8]>)>,
+    pub channels: HashMap<u16, Arc<ChannelMeta>>,
+}
+
+impl Catalog {
+    pub fn add_schema(&mut self, header: &records::SchemaHeader, data: &[u8]) {
+        self.schemas.entry(header.id).or_insert_with(|| {
+            (
+                header.name.clone(),
+                header.encoding.clone(),
+                Arc::from(data),
+            )
+        });
+    }
+
+    pub fn add_channel(&mut self, c: &records::Channel) {
+        if self.channels.contains_key(&c.id) {
+            return;
+        }
+        let (schema_name, schema_encoding, schema_data) = self
+            .schemas
+            .get(&c.schema_id)
+            .cloned()
+            .unwrap_or_else(|| (String::new(), String::new(), Arc::from(&[][..])));
+        self.channels.insert(
+            c.id,
+            Arc::new(ChannelMeta {
+                id: c.id,
+                topic: c.topic.clone(),
+                schema_id: c.schema_id,
+                schema_name,
+                schema_encoding,
+                schema_data,
+                message_encoding: c.message_encoding.clone(),
+            }),
+        );
+    }
+
+    pub fn from_summary(summary: &mcap::Summary) -> Catalog {
+        let mut catalog = Catalog::default();
+        for s in summary.schemas.values() {
+            catalog.add_schema(
+                &records::SchemaHeader {
+                    id: s.id,
+                    name: s.name.clone(),
+                    encoding: s.encoding.clone(),
+                },
+                &s.data,
+            );
+        }
+        for c in summary.channels.values() {
+            catalog.add_channel(&records::Channel {
+                id: c.id,
+                schema_id: c.schema.as_ref().map_or(0, |s| s.id),
+                topic: c.topic.clone(),
+                message_encoding: c.message_encoding.clone(),
+                metadata: c.metadata.clone(),
+            });
+        }
+        catalog
+    }
+}
+
+/// What reading one record found.
+pub enum Step {
+    /// Read on at this offset.
+    Next(usize),
+    /// The data section ended (data end, footer, or a summary record).
+    End,
+}
+
+fn read_u64(b: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+}
+
+fn read_u32(b: &[u8], at: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+}
+
+/// Parses a chunk's header by hand, so that a chunk cut short still yields its leading records.
+fn chunk_header(body: &[u8]) -> Option<(ChunkHeader, usize)> {
+    let start = read_u64(body, 0)?;
+    let end = read_u64(body, 8)?;
+    let uncompressed_size = read_u64(body, 16)?;
+    let crc = read_u32(body, 24)?;
+    let name_len = read_u32(body, 28)? as usize;
+    let name = std::str::from_utf8(body.get(32..32usize.checked_add(name_len)?)?).ok()?;
+    let compressed_size = read_u64(body, 32 + name_len)?;
+    Some((
+        ChunkHeader {
+            message_start_time: start,
+            message_end_time: end,
+            uncompressed_size,
+            uncompressed_crc: crc,
+            compression: name.to_owned(),
+            compressed_size,
+        },
+        40 + name_len,
+    ))
+}
+
+/// The context a walk reports problems in.
+pub struct Ctx<'a> {
+    pub file: &'a str,
+    pub problems: &'a mut ProblemLog,
+}
+
+impl Ctx<'_> {
+    pub fn report(&mut self, kind: ProblemKind, offset: usize, detail: impl Into<String>) {
+        self.problems.report(
+            kind,
+            Location {
+                file: self.file.to_owned(),
+                file_offset: Some(offset as u64),
+                ..Location::default()
+            },
+            detail,
+        );
+    }
+}
+
+fn push_message(
+    catalog: &Catalog,
+    header: &records::MessageHeader,
+    data: Cow<'_, [u8]>,
+    offset: usize,
+    out: &mut Vec<RawMessage>,
+    ctx: &mut Ctx<'_>,
+) {
+    match catalog.channels.get(&header.channel_id) {
+        Some(channel) => out.push(RawMessage {
+            channel: channel.clone(),
+            log_time_ns: header.log_time,
+            data: data.into_owned(),
+            file_offset: offset as u64,
+        }),
+        None => ctx.report(
+            ProblemKind::UnknownChannel,
+            offset,
+            format!("message on undeclared channel {}", header.channel_id),
+        ),
+    }
+}
+
+/// Reads a chunk record's body at `offset` (possibly cut short: `complete` false) into `out`.
+pub fn read_chunk(
+    body: &[u8],
+    offset: usize,
+    complete: bool,
+    catalog: &mut Catalog,
+    out: &mut Vec<RawMessage>,
+    ctx: &mut Ctx<'_>,
+) {
+    let Some((header, data_start)) = chunk_header(body) else {
+        ctx.report(ProblemKind::BadRecord, offset, "unreadable chunk header");
+        return;
+    };
+    let available = &body[data_start.min(body.len())..];
+    let data = &available[..available.len().min(header.compressed_size as usize)];
+    if complete && (data.len() as u64) < header.compressed_size {
+        ctx.report(
+            ProblemKind::BadRecord,
+            offset,
+            "chunk shorter than its header says",
+        );
+    }
+    let reader = match mcap::read::ChunkReader::new(header, data) {
+        Ok(r) => r,
+        Err(e) => {
+            ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
+            return;
+        }
+    };
+    for record in reader {
+        match record {
+            Ok(Record::Schema { header, data }) => catalog.add_schema(&header, &data),
+            Ok(Record::Channel(c)) => catalog.add_channel(&c),
+            Ok(Record::Message { header, data }) => {
+                push_message(catalog, &header, data, offset, out, ctx)
+            }
+            Ok(_) => {}
+            Err(mcap::McapError::BadChunkCrc { saved, calculated }) => {
+                ctx.report(
+                    ProblemKind::BadChunkCrc,
+                    offset,
+                    format!("chunk CRC {saved:#010x}, data gives {calculated:#010x}; its messages were kept"),
+                );
+                return;
+            }
+            Err(e) => {
+                if complete {
+                    ctx.report(ProblemKind::BadRecord, offset, format!("inside chunk: {e}"));
+                }
+                return;
+            }
+        }
+    }
+}
+
+/// Reads the record at `offset` of the data section, appending any messages to `out`.
+pub fn read_record(
+    bytes: &[u8],
+    offset: usize,
+    catalog: &mut Catalog,
+    out: &mut Vec<RawMessage>,
+    ctx: &mut Ctx<'_>,
+) -> Step {
+    let rest = bytes.len() - offset.min(bytes.len());
+    if rest == 0 {
+        ctx.report(
+            ProblemKind::Truncated,
+            offset,
+            "file ends without a data-end record or footer",
+        );
+        return Step::End;
+    }
+    // A trailing magic right after the last record (files without a summary) is a clean end.
+    if rest == MAGIC.len() && &bytes[offset..] == MAGIC {
+        return Step::End;
+    }
+    if rest < 9 {
+        ctx.report(
+            ProblemKind::Truncated,
+            offset,
+            format!("{rest} bytes of a record header"),
+        );
+        return Step::End;
+    }
+    let opcode = bytes[offset];
+    let len = read_u64(bytes, offset + 1).unwrap_or(u64::MAX);
+    let body_start = offset + 9;
+    let fits = len <= (bytes.len() - body_start) as u64;
+    if !fits {
+        if opcode == op::CHUNK {
+            // Cut short: keep what the chunk's leading part holds.
+            read_chunk(&bytes[body_start..], offset, false, catalog, out, ctx);
+            ctx.report(
+                ProblemKind::Truncated,
+                offset,
+                format!(
+                    "chunk of {len} bytes cut after {} bytes",
+                    bytes.len() - body_start
+                ),
+            );
+            return Step::End;
+        }
+        return resync(
+            bytes,
+            offset,
+            ctx,
+            "record length runs past the end of the file",
+        );
+    }
+    let body = &bytes[body_start..body_start + len as usize];
+    let next = body_start + len as usize;
+    match opcode {
+        op::CHUNK => {
+            read_chunk(body, offset, true, catalog, out, ctx);
+            Step::Next(next)
+        }
+        op::DATA_END | op::FOOTER => Step::End,
+        op::SCHEMA | op::CHANNEL | op::MESSAGE | op::HEADER => {
+            match mcap::read::parse_record(opcode, body) {
+                Ok(Record::Schema { header, data }) => {
+                    catalog.add_schema(&header, &data);
+                    Step::Next(next)
+                }
+                Ok(Record::Channel(c)) => {
+                    catalog.add_channel(&c);
+                    Step::Next(next)
+                }
+                Ok(Record::Message { header, data }) => {
+                    push_message(catalog, &header, data, offset, out, ctx);
+                    Step::Next(next)
+                }
+                Ok(_) => Step::Next(next),
+                Err(e) => {
+                    ctx.report(
+                        ProblemKind::BadRecord,
+                        offset,
+                        format!("opcode {opcode:#04x}: {e}"),
+                    );
+                    Step::Next(next)
+                }
+            }
+        }
+        op::MESSAGE_INDEX | op::ATTACHMENT | op::METADATA => Step::Next(next),
+        // Summary records: the data section is over.
+        op::SCHEMA..=op::DATA_END => Step::End,
+        // Unknown opcodes are allowed by the spec and skipped; opcode 0 is garbage.
+        0 => resync(bytes, offset, ctx, "opcode 0 is not a record"),
+        _ => Step::Next(next),
+    }
+}
+
+/// After damage at `offset`: finds the next chunk (or data end) that parses, and reports the gap.
+fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
+    let mut at = offset + 1;
+    while at + 9 <= bytes.len() {
+        let Some(found) = bytes[at..]
+            .iter()
+            .position(|&b| b == op::CHUNK || b == op::DATA_END)
+        else {
+            break;
+        };
+        at += found;
+        let Some(len) = read_u64(bytes, at + 1) else {
+            break;
+        };
+        let body_start = at + 9;
+        if len <= (bytes.len().saturating_sub(body_start)) as u64 {
+            let body = &bytes[body_start..body_start + len as usize];
+            let plausible = match bytes[at] {
+                op::CHUNK => chunk_header(body).is_some_and(|(h, start)| {
+                    (h.compression.is_empty() || h.compression == "zstd" || h.compression == "lz4")
+                        && start as u64 + h.compressed_size == len
+                }),
+                _ => len == 4,
+            };
+            if plausible {
+                ctx.report(
+                    ProblemKind::SkippedBytes,
+                    offset,
+                    format!(
+                        "{why}; skipped {} bytes to the next readable record",
+                        at - offset
+                    ),
+                );
+                return Step::Next(at);
+            }
+        }
+        at += 1;
+    }
+    ctx.report(
+        ProblemKind::Truncated,
+        offset,
+        format!("{why}; nothing readable after it"),
+    );
+    Step::End
+}
