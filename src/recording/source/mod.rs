@@ -107,7 +107,7 @@ pub enum ReadMode {
 
 /// A log-time-ordered stream of one file's messages.
 pub struct Source<'a> {
-    file: &'a McapFile,
+    bytes: &'a [u8],
     name: String,
     options: ReadOptions,
     mode: ReadMode,
@@ -130,9 +130,12 @@ pub struct Source<'a> {
 
 impl<'a> Source<'a> {
     pub fn new(file: &'a McapFile, options: ReadOptions) -> Source<'a> {
-        let name = file.path().display().to_string();
+        Source::from_bytes(file.bytes(), file.path().display().to_string(), options)
+    }
+
+    /// A source over MCAP bytes in memory; `name` is used in problem reports.
+    pub fn from_bytes(bytes: &'a [u8], name: String, options: ReadOptions) -> Source<'a> {
         let mut problems = ProblemLog::default();
-        let bytes = file.bytes();
         let summary = match mcap::Summary::read(bytes) {
             Ok(s) => s,
             Err(e) => {
@@ -154,7 +157,7 @@ impl<'a> Source<'a> {
                 })
         });
         let mut source = Source {
-            file,
+            bytes,
             name,
             options,
             mode: ReadMode::Linear,
@@ -296,7 +299,7 @@ impl<'a> Source<'a> {
 
     /// Loads more messages; false when nothing is left to load.
     fn load(&mut self) -> bool {
-        let bytes = self.file.bytes();
+        let bytes = self.bytes;
         let mut loaded = Vec::new();
         let mut ctx = Ctx {
             file: &self.name,
