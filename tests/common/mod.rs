@@ -96,3 +96,77 @@ pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
     );
     String::from_utf8(out.stdout).expect("utf-8")
 }
+
+/// One message for `write_mcap`: topic, the kind and encoding its channel is declared with,
+/// log time, and the payload (valid or not).
+pub struct RawOut {
+    pub topic: &'static str,
+    pub kind: esd_replay::recording::codec::MessageKind,
+    pub encoding: esd_replay::recording::profile::WireEncoding,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+impl RawOut {
+    /// A well-formed message, encoded as the recording encoding writes it.
+    pub fn valid(
+        topic: &'static str,
+        encoding: esd_replay::recording::profile::WireEncoding,
+        log_time_ns: u64,
+        message: &Message,
+    ) -> RawOut {
+        RawOut {
+            topic,
+            kind: esd_replay::recording::codec::MessageKind::of(message),
+            encoding,
+            log_time_ns,
+            data: esd_replay::recording::codec::encode(message, encoding).expect("encodes"),
+        }
+    }
+}
+
+/// Writes messages as given (in this order) with the official Rust `mcap` writer; `None` as
+/// compression writes unchunked records.
+pub fn write_mcap(
+    path: &Path,
+    compression: Option<Option<mcap::Compression>>,
+    messages: &[RawOut],
+) {
+    use std::collections::BTreeMap;
+    let mut w = mcap::WriteOptions::new()
+        .use_chunks(compression.is_some())
+        .compression(compression.flatten())
+        .chunk_size(Some(64 * 1024))
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
+        .unwrap();
+    let mut channels = BTreeMap::new();
+    for (i, m) in messages.iter().enumerate() {
+        let key = (m.topic, format!("{:?}{:?}", m.kind, m.encoding));
+        let id = *channels.entry(key).or_insert_with(|| {
+            let spec = esd_replay::recording::codec::channel_spec(m.kind, m.encoding).unwrap();
+            let schema = w
+                .add_schema(&spec.schema_name, &spec.schema_encoding, &spec.schema_data)
+                .unwrap();
+            w.add_channel(schema, m.topic, &spec.message_encoding, &BTreeMap::new())
+                .unwrap()
+        });
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: i as u32,
+                log_time: m.log_time_ns,
+                publish_time: m.log_time_ns,
+            },
+            &m.data,
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// The demo recording's path.
+pub fn demo() -> PathBuf {
+    repo_root().join("recordings/demo.mcap")
+}

@@ -249,15 +249,28 @@ pub fn read_record(
     let fits = len <= (bytes.len() - body_start) as u64;
     if !fits {
         if opcode == op::CHUNK {
+            let available = &bytes[body_start..];
+            // A wrong length field in front of an intact chunk: its header knows the real length.
+            if let Some((h, header_len)) = chunk_header(available)
+                && let Some(real) = (header_len as u64).checked_add(h.compressed_size)
+                && real <= available.len() as u64
+            {
+                ctx.report(
+                    ProblemKind::BadRecord,
+                    offset,
+                    format!(
+                        "chunk record length {len}, its header gives {real}; read by the header"
+                    ),
+                );
+                read_chunk(&available[..real as usize], offset, true, catalog, out, ctx);
+                return Step::Next(body_start + real as usize);
+            }
             // Cut short: keep what the chunk's leading part holds.
-            read_chunk(&bytes[body_start..], offset, false, catalog, out, ctx);
+            read_chunk(available, offset, false, catalog, out, ctx);
             ctx.report(
                 ProblemKind::Truncated,
                 offset,
-                format!(
-                    "chunk of {len} bytes cut after {} bytes",
-                    bytes.len() - body_start
-                ),
+                format!("chunk of {len} bytes cut after {} bytes", available.len()),
             );
             return Step::End;
         }
