@@ -108,6 +108,9 @@ pub enum ReadMode {
 /// A log-time-ordered stream of one file's messages.
 pub struct Source<'a> {
     bytes: &'a [u8],
+    /// The file's map, when reading one: pages of records already read are handed back to the
+    /// kernel, so resident memory stays flat however long the recording is.
+    map: Option<&'a memmap2::Mmap>,
     name: String,
     options: ReadOptions,
     mode: ReadMode,
@@ -130,7 +133,9 @@ pub struct Source<'a> {
 
 impl<'a> Source<'a> {
     pub fn new(file: &'a McapFile, options: ReadOptions) -> Source<'a> {
-        Source::from_bytes(file.bytes(), file.path().display().to_string(), options)
+        let mut source = Source::from_bytes(file.bytes(), file.path().display().to_string(), options);
+        source.map = Some(&file.map);
+        source
     }
 
     /// A source over MCAP bytes in memory; `name` is used in problem reports.
@@ -158,6 +163,7 @@ impl<'a> Source<'a> {
         });
         let mut source = Source {
             bytes,
+            map: None,
             name,
             options,
             mode: ReadMode::Linear,
@@ -305,7 +311,7 @@ impl<'a> Source<'a> {
             file: &self.name,
             problems: &mut self.problems,
         };
-        match self.mode {
+        let read = match self.mode {
             ReadMode::Indexed => {
                 let Some(chunk) = self.chunks.pop() else {
                     return false;
@@ -329,6 +335,7 @@ impl<'a> Source<'a> {
                         &mut ctx,
                     );
                 }
+                start..end
             }
             ReadMode::Linear => {
                 let Some(offset) = self.next_offset else {
@@ -346,12 +353,28 @@ impl<'a> Source<'a> {
                 };
                 // File order within a chunk is not always log-time order.
                 loaded.sort_by_key(|m| m.log_time_ns);
+                offset..self.next_offset.unwrap_or(bytes.len())
             }
-        }
+        };
+        self.release(read.start, read.end);
         for m in loaded {
             self.push(m);
         }
         true
+    }
+
+    /// Hands the pages of `start..end` (already copied out) back to the kernel.
+    fn release(&self, start: usize, end: usize) {
+        if let Some(map) = self.map
+            && end > start
+            && end <= map.len()
+        {
+            // SAFETY: the map is private and read-only: dropped pages are read again from the
+            // file if touched, so no data can be lost or changed.
+            let _ = unsafe {
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, end - start)
+            };
+        }
     }
 
     /// The log time before which every message is already loaded.
