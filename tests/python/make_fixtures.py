@@ -110,7 +110,7 @@ def raw(frame, encoding, pad=0):
         px = rgb[..., ::-1]
     elif encoding == "rgba8":
         px = np.concatenate([rgb, np.full((RAW_H, RAW_W, 1), 200, np.uint8)], axis=-1)
-    elif encoding == "bgra8":
+    elif encoding in ("bgra8", "8UC4"):
         px = np.concatenate([rgb[..., ::-1], np.full((RAW_H, RAW_W, 1), 255, np.uint8)], axis=-1)
     elif encoding in ("mono8", "8UC1"):
         px = rgb[..., 0:1]
@@ -768,7 +768,7 @@ def write_json(path, layout, **writer_options):
                 channels[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
             return channels[topic]
 
-        raw_encodings = ["rgb8", "bgr8", "mono8"]
+        raw_encodings = ["rgb8", "bgr8", "mono8", "8UC4"]
         for frame in range(FRAMES):
             def put(topic, schema, kind, message, expected, slot):
                 lt = log_time(frame, slot)
@@ -783,18 +783,17 @@ def write_json(path, layout, **writer_options):
                 {"timestamp": fg_time(stamp), "frame_id": CAMERA_FRAME, "data": b64(data), "format": "jpeg"},
                 lambda lt: exp_compressed(lt, stamp, CAMERA_FRAME, "jpeg", data, (WIDTH, HEIGHT)), 0)
 
-            if frame < 3:
-                lt = log_time(frame, 1)
-                stamp = lt - CAPTURE_LAG
-                image = raw(frame, raw_encodings[frame])
-                message = {"timestamp": fg_time(stamp), "frame_id": CAMERA_FRAME, "width": image[0],
-                           "height": image[1], "encoding": image[2], "step": image[3], "data": b64(image[4])}
-                frame_id = CAMERA_FRAME
-                if frame == 2:  # frame_id is optional in practice: a writer that leaves it out
-                    del message["frame_id"]
-                    frame_id = ""
-                put(TOPIC_RAW, "foxglove.RawImage", "RawImage", message,
-                    lambda lt: exp_raw(lt, stamp, frame_id, image), 1)
+            lt = log_time(frame, 1)
+            stamp = lt - CAPTURE_LAG
+            image = raw(frame, raw_encodings[frame])
+            message = {"timestamp": fg_time(stamp), "frame_id": CAMERA_FRAME, "width": image[0],
+                       "height": image[1], "encoding": image[2], "step": image[3], "data": b64(image[4])}
+            frame_id = CAMERA_FRAME
+            if frame == 2:  # frame_id is optional in practice: a writer that leaves it out
+                del message["frame_id"]
+                frame_id = ""
+            put(TOPIC_RAW, "foxglove.RawImage", "RawImage", message,
+                lambda lt: exp_raw(lt, stamp, frame_id, image), 1)
 
             for arm, topic, slot in [("left", TOPIC_JOINTS_LEFT, 3), ("right", TOPIC_JOINTS_RIGHT, 4)]:
                 lt = log_time(frame, slot)
