@@ -13,12 +13,14 @@ pub enum PixelEncoding {
 }
 
 impl PixelEncoding {
+    /// A recorded encoding name; OpenCV's `8UC3`/`8UC4` (as `cv_bridge` publishes them) are in
+    /// OpenCV's channel order, BGR(A).
     pub fn parse(name: &str) -> Option<PixelEncoding> {
         Some(match name {
             "rgb8" => PixelEncoding::Rgb8,
-            "bgr8" => PixelEncoding::Bgr8,
+            "bgr8" | "8UC3" => PixelEncoding::Bgr8,
             "rgba8" => PixelEncoding::Rgba8,
-            "bgra8" => PixelEncoding::Bgra8,
+            "bgra8" | "8UC4" => PixelEncoding::Bgra8,
             "mono8" | "8UC1" => PixelEncoding::Mono8,
             _ => return None,
         })
