@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use common::{bin, python, repo_root, run_ok};
 use esd_replay::recording::codec::{MessageKind, Unsupported};
 use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message, PixelEncoding};
-use esd_replay::recording::source::{McapFile, SchemaRegistry};
+use esd_replay::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 use serde_json::Value;
 use sha2::{Digest as _, Sha256};
 
@@ -48,27 +48,28 @@ fn decode(path: &Path) -> Decoded {
     let file = McapFile::open(path).expect("opens");
     let mut registry = SchemaRegistry::default();
     let mut out = Decoded::default();
-    for msg in file.messages().expect("message stream") {
-        let msg = msg.expect("message reads");
+    let mut source = Source::new(&file, ReadOptions::default());
+    for msg in source.by_ref() {
         let topic = msg.channel.topic.clone();
         match registry.decoder(&msg.channel) {
             Ok(d) => {
                 let decoded = d
                     .decode(&msg.data)
-                    .unwrap_or_else(|e| panic!("{topic} at {}: {e}", msg.log_time));
+                    .unwrap_or_else(|e| panic!("{topic} at {}: {e}", msg.log_time_ns));
                 assert_eq!(d.kind(), MessageKind::of(&decoded), "{topic}");
                 out.topics
                     .entry(topic)
                     .or_default()
-                    .push((msg.log_time, decoded));
+                    .push((msg.log_time_ns, decoded));
             }
             Err(Unsupported::UnknownSchema) => {
-                let schema = msg.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-                out.skipped.entry(topic).or_insert((schema.into(), 0)).1 += 1;
+                let schema = msg.channel.schema_name.clone();
+                out.skipped.entry(topic).or_insert((schema, 0)).1 += 1;
             }
             Err(Unsupported::Invalid(why)) => panic!("{topic}: {why}"),
         }
     }
+    assert!(source.problems().is_empty(), "{:?}", source.problems());
     out
 }
 
@@ -290,9 +291,7 @@ fn check_fixture(name: &str) {
     assert_eq!(decoded.skipped, skipped, "{name}: skipped channels");
     total += skipped.values().map(|(_, n)| n).sum::<u64>();
 
-    let summary = McapFile::open(&path)
-        .unwrap()
-        .summary()
+    let summary = mcap::Summary::read(McapFile::open(&path).unwrap().bytes())
         .expect("summary reads")
         .expect("the writers write a summary");
     assert_eq!(
@@ -379,11 +378,17 @@ fn inspect_lists_the_channels_outside_the_profile_as_skipped() {
         );
         let report: Value = serde_json::from_slice(&out.stdout).expect("inspect --json");
         assert_eq!(report["profile"], file["profile"], "{name}: profile");
-        assert_eq!(
-            report["problems"].as_array().map(Vec::len),
-            Some(0),
-            "{name}: {}",
-            report["problems"]
+        // Channels outside the profile are reported as skipped, roles a fixture lacks as missing;
+        // nothing else is a problem in these files.
+        for p in report["problems"].as_array().expect("problems") {
+            assert!(
+                p["kind"] == "unknown_schema" || p["kind"] == "missing_channel",
+                "{name}: {p}"
+            );
+        }
+        assert!(
+            report["problem_counts"]["unknown_schema"].as_u64() > Some(0),
+            "{name}"
         );
         let channels = report["channels"].as_array().expect("channels");
         let channel = |topic: &str| {
@@ -416,10 +421,11 @@ fn inspect_lists_the_channels_outside_the_profile_as_skipped() {
                 + content["skipped"].as_object().unwrap().len()
         );
         assert_eq!(report["messages"].as_u64(), Some(total), "{name}: messages");
+        // Chunked files with a summary are read through the chunk index.
         assert_eq!(
-            report["chunks"].as_u64().unwrap() > 0,
+            report["read_mode"] == "indexed",
             file["chunked"] == true,
-            "{name}: chunks"
+            "{name}: read mode"
         );
         // The profile's default topics take their roles.
         assert_eq!(

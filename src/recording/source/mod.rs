@@ -133,7 +133,8 @@ pub struct Source<'a> {
 
 impl<'a> Source<'a> {
     pub fn new(file: &'a McapFile, options: ReadOptions) -> Source<'a> {
-        let mut source = Source::from_bytes(file.bytes(), file.path().display().to_string(), options);
+        let mut source =
+            Source::from_bytes(file.bytes(), file.path().display().to_string(), options);
         source.map = Some(&file.map);
         source
     }
