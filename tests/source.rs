@@ -289,7 +289,11 @@ fn bad_payloads_images_and_annotations_are_counted_and_the_rest_delivered() {
     );
     assert_eq!(p.count(ProblemKind::BadImage), 1);
     assert_eq!(p.count(ProblemKind::DuplicateFrame), 1);
-    assert_eq!(p.count(ProblemKind::DecodeFailed), 3, "{p:?}");
+    assert_eq!(
+        p.count(ProblemKind::DecodeFailed),
+        4,
+        "three kinematics payloads and an annotation: {p:?}"
+    );
     assert!(p.count(ProblemKind::BadAnnotation) >= 3, "{p:?}");
     assert_eq!(p.count(ProblemKind::InexactAnnotation), 1);
     assert_eq!(p.count(ProblemKind::UnmatchedAnnotation), 1);
@@ -300,16 +304,18 @@ fn bad_payloads_images_and_annotations_are_counted_and_the_rest_delivered() {
         .collect();
     assert_eq!(with_annotation, vec![100, 400, 500, 600]);
     // Each problem is reported once per kind and topic, with its location.
-    let decode = p
+    let decode: Vec<_> = p
         .first
         .iter()
         .filter(|x| x.kind == ProblemKind::DecodeFailed)
-        .count();
-    assert_eq!(decode, 3);
-    assert!(
-        p.first
+        .collect();
+    assert_eq!(decode.len(), 4);
+    assert_eq!(
+        decode
             .iter()
-            .all(|x| x.kind != ProblemKind::DecodeFailed || x.location.log_time_ns == Some(T0))
+            .filter(|x| x.location.log_time_ns == Some(T0))
+            .count(),
+        3
     );
 }
 

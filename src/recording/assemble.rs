@@ -179,11 +179,12 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
-/// What was read in the first pass: channels, start time, annotations by image timestamp.
+/// What was read in the first pass: channels, start time, and which image timestamps are annotated
+/// (with the log time their annotation arrives at) — 16 bytes each, not the annotations.
 struct Prepass {
     channels: Vec<ChannelInfo>,
     start_ns: u64,
-    annotations: BTreeMap<u64, Arc<DissectionAnnotation>>,
+    annotated: BTreeMap<u64, u64>,
 }
 
 /// The frames of a recording, in log-time order.
@@ -194,8 +195,13 @@ pub struct Frames<'a> {
     options: AssembleOptions,
     start_ns: u64,
     range: (u64, u64),
-    annotations: BTreeMap<u64, Arc<DissectionAnnotation>>,
+    /// Annotated image timestamp → the log time its annotation arrives at (from the first pass).
+    annotated: BTreeMap<u64, u64>,
     matched: BTreeSet<u64>,
+    /// Annotations read but not yet attached, by image timestamp.
+    arrived: BTreeMap<u64, Arc<DissectionAnnotation>>,
+    /// Frames waiting for their annotation to arrive (in order), with its image timestamp.
+    waiting: VecDeque<(Frame, Option<u64>)>,
     latest_joints: [Option<Arc<JointStateMsg>>; 2],
     latest_tips: [Option<TipPoseMsg>; 2],
     latest_camera: Option<Arc<CameraModelMsg>>,
@@ -236,19 +242,6 @@ impl<'a> Frames<'a> {
                 problems.report(ProblemKind::MissingChannel, Location::default(), detail);
             }
         }
-        for (t, a) in &pre.annotations {
-            for p in ground_truth::validate(a) {
-                problems.report(
-                    ProblemKind::BadAnnotation,
-                    Location {
-                        topic: roles.get(&Role::Annotation).cloned(),
-                        log_time_ns: Some(*t),
-                        ..Location::default()
-                    },
-                    p.to_string(),
-                );
-            }
-        }
         let range = (
             options.start.map_or(0, |b| b.resolve(pre.start_ns)),
             options.end.map_or(u64::MAX, |b| b.resolve(pre.start_ns)),
@@ -261,13 +254,7 @@ impl<'a> Frames<'a> {
         let read = ReadOptions {
             start_ns: (range.0 > 0).then(|| range.0.saturating_sub(lead_ns)),
             end_ns: (range.1 < u64::MAX).then_some(range.1),
-            topics: (!options.all_channels).then(|| {
-                roles
-                    .iter()
-                    .filter(|(r, _)| **r != Role::Annotation)
-                    .map(|(_, t)| t.clone())
-                    .collect()
-            }),
+            topics: (!options.all_channels).then(|| roles.values().cloned().collect()),
         };
         let role_of_topic = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
         Frames {
@@ -277,8 +264,10 @@ impl<'a> Frames<'a> {
             options,
             start_ns: pre.start_ns,
             range,
-            annotations: pre.annotations,
+            annotated: pre.annotated,
             matched: BTreeSet::new(),
+            arrived: BTreeMap::new(),
+            waiting: VecDeque::new(),
             latest_joints: [None, None],
             latest_tips: [None, None],
             latest_camera: None,
@@ -307,7 +296,7 @@ impl<'a> Frames<'a> {
 
     /// Annotations in the recording (whether or not their frames are selected).
     pub fn annotation_count(&self) -> usize {
-        self.annotations.len()
+        self.annotated.len()
     }
 
     /// Reading, decoding and assembly problems so far.
@@ -398,7 +387,14 @@ impl<'a> Frames<'a> {
                 };
                 self.on_image(file, m.log_time_ns, Arc::new(img), width, height);
             }
-            (Role::Annotation, Message::Annotation(_)) => {}
+            (Role::Annotation, Message::Annotation(a)) => {
+                for p in ground_truth::validate(&a) {
+                    self.problems
+                        .report(ProblemKind::BadAnnotation, location(self), p.to_string());
+                }
+                self.arrived.insert(a.image_timestamp_ns, Arc::new(a));
+                self.attach_arrived();
+            }
             (role, _) => {
                 let loc = location(self);
                 self.problems.report(
@@ -474,11 +470,10 @@ impl<'a> Frames<'a> {
 
     /// Attaches the annotation and queues the frame if it is selected. `next_ns` is the next
     /// image's time (None at the end).
-    fn release(&mut self, mut frame: Frame, next_ns: Option<u64>) {
+    fn release(&mut self, frame: Frame, next_ns: Option<u64>) {
         let t = frame.log_time_ns;
-        if let Some(a) = self.annotations.get(&t) {
-            frame.annotation = Some(a.clone());
-            self.matched.insert(t);
+        let key = if self.annotated.contains_key(&t) {
+            Some(t)
         } else {
             // The nearest image within half a frame period takes an annotation with no exact match.
             let prev = self
@@ -492,15 +487,13 @@ impl<'a> Frames<'a> {
                 .flatten()
                 .min()
                 .map_or(0, |d| d / 2);
-            let lo = prev.map_or(t.saturating_sub(half), |p| p + (t - p) / 2);
-            let hi = next_ns.map_or(t + half, |n| t + (n - t) / 2);
             let candidate = self
-                .annotations
-                .range(lo.max(t.saturating_sub(half))..=hi.min(t + half))
-                .filter(|(k, _)| !self.matched.contains(k))
-                .min_by_key(|(k, _)| k.abs_diff(t))
-                .map(|(k, a)| (*k, a.clone()));
-            if let Some((k, a)) = candidate {
+                .annotated
+                .range(t.saturating_sub(half)..=t.saturating_add(half))
+                .map(|(k, _)| *k)
+                .filter(|k| !self.matched.contains(k))
+                .min_by_key(|k| k.abs_diff(t));
+            if let Some(k) = candidate {
                 self.problems.report(
                     ProblemKind::InexactAnnotation,
                     Location {
@@ -513,16 +506,44 @@ impl<'a> Frames<'a> {
                         k.abs_diff(t)
                     ),
                 );
-                frame.annotation = Some(a);
-                self.matched.insert(k);
             }
+            candidate
+        };
+        if let Some(k) = key {
+            self.matched.insert(k);
         }
         if t < self.range.0 || t > self.range.1 {
+            self.arrived.remove(&t);
             return;
         }
         let selected_index = self.in_range_seen;
         self.in_range_seen += 1;
         if selected_index.is_multiple_of(u64::from(self.options.every)) {
+            self.waiting.push_back((frame, key));
+            self.attach_arrived();
+        } else if let Some(k) = key {
+            self.arrived.remove(&k);
+        }
+    }
+
+    /// Gives waiting frames the annotations that have arrived, and passes on the frames at the
+    /// front that have theirs.
+    fn attach_arrived(&mut self) {
+        for (frame, key) in self.waiting.iter_mut() {
+            if let Some(k) = *key
+                && let Some(a) = self.arrived.remove(&k)
+            {
+                frame.annotation = Some(a);
+                *key = None;
+            }
+        }
+        // Annotations of frames already passed on (not selected, or late duplicates) are dropped.
+        let waiting_keys: BTreeSet<u64> = self.waiting.iter().filter_map(|(_, k)| *k).collect();
+        let matched = &self.matched;
+        self.arrived
+            .retain(|k, _| !matched.contains(k) || waiting_keys.contains(k));
+        while self.waiting.front().is_some_and(|(_, k)| k.is_none()) {
+            let (mut frame, _) = self.waiting.pop_front().expect("front exists");
             frame.index = self.delivered;
             self.delivered += 1;
             self.ready.push_back(frame);
@@ -533,9 +554,14 @@ impl<'a> Frames<'a> {
         if let Some(p) = self.pending.take() {
             self.release(p, None);
         }
+        // Annotations that never arrived in the main pass (they decoded in the first): none expected.
+        for (_, key) in self.waiting.iter_mut() {
+            *key = None;
+        }
+        self.attach_arrived();
         let topic = self.roles.get(&Role::Annotation).cloned();
         let unmatched: Vec<u64> = self
-            .annotations
+            .annotated
             .keys()
             .filter(|k| !self.matched.contains(k) && **k >= self.range.0 && **k <= self.range.1)
             .copied()
@@ -576,7 +602,7 @@ impl Iterator for Frames<'_> {
 
 fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
     let mut channels: Vec<ChannelInfo> = Vec::new();
-    let mut by_topic: BTreeMap<String, BTreeMap<u64, Arc<DissectionAnnotation>>> = BTreeMap::new();
+    let mut by_topic: BTreeMap<String, BTreeMap<u64, u64>> = BTreeMap::new();
     let mut start_ns = u64::MAX;
     for file in &recording.files {
         let mut registry = SchemaRegistry::default();
@@ -625,18 +651,18 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
                 by_topic
                     .entry(raw.channel.topic.clone())
                     .or_default()
-                    .insert(a.image_timestamp_ns, Arc::new(a));
+                    .insert(a.image_timestamp_ns, raw.log_time_ns);
             }
         }
     }
     let roles = resolve_roles(&channels, &options.topics);
-    let annotations = roles
+    let annotated = roles
         .get(&Role::Annotation)
         .and_then(|t| by_topic.remove(t))
         .unwrap_or_default();
     Prepass {
         channels,
         start_ns: if start_ns == u64::MAX { 0 } else { start_ns },
-        annotations,
+        annotated,
     }
 }

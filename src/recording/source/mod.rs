@@ -111,6 +111,8 @@ pub struct Source<'a> {
     /// The file's map, when reading one: pages of records already read are handed back to the
     /// kernel, so resident memory stays flat however long the recording is.
     map: Option<&'a memmap2::Mmap>,
+    /// Everything before this offset has been handed back (gaps between chunks included).
+    released_until: usize,
     name: String,
     options: ReadOptions,
     mode: ReadMode,
@@ -165,6 +167,7 @@ impl<'a> Source<'a> {
         let mut source = Source {
             bytes,
             map: None,
+            released_until: 0,
             name,
             options,
             mode: ReadMode::Linear,
@@ -364,8 +367,11 @@ impl<'a> Source<'a> {
         true
     }
 
-    /// Hands the pages of `start..end` (already copied out) back to the kernel.
-    fn release(&self, start: usize, end: usize) {
+    /// Hands the pages of `start..end` (already copied out) back to the kernel, with the gap since
+    /// the last release (message indexes and pages the kernel mapped around earlier reads).
+    fn release(&mut self, start: usize, end: usize) {
+        let start = start.min(self.released_until);
+        self.released_until = self.released_until.max(end);
         if let Some(map) = self.map
             && end > start
             && end <= map.len()
