@@ -3,6 +3,7 @@
 //! The library does the work; the binary (`src/main.rs`, `src/cli/`) only parses and dispatches.
 
 pub mod corrupt;
+pub mod dataset;
 pub mod error;
 pub mod ground_truth;
 pub mod metrics;

@@ -1,6 +1,10 @@
 //! The command line: clap definitions and dispatch, one module per subcommand.
 
+mod export;
+mod gt;
+mod import;
 mod inspect;
+mod select;
 mod synth;
 
 use std::process::ExitCode;
@@ -28,6 +32,13 @@ enum Command {
     Synth(synth::Args),
     /// Describe a recording: channels, schemas, counts, time range, images, annotations, roles.
     Inspect(inspect::Args),
+    /// Ground-truth confidence maps (the paper's angular-difference algorithm) as 8-bit PNGs.
+    Gt(gt::Args),
+    /// Frames and ground-truth maps in the mmseg layout the paper's code trains on.
+    Export(export::Args),
+    /// Datasets on disk into a recording.
+    #[command(subcommand)]
+    Import(import::Format),
 }
 
 /// A bad argument found after parsing (exit code 2, like clap's own usage errors).
@@ -47,6 +58,9 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Synth(args) => synth::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Gt(args) => gt::run(args),
+        Command::Export(args) => export::run(args),
+        Command::Import(format) => import::run(format),
     };
     match result {
         Ok(code) => code,
@@ -84,6 +98,20 @@ pub fn parse_positive(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("expected a positive number, got {s:?}")),
+    }
+}
+
+/// Prints the problems met while reading: a count per kind, then the first occurrences.
+pub fn print_problems(problems: &esd_replay::recording::source::problems::ProblemLog) {
+    if problems.is_empty() {
+        return;
+    }
+    eprintln!("problems while reading:");
+    for (kind, n) in &problems.counts {
+        eprintln!("  {n:>6} {kind:?}");
+    }
+    for p in &problems.first {
+        eprintln!("  - {p}");
     }
 }
 

@@ -76,7 +76,7 @@ pub struct InspectReport {
     pub annotations: Option<AnnotationReport>,
     /// Count of each kind of problem.
     pub problem_counts: BTreeMap<ProblemKind, u64>,
-    /// The first problem of each kind per topic, with its location.
+    /// The first problems of each kind per topic (up to `EXAMPLES_PER_KIND`), with their location.
     pub problems: Vec<Problem>,
 }
 
@@ -262,7 +262,7 @@ pub fn render_text(r: &InspectReport) -> String {
         for (kind, n) in &r.problem_counts {
             let _ = writeln!(out, "  {n:>6} {kind:?}");
         }
-        let _ = writeln!(out, "first of each:");
+        let _ = writeln!(out, "first occurrences:");
         for p in &r.problems {
             let _ = writeln!(out, "  - {p}");
         }

@@ -68,6 +68,47 @@ pub struct ImageMsg {
     pub payload: ImagePayload,
 }
 
+impl ImageMsg {
+    /// The pixels as RGB: compressed data decoded, raw rows converted (BGR/BGRA/mono to RGB).
+    pub fn to_rgb(&self) -> Result<image::RgbImage, String> {
+        match &self.payload {
+            ImagePayload::Compressed { format, data } => image::load_from_memory(data)
+                .map(|i| i.to_rgb8())
+                .map_err(|e| format!("{format} image: {e}")),
+            ImagePayload::Raw {
+                width,
+                height,
+                encoding,
+                step,
+                data,
+            } => {
+                let enc = PixelEncoding::parse(encoding)
+                    .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
+                let (w, h, step) = (*width as usize, *height as usize, *step as usize);
+                let bpp = enc.bytes_per_pixel() as usize;
+                if w == 0 || h == 0 || step < w * bpp || data.len() < step * (h - 1) + w * bpp {
+                    return Err(format!(
+                        "{width}x{height} {encoding} does not fit {} bytes",
+                        data.len()
+                    ));
+                }
+                let mut out = image::RgbImage::new(*width, *height);
+                for (y, row) in out.rows_mut().enumerate() {
+                    let src = &data[y * step..y * step + w * bpp];
+                    for (px, s) in row.zip(src.chunks_exact(bpp)) {
+                        px.0 = match enc {
+                            PixelEncoding::Rgb8 | PixelEncoding::Rgba8 => [s[0], s[1], s[2]],
+                            PixelEncoding::Bgr8 | PixelEncoding::Bgra8 => [s[2], s[1], s[0]],
+                            PixelEncoding::Mono8 => [s[0], s[0], s[0]],
+                        };
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+}
+
 /// `sensor_msgs/msg/JointState`: one arm's joints (radians or metres) and gripper.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointStateMsg {

@@ -67,7 +67,10 @@ pub struct Problem {
 impl std::fmt::Display for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let l = &self.location;
-        write!(f, "{:?} in {}", self.kind, l.file)?;
+        write!(f, "{:?}", self.kind)?;
+        if !l.file.is_empty() {
+            write!(f, " in {}", l.file)?;
+        }
         if let Some(t) = &l.topic {
             write!(f, " on {t}")?;
         }
@@ -81,7 +84,10 @@ impl std::fmt::Display for Problem {
     }
 }
 
-/// Counts of every problem, with the first occurrence of each kind per topic kept for the report.
+/// How many occurrences of one kind of problem on one topic are kept with their location.
+pub const EXAMPLES_PER_KIND: usize = 10;
+
+/// Counts of every problem, with the first occurrences of each kind per topic kept for the report.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct ProblemLog {
     pub counts: BTreeMap<ProblemKind, u64>,
@@ -92,10 +98,16 @@ impl ProblemLog {
     pub fn report(&mut self, kind: ProblemKind, location: Location, detail: impl Into<String>) {
         let count = self.counts.entry(kind).or_insert(0);
         *count += 1;
-        let seen = self.first.iter().any(|p| {
-            p.kind == kind && p.location.topic == location.topic && p.location.file == location.file
-        });
-        if !seen {
+        let seen = self
+            .first
+            .iter()
+            .filter(|p| {
+                p.kind == kind
+                    && p.location.topic == location.topic
+                    && p.location.file == location.file
+            })
+            .count();
+        if seen < EXAMPLES_PER_KIND {
             self.first.push(Problem {
                 kind,
                 location,
