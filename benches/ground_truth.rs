@@ -1,8 +1,12 @@
 //! Ground-truth confidence map: time per 1300x1024 frame, fast generator vs brute-force oracle.
 //!
-//! Reproduce with `cargo bench --bench ground_truth`. Single-threaded (the generator is
-//! single-threaded inside). The annotation is a curved band (`--vertices` margin vertices, default
-//! 48) around a curved 8-point trajectory, like the paper's frames.
+//! Reproduce with `cargo bench --bench ground_truth` (options after `--`: `--runs N` fast runs,
+//! default 20; `--oracle-runs N`, default 3, 0 to skip the oracle; `--vertices N` margin
+//! vertices, default 48; `--traj-points N`, default 8). Single-threaded: the generator is
+//! single-threaded inside. Two annotations like the paper's frames: a curved band around a curved
+//! trajectory, a wide one (about 30% of the image) and a narrow one (about 18%). The oracle runs
+//! on the full frame. Wall times are medians; CPU time is this thread's time on a CPU per run
+//! (the steadier figure on a shared machine).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -30,11 +34,11 @@ fn normal(s: f64) -> PointPx {
 
 /// Trajectory of `n_traj` points along the curve, margin of `n_margin` vertices: the curve
 /// offset by ±half-width (varying along it) with rounded end caps.
-fn band(n_traj: usize, n_margin: usize) -> DissectionAnnotation {
+fn band(n_traj: usize, n_margin: usize, width: f64) -> DissectionAnnotation {
     let traj: Vec<PointPx> = (0..n_traj)
         .map(|i| centre(0.04 + 0.92 * i as f64 / (n_traj - 1) as f64))
         .collect();
-    let half = |s: f64| 115.0 + 35.0 * (std::f64::consts::PI * s).sin();
+    let half = |s: f64| width * (115.0 + 35.0 * (std::f64::consts::PI * s).sin());
     let cap = 4; // vertices of each end cap, ends excluded
     let side = (n_margin - 2 * cap) / 2;
     let mut m = Vec::with_capacity(n_margin);
@@ -116,6 +120,13 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
     }
 }
 
+struct Args {
+    n_margin: usize,
+    n_traj: usize,
+    fast_runs: usize,
+    oracle_runs: usize,
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let arg = |name: &str, default: usize| -> usize {
@@ -125,54 +136,59 @@ fn main() {
             .and_then(|v| v.parse().ok())
             .unwrap_or(default)
     };
-    let n_margin = arg("--vertices", 48);
-    let n_traj = arg("--traj-points", 8);
-    let fast_runs = arg("--runs", 20);
-    let oracle_runs = arg("--oracle-runs", 3);
+    let args = Args {
+        n_margin: arg("--vertices", 48),
+        n_traj: arg("--traj-points", 8),
+        fast_runs: arg("--runs", 20),
+        oracle_runs: arg("--oracle-runs", 3),
+    };
+    println!("ground-truth confidence map, {W}x{H}, one thread, kappa 2");
+    run_case("wide band", &band(args.n_traj, args.n_margin, 1.0), &args);
+    run_case("narrow band", &band(args.n_traj, args.n_margin, 0.6), &args);
+}
 
-    let ann = band(n_traj, n_margin);
-    let problems = ground_truth::validate(&ann);
+fn run_case(name: &str, ann: &DissectionAnnotation, args: &Args) {
+    let problems = ground_truth::validate(ann);
     assert!(problems.is_empty(), "bench annotation: {problems:?}");
     let opts = GtOptions::default();
 
     // warm-up, and the figures of the frame
-    let map = ground_truth::confidence_map(&ann, W, H, &opts);
+    let map = ground_truth::confidence_map(ann, W, H, &opts);
     let area = map.values.iter().filter(|v| **v > 0.0).count();
     println!(
-        "frame {W}x{H}: trajectory {} points, margin {} vertices, dissection area {:.1}% of the image",
+        "\n{name}: trajectory {} points, margin {} vertices, dissection area {:.1}% of the image",
         ann.trajectories[0].len(),
         ann.safety_margins[0].len(),
         100.0 * area as f64 / f64::from(W * H)
     );
 
-    let (fast, fast_cpu, _) = time(fast_runs, || {
-        ground_truth::confidence_map(&ann, W, H, &opts)
+    let (fast, fast_cpu, _) = time(args.fast_runs, || {
+        ground_truth::confidence_map(ann, W, H, &opts)
     });
     let fast_ms = median_ms(fast.clone());
-
-    // rendering only, the annotation prepared once (what a pool sharing one generator pays)
-    let generator = ConfidenceGenerator::new(&ann, W, H, &opts);
-    let (render, render_cpu, _) = time(fast_runs, || generator.render());
+    // rendering only, the annotation prepared once (what threads sharing one generator pay)
+    let generator = ConfidenceGenerator::new(ann, W, H, &opts);
+    let (render, render_cpu, _) = time(args.fast_runs, || generator.render());
 
     let cpu = |c: Option<f64>| c.map_or_else(|| "n/a".to_string(), |c| format!("{c:.2} ms"));
     println!(
-        "fast generator (confidence_map): median {fast_ms:.2} ms/frame wall (min {:.2}, max {:.2}), {} CPU, over {} runs",
+        "  fast generator (confidence_map): median {fast_ms:.2} ms/frame wall (min {:.2}, max {:.2}), {} CPU, {} runs",
         fast.iter().copied().fold(f64::INFINITY, f64::min),
         fast.iter().copied().fold(0.0, f64::max),
         cpu(fast_cpu),
         fast.len()
     );
     println!(
-        "fast generator, prepared once (render): median {:.2} ms/frame wall (min {:.2}), {} CPU",
-        median_ms(render.clone()),
-        render.iter().copied().fold(f64::INFINITY, f64::min),
+        "  fast generator, prepared once (render): median {:.2} ms/frame wall, {} CPU",
+        median_ms(render),
         cpu(render_cpu)
     );
-    if oracle_runs == 0 {
+    if args.oracle_runs == 0 {
         return;
     }
-    let (slow, slow_cpu, reference) =
-        time(oracle_runs, || oracle::confidence_map(&ann, W, H, &opts));
+    let (slow, slow_cpu, reference) = time(args.oracle_runs, || {
+        oracle::confidence_map(ann, W, H, &opts)
+    });
     let oracle_ms = median_ms(slow.clone());
     let (a, b) = (map.to_u8(), reference.to_u8());
     let max_diff = a
@@ -183,7 +199,7 @@ fn main() {
         .unwrap_or(0);
     let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     println!(
-        "oracle (brute force, full frame): median {oracle_ms:.1} ms/frame wall, {} CPU, over {} runs",
+        "  oracle (brute force, full frame): median {oracle_ms:.1} ms/frame wall, {} CPU, {} runs",
         cpu(slow_cpu),
         slow.len()
     );
@@ -191,6 +207,9 @@ fn main() {
         (Some(s), Some(f)) => format!(", {:.0}x by CPU time", s / f),
         _ => String::new(),
     };
-    println!("speed-up: {:.0}x by wall time{ratio}", oracle_ms / fast_ms);
-    println!("8-bit maps: {differ} pixels differ, max difference {max_diff} levels");
+    println!(
+        "  speed-up: {:.0}x by wall time{ratio}",
+        oracle_ms / fast_ms
+    );
+    println!("  8-bit maps: {differ} pixels differ, max difference {max_diff} levels");
 }

@@ -155,7 +155,8 @@ fn arb_kappa() -> impl Strategy<Value = f64> {
 // ---------------------------------------------------------------- properties
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    // 256 cases unless PROPTEST_CASES says otherwise
+    #![proptest_config(ProptestConfig::default())]
 
     /// The fast generator gives the oracle's 8-bit map (within one level), and both maps are
     /// in [0, 1], finite, and 0 outside every margin polygon.
@@ -436,6 +437,60 @@ fn kappa_threshold_changes_the_far_end_pixel() {
     let k1 = ground_truth::confidence_map(&a, 200, 100, &GtOptions::default().with_kappa(1.0));
     assert_eq!(k0, k1);
     assert!((f64::from(k1.get(160, 50)) - 19.5 / (dt + 19.5)).abs() < 1e-6);
+}
+
+/// With κ = ∞ every margin point is a candidate; a pixel whose ray misses the margin entirely
+/// (here just inside a concave corner) takes the best sub-segment end. Found by the property
+/// test: the fast path once mistook "no hit" for a hit within an infinite radius.
+#[test]
+fn infinite_kappa_without_a_ray_hit() {
+    let a = ann(
+        46,
+        32,
+        vec![vec![[29.5, -1.0], [11.5, 35.0], [0.0, 0.0]]],
+        vec![vec![
+            [45.0, 23.5],
+            [23.5, 28.0],
+            [20.0, 27.5],
+            [17.5, 25.0],
+            [17.5, 22.0],
+            [20.0, 19.5],
+            [25.0, 18.5],
+        ]],
+    );
+    let opts = GtOptions::default().with_kappa(f64::INFINITY);
+    let fast = ground_truth::confidence_map(&a, 46, 32, &opts);
+    let slow = oracle::confidence_map(&a, 46, 32, &opts);
+    assert_eq!(max_level_diff(&fast, &slow), 0);
+    assert!(fast.get(22, 27) > 0.1, "{}", fast.get(22, 27));
+}
+
+/// A pixel centre on the line of a margin edge (outside the edge) whose reference ray runs
+/// along that line, away from the edge: no hit there (the ill-conditioned intersection once read
+/// as a hit at distance 0). Found by the property test.
+#[test]
+fn ray_along_an_edge_line_is_no_hit() {
+    let a = ann(
+        94,
+        35,
+        vec![vec![[39.0, 12.5], [28.0, 29.0]]],
+        vec![
+            vec![
+                [30.0, 7.0],
+                [36.0, 38.0],
+                [3.0, 15.5],
+                [8.0, -6.0],
+                [27.0, 3.0],
+            ],
+            vec![[53.0, 35.5], [27.5, 18.5], [0.0, 34.0]],
+        ],
+    );
+    let opts = GtOptions::default();
+    let fast = ground_truth::confidence_map(&a, 94, 35, &opts);
+    let slow = oracle::confidence_map(&a, 94, 35, &opts);
+    assert_eq!(max_level_diff(&fast, &slow), 0);
+    // (15.5, 10.5) is on the line through (53, 35.5) and (27.5, 18.5)
+    assert!(slow.get(15, 10) > 0.3, "{}", slow.get(15, 10));
 }
 
 #[test]

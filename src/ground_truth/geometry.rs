@@ -150,18 +150,44 @@ pub(crate) fn angle_key(e: PointPx, v: PointPx) -> f64 {
 pub(crate) struct Reference {
     pub v: PointPx,
     pub dt: f64,
-    pub dt2: f64,
 }
 
 impl Reference {
+    /// From the calibration point `t` at squared distance `dt2`.
     #[inline]
     pub fn new(a: PointPx, t: PointPx, dt2: f64) -> Reference {
         Reference {
             v: sub(a, t),
             dt: dt2.sqrt(),
-            dt2,
         }
     }
+}
+
+/// Where the ray `a + r·v` (r >= 0) meets the segment `p + t·d` (t in [0, 1]), given
+/// `w = p - a` and `den = cross(v, d) != 0`: the squared distance from `a` of the hit point.
+///
+/// The hit point is taken on the segment, `e = p + t·d` with `t = cross(w, v) / den`, and must
+/// lie ahead of `a` (`(e - a)·v > 0`). So a hit is never nearer than the segment itself, even
+/// where the ray runs almost along the segment's line and `t` is ill-conditioned: the pruning of
+/// the fast generator relies on it.
+#[inline(always)]
+pub(crate) fn ray_hit(w: PointPx, v: PointPx, d: PointPx, den: f64) -> Option<f64> {
+    // r = rn / den and t = tn / den, signs tested without dividing
+    let (rn, tn) = (cross(w, d), cross(w, v));
+    let (rn, tn, den) = if den > 0.0 {
+        (rn, tn, den)
+    } else {
+        (-rn, -tn, -den)
+    };
+    if rn < 0.0 || tn < 0.0 || tn > den {
+        return None;
+    }
+    let t = tn / den;
+    let e = [w[0] + t * d[0], w[1] + t * d[1]];
+    if dot(e, v) <= 0.0 {
+        return None;
+    }
+    Some(dot(e, e))
 }
 
 /// The best candidate of segment `s` for area point `a` with reference `rf` and search
@@ -197,18 +223,12 @@ fn candidate_impl(a: PointPx, rf: &Reference, r2: f64, s: &Seg, hit_only: bool) 
     let w = sub(s.p, a);
     let den = cross(v, s.d);
     if den != 0.0 {
-        // a + r·v = p + t·d: r = rn / den, t = tn / den, the hit at distance r·dt; tested
-        // without dividing
-        let (rn, tn) = (cross(w, s.d), cross(w, v));
-        let (rn, tn, den) = if den > 0.0 {
-            (rn, tn, den)
-        } else {
-            (-rn, -tn, -den)
-        };
-        if rn >= 0.0 && tn >= 0.0 && tn <= den && (rn * rn) * rf.dt2 <= r2 * (den * den) {
+        if let Some(d2) = ray_hit(w, v, s.d, den)
+            && d2 <= r2
+        {
             return Some(Cand {
                 key: 0.0,
-                dist: rn / den * rf.dt,
+                dist: d2.sqrt(),
             });
         }
         if hit_only {

@@ -7,8 +7,10 @@
 //! `|e - a| <= κ·d_min`, `e*` is the one whose direction `e - a` makes the smallest angle with
 //! `u` (the nearest one on a tie); the confidence is `d_e / (d_t + d_e)` with `d_e = |a - e*|`.
 //! Pixels outside every margin are 0, pixels on a trajectory (`d_t <= 1e-9` px) are 1, pixels on
-//! a margin edge are 0. The candidate set is handled exactly, segment by segment, with no
-//! sampling of B.
+//! a margin edge are 0. Where two trajectory segments are exactly as near, the first (in
+//! annotation order) gives `t`. The candidate set is handled exactly, segment by segment, with no
+//! sampling of B: on each edge the candidates form the sub-segment inside the disc, whose best
+//! point is where the ray `a + s·u` meets it or one of its ends.
 //!
 //! Bad annotations never panic and never give NaN: shapes with a non-finite or out-of-range
 //! coordinate, and degenerate polygons, are left out; a one-point trajectory counts as a point;

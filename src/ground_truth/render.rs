@@ -1,26 +1,29 @@
 //! The fast confidence-map generator: scanline even-odd fill of the dissection area and per-block
 //! candidate lists of segments, so each pixel looks at a handful of segments instead of all.
 //!
-//! The image is cut into `BLOCK` x `BLOCK` pixel blocks. For a block with centre `c` whose pixel
-//! centres are all within `h` of `c`, and a pixel centre `a` in it:
-//! * a trajectory segment nearest to `a` is within `dt(c) + 2h` of `c` (`dt(c)` the trajectory
-//!   distance of `c`), so only those are kept for the nearest-point query;
-//! * a boundary segment nearest to `a` is within `dm(c) + 2h` of `c`, and a segment that reaches
-//!   the candidate disc of `a` (radius `κ·d_min(a) <= κ·(dm(c) + h)`) is within
-//!   `κ·(dm(c) + h) + h` of `c`. Those are kept sorted by their distance from `c`; the scan of a
-//!   pixel stops once the lower bound `dist(c, seg) - h` exceeds the disc radius, or exceeds the
-//!   distance of an angle-0 (ray-hit) candidate already found, since nothing further can win.
+//! The image is cut into `BLOCK` x `BLOCK` pixel blocks, built on first use row of blocks by row
+//! of blocks. For a block with centre `c` whose pixel centres are all within `h` of `c`:
+//! * its trajectory list holds the segments within `dt(c) + 2h` of `c` (`dt(c)` the trajectory
+//!   distance of `c`): every segment nearest to one of its pixels;
+//! * its boundary list holds the margin edges within `κ·(dm(c) + h) + h` of `c` (`dm(c)` the
+//!   distance of `c` to the boundary): every edge nearest to one of its pixels, and every edge
+//!   that reaches the candidate disc of one (radius `κ·d_min(a) <= κ·(dm(c) + h)`).
+//!
+//! Both lists are sorted by distance from `c`. For a pixel centre `a` at `rad = |a - c|`, a
+//! segment at `dc` from `c` is at least `dc - rad` from `a`: each scan stops as soon as that bound
+//! exceeds what could still matter (the best trajectory distance, the disc radius, or the
+//! distance of an angle-0 candidate already found). See [`pixel`] for the angle-0 fast path.
 //!
 //! Every segment that can change a pixel's result is evaluated with the same primitives as the
 //! oracle, and the reductions (minimum distance; lexicographic minimum of angle key then
-//! distance; the first segment on an exact trajectory tie) do not depend on the order of
+//! distance; the lowest segment index on an exact trajectory tie) do not depend on the order of
 //! evaluation, so the map equals the oracle's.
 
 use std::ops::Range;
 
 use super::geometry::{
     Cand, ON_TRAJECTORY_PX, Reference, Seg, candidate, confidence, cross, dist2_to_segment, dot,
-    edge_crossing_x, keep_best, nearest_on_segment, ray_hit_candidate, sub,
+    edge_crossing_x, keep_best, nearest_on_segment, ray_hit, ray_hit_candidate, sub,
 };
 use super::scene::Scene;
 
@@ -28,6 +31,15 @@ use super::scene::Scene;
 const BLOCK: u32 = 16;
 /// Slack (pixels) on every pruning bound, far above the rounding of f64 pixel coordinates.
 const SLACK: f64 = 1e-6;
+
+/// A trajectory segment of a block's list: its distance from the block centre and its index in
+/// the scene (exact ties go to the lowest index, as in the oracle).
+#[derive(Debug, Clone, Copy)]
+struct TrajEntry {
+    dc: f64,
+    index: u32,
+    seg: Seg,
+}
 
 /// A boundary segment of a block's list: its distance from the block centre, and the two
 /// vectors the ray test needs next to it.
@@ -53,8 +65,8 @@ struct BlockRow {
     by: u32,
     slot: Vec<u32>,
     blocks: Vec<Block>,
-    /// Trajectory segments of the blocks (copies, in segment order).
-    traj: Vec<Seg>,
+    /// Trajectory segments of the blocks, each block's sorted by distance from its centre.
+    traj: Vec<TrajEntry>,
     /// Boundary segments of the blocks, each block's sorted by its lower bound.
     bnd: Vec<Entry>,
     scratch: Vec<f64>,
@@ -117,9 +129,15 @@ impl BlockRow {
         self.traj.extend(
             d.iter()
                 .zip(&scene.traj)
-                .filter(|(v, _)| **v <= lim)
-                .map(|(_, s)| *s),
+                .enumerate()
+                .filter(|(_, (v, _))| **v <= lim)
+                .map(|(i, (v, s))| TrajEntry {
+                    dc: *v,
+                    index: i as u32,
+                    seg: *s,
+                }),
         );
+        self.traj[start as usize..].sort_by(|a, b| a.dc.total_cmp(&b.dc));
         let traj = (start, self.traj.len() as u32);
 
         d.clear();
@@ -239,18 +257,29 @@ pub(crate) fn fill_rows(scene: &Scene, kappa: f64, rows: Range<u32>, out: &mut [
 /// one is the answer whenever it is within `r_lo`: it is then inside the exact disc, and no
 /// candidate beats an angle-0 one that is nearer. Otherwise `d_min(a)` is computed and the scan
 /// redone exactly.
-#[inline]
+#[inline(always)]
 fn pixel(scene: &Scene, kappa: f64, lists: &BlockRow, blk: &Block, a: [f64; 2]) -> f32 {
+    let ca = sub(a, blk.c);
+    let rad = dot(ca, ca).sqrt() + SLACK;
+
+    // the calibration point: a segment at dc from the centre is at least dc - rad from a
     let mut dt2 = f64::INFINITY;
+    let mut best_index = u32::MAX;
     let mut t = a;
-    for s in &lists.traj[blk.traj.0 as usize..blk.traj.1 as usize] {
-        let (d2, n) = nearest_on_segment(a, s);
-        if d2 < dt2 {
+    let mut reach = f64::INFINITY;
+    for e in &lists.traj[blk.traj.0 as usize..blk.traj.1 as usize] {
+        if e.dc - rad > reach {
+            break;
+        }
+        let (d2, n) = nearest_on_segment(a, &e.seg);
+        if d2 < dt2 || (d2 == dt2 && e.index < best_index) {
             dt2 = d2;
+            best_index = e.index;
             t = n;
+            reach = dt2.sqrt() + SLACK;
         }
     }
-    if dt2 == f64::INFINITY {
+    if best_index == u32::MAX {
         return 0.0;
     }
     let rf = Reference::new(a, t, dt2);
@@ -258,8 +287,6 @@ fn pixel(scene: &Scene, kappa: f64, lists: &BlockRow, blk: &Block, a: [f64; 2]) 
         return 1.0;
     }
     let bnd = &lists.bnd[blk.bnd.0 as usize..blk.bnd.1 as usize];
-    let ca = sub(a, blk.c);
-    let rad = dot(ca, ca).sqrt() + SLACK;
 
     let dm_lo = blk.dm - rad;
     if dm_lo > SLACK {
@@ -275,10 +302,14 @@ fn pixel(scene: &Scene, kappa: f64, lists: &BlockRow, blk: &Block, a: [f64; 2]) 
             let d = ray_hit_distance(scene, a, &rf, r_hi * r_hi, e);
             if d < hit {
                 hit = d;
-                limit = limit.min(hit + rad + SLACK);
+                let l = hit + rad + SLACK;
+                if l < limit {
+                    limit = l;
+                }
             }
         }
-        if hit <= r_lo {
+        // (with κ = ∞, r_lo is ∞ too: "no hit" must not pass)
+        if hit <= r_lo && hit < f64::INFINITY {
             // d_min(a) >= dm - rad > 0: only the candidate matters
             let best = Cand {
                 key: 0.0,
@@ -332,20 +363,13 @@ fn pixel(scene: &Scene, kappa: f64, lists: &BlockRow, blk: &Block, a: [f64; 2]) 
 /// a hit well inside the exact disc.
 #[inline(always)]
 fn ray_hit_distance(scene: &Scene, a: [f64; 2], rf: &Reference, r2_hi: f64, e: &Entry) -> f64 {
-    let v = rf.v;
     let w = sub(e.p, a);
-    let den = cross(v, e.d);
+    let den = cross(rf.v, e.d);
     if den == 0.0 {
         // parallel: an end of the segment may lie on the ray (rare; the exact primitive decides)
         return candidate(a, rf, r2_hi, &scene.bnd[e.seg as usize])
             .filter(|c| c.key == 0.0)
             .map_or(f64::INFINITY, |c| c.dist);
     }
-    let sg = 1.0f64.copysign(den);
-    let (rn, tn, den) = (cross(w, e.d) * sg, cross(w, v) * sg, den * sg);
-    if rn >= 0.0 && tn >= 0.0 && tn <= den {
-        rn / den * rf.dt
-    } else {
-        f64::INFINITY
-    }
+    ray_hit(w, rf.v, e.d, den).map_or(f64::INFINITY, f64::sqrt)
 }
