@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::{RawOut, bin, demo, run_ok, write_mcap};
+use esd_replay::dataset::{GtSource, frame_ground_truth};
 use esd_replay::ground_truth::{GtOptions, confidence_map};
 use esd_replay::metrics::{confidence_errors, resample_by_arc_length, trajectory_metrics};
 use esd_replay::recording::annotation::DissectionAnnotation;
@@ -168,6 +169,34 @@ fn export_then_import_keeps_images_maps_annotations_and_metrics() {
         assert_eq!(
             serde_json::to_value(c_a).unwrap(),
             serde_json::to_value(c_b).unwrap()
+        );
+
+        // Without the polygons, the recorded (imported) map is the ground truth: the same map up
+        // to the 8-bit rounding, so the metrics agree within half a level.
+        let mut no_polygons = b.clone();
+        no_polygons.annotation = None;
+        let (recorded, source) =
+            frame_ground_truth(&no_polygons, 650, 512, &gt).expect("a recorded map");
+        assert_eq!(source, GtSource::Recorded);
+        let (rendered, source) = frame_ground_truth(b, 650, 512, &gt).unwrap();
+        assert_eq!(source, GtSource::Annotation);
+        assert!(
+            recorded
+                .values
+                .iter()
+                .zip(&rendered.values)
+                .all(|(x, y)| (x - y).abs() <= 0.5 / 255.0 + 1e-6)
+        );
+        let full: Vec<f32> = (0..650 * 512)
+            .map(|i| ((i % 650) as f32 * 0.37) % 255.0)
+            .collect();
+        let e_rec = confidence_errors(&full, 650, 512, &recorded).unwrap();
+        let e_ann = confidence_errors(&full, 650, 512, &rendered).unwrap();
+        assert!(
+            (e_rec.mae - e_ann.mae).abs() <= 0.5,
+            "{} vs {}",
+            e_rec.mae,
+            e_ann.mae
         );
     }
 }

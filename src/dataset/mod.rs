@@ -9,6 +9,53 @@ pub use import::{ImportOptions, ImportSummary, import_etsm};
 
 use crate::ground_truth::{ConfidenceGenerator, ConfidenceMap, GtOptions};
 use crate::recording::annotation::DissectionAnnotation;
+use crate::recording::assemble::Frame;
+
+/// Where a frame's ground-truth map came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GtSource {
+    /// Rendered from the expert annotation's polygons (the paper's algorithm).
+    Annotation,
+    /// A recorded map (e.g. imported from the ETSM dataset), resized bilinearly if needed.
+    Recorded,
+}
+
+/// A frame's ground-truth confidence map at `width` x `height`: from its annotation when it has
+/// one, else from a recorded map; `None` when it has neither (or the recorded map is unusable).
+pub fn frame_ground_truth(
+    frame: &Frame,
+    width: u32,
+    height: u32,
+    opts: &GtOptions,
+) -> Option<(ConfidenceMap, GtSource)> {
+    if let Some(ann) = &frame.annotation {
+        return Some((
+            render_parallel(ann, width, height, opts),
+            GtSource::Annotation,
+        ));
+    }
+    let recorded = frame.gt_confidence.as_ref()?.to_rgb().ok()?;
+    let gray = image::DynamicImage::ImageRgb8(recorded).to_luma8();
+    let gray = if gray.dimensions() == (width, height) {
+        gray
+    } else {
+        image::imageops::resize(&gray, width, height, image::imageops::FilterType::Triangle)
+    };
+    let values = gray
+        .as_raw()
+        .iter()
+        .map(|v| f32::from(*v) / 255.0)
+        .collect();
+    Some((
+        ConfidenceMap {
+            width,
+            height,
+            values,
+        },
+        GtSource::Recorded,
+    ))
+}
 
 /// The confidence map of `ann` at `width` x `height`, rows split over all cores.
 pub fn render_parallel(
