@@ -171,6 +171,118 @@ fn from_cdr<'de, T: Deserialize<'de>>(data: &[u8]) -> Result<T, String> {
     cdr::deserialize::<T>(data).map_err(|e| e.to_string())
 }
 
+/// A field of a CDR message, as far as finding its length prefixes goes.
+#[derive(Debug, Clone, Copy)]
+enum Field {
+    U8,
+    U32,
+    /// `string` or `uint8[]`: a u32 length, then that many bytes.
+    Bytes,
+    /// `string[]`: a u32 count, then that many strings.
+    Strings,
+}
+
+/// A kind's fields up to its last `string` / `uint8[]` (what follows holds none).
+fn length_prefixed_fields(kind: MessageKind) -> &'static [Field] {
+    use Field::*;
+    // Each starts with std_msgs/Header: stamp.sec, stamp.nanosec, frame_id.
+    match kind {
+        MessageKind::CompressedImage => &[U32, U32, Bytes, Bytes, Bytes],
+        MessageKind::RawImage => &[U32, U32, Bytes, U32, U32, Bytes, U8, U32, Bytes],
+        MessageKind::JointState => &[U32, U32, Bytes, Strings],
+        MessageKind::TipPose => &[U32, U32, Bytes],
+        MessageKind::CameraModel => &[U32, U32, Bytes, U32, U32, Bytes],
+        MessageKind::Annotation => &[],
+    }
+}
+
+/// Walks a CDR body (after the encapsulation header) through its length prefixes.
+struct Lengths<'a> {
+    body: &'a [u8],
+    pos: usize,
+    little_endian: bool,
+}
+
+impl Lengths<'_> {
+    /// Skips `size` bytes aligned to `align` (CDR aligns to the start of the body); `None` at the end.
+    fn skip(&mut self, align: usize, size: usize) -> Option<usize> {
+        let at = self.pos.next_multiple_of(align);
+        self.pos = at.checked_add(size).filter(|end| *end <= self.body.len())?;
+        Some(at)
+    }
+
+    fn u32(&mut self) -> Option<u32> {
+        let at = self.skip(4, 4)?;
+        let b: [u8; 4] = self.body[at..at + 4].try_into().ok()?;
+        Some(if self.little_endian {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        })
+    }
+
+    /// A length and its bytes: false at the end of the body, an error if they do not fit in it.
+    fn bytes(&mut self) -> Result<bool, String> {
+        let Some(len) = self.u32() else {
+            return Ok(false);
+        };
+        let left = self.body.len() - self.pos;
+        if len as usize > left {
+            return Err(format!(
+                "a length of {len} bytes at offset {} of a {}-byte message",
+                self.pos,
+                self.body.len() + 4
+            ));
+        }
+        self.pos += len as usize;
+        Ok(true)
+    }
+}
+
+/// Rejects a message with a `string` or `uint8[]` longer than the message itself: the cdr crate
+/// allocates (and zeroes) a buffer of the declared length, up to 4 GiB, before it reads the bytes.
+/// Everything else that is wrong is left for cdr to report.
+fn check_lengths(kind: MessageKind, data: &[u8]) -> Result<(), String> {
+    let little_endian = match data.get(1) {
+        Some(0 | 2) => false,
+        Some(1 | 3) => true,
+        _ => return Ok(()),
+    };
+    let Some(body) = data.get(4..) else {
+        return Ok(());
+    };
+    let mut walk = Lengths {
+        body,
+        pos: 0,
+        little_endian,
+    };
+    for field in length_prefixed_fields(kind) {
+        let more = match field {
+            Field::U8 => walk.skip(1, 1).is_some(),
+            Field::U32 => walk.skip(4, 4).is_some(),
+            Field::Bytes => walk.bytes()?,
+            Field::Strings => match walk.u32() {
+                Some(count) => {
+                    let mut more = true;
+                    // Each string takes at least 4 bytes: this ends with the body.
+                    for _ in 0..count {
+                        more = walk.bytes()?;
+                        if !more {
+                            break;
+                        }
+                    }
+                    more
+                }
+                None => false,
+            },
+        };
+        if !more {
+            break;
+        }
+    }
+    Ok(())
+}
+
 /// Encodes a message as CDR (little-endian, with the 4-byte encapsulation header).
 pub fn encode(message: &Message) -> Result<Vec<u8>, String> {
     match message {
@@ -248,6 +360,7 @@ pub fn encode(message: &Message) -> Result<Vec<u8>, String> {
 
 /// Decodes a CDR payload of the given kind.
 pub fn decode(kind: MessageKind, data: &[u8]) -> Result<Message, String> {
+    check_lengths(kind, data)?;
     Ok(match kind {
         MessageKind::CompressedImage => {
             let m: CompressedImage = from_cdr(data)?;
@@ -314,4 +427,32 @@ pub fn decode(kind: MessageKind, data: &[u8]) -> Result<Message, String> {
         }
         MessageKind::Annotation => return Err("annotations are JSON, not CDR".into()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lengths_longer_than_the_message_are_rejected_before_cdr_allocates() {
+        let image = Message::Image(ImageMsg {
+            stamp_ns: 1_735_689_600_000_000_000,
+            frame_id: "endoscope_optical".into(),
+            payload: ImagePayload::Raw {
+                width: 4,
+                height: 3,
+                encoding: "rgb8".into(),
+                step: 12,
+                data: (0..36).collect(),
+            },
+        });
+        let mut data = encode(&image).unwrap();
+        assert_eq!(decode(MessageKind::RawImage, &data).unwrap(), image);
+        // The `data` length prefix (36) sits right before the 36 pixel bytes.
+        let at = data.len() - 36 - 4;
+        assert_eq!(data[at..at + 4], 36u32.to_le_bytes());
+        data[at..at + 4].copy_from_slice(&0xffff_0000u32.to_le_bytes());
+        let err = decode(MessageKind::RawImage, &data).unwrap_err();
+        assert!(err.contains("4294901760 bytes"), "{err}");
+    }
 }
