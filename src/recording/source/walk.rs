@@ -159,6 +159,76 @@ fn push_message(
     }
 }
 
+/// A record inside a chunk longer than this is damage (the profile's largest messages, raw frames,
+/// are tens of MB).
+const MAX_RECORD_IN_CHUNK: u64 = 256 << 20;
+
+/// The records of one chunk, like `mcap::read::ChunkReader` but with the length of each record
+/// bounded by the chunk's sizes and `MAX_RECORD_IN_CHUNK`: mcap reserves a compressed chunk's next
+/// record at its declared length before decompressing it, and `ChunkReader` sets no limit, so one
+/// damaged length asked for up to 2^64 bytes.
+struct ChunkRecords<'a> {
+    reader: mcap::sans_io::LinearReader,
+    /// Opcode and length of the chunk record, fed to the reader before `body`.
+    prefix: [u8; 9],
+    /// The chunk's header and (compressed) data.
+    body: &'a [u8],
+    fed: usize,
+}
+
+impl<'a> ChunkRecords<'a> {
+    fn new(header: &ChunkHeader, body: &'a [u8]) -> Self {
+        let header_len = 40 + header.compression.len() as u64;
+        let mut prefix = [op::CHUNK; 9];
+        prefix[1..].copy_from_slice(
+            &header_len
+                .saturating_add(header.compressed_size)
+                .to_le_bytes(),
+        );
+        let limit = header
+            .uncompressed_size
+            .max(body.len() as u64)
+            .min(MAX_RECORD_IN_CHUNK);
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(limit as usize);
+        ChunkRecords {
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            prefix,
+            body,
+            fed: 0,
+        }
+    }
+}
+
+impl Iterator for ChunkRecords<'_> {
+    type Item = mcap::McapResult<Record<'static>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let rest = match self.fed.checked_sub(self.prefix.len()) {
+                        None => &self.prefix[self.fed..],
+                        Some(at) => &self.body[at..],
+                    };
+                    let n = need.min(rest.len());
+                    self.reader.insert(n).copy_from_slice(&rest[..n]);
+                    self.reader.notify_read(n);
+                    self.fed += n;
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(Record::into_owned));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// Reads a chunk record's body at `offset` (possibly cut short: `complete` false) into `out`.
 pub fn read_chunk(
     body: &[u8],
@@ -181,14 +251,12 @@ pub fn read_chunk(
             "chunk shorter than its header says",
         );
     }
-    let reader = match mcap::read::ChunkReader::new(header, data) {
-        Ok(r) => r,
-        Err(e) => {
-            ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
-            return;
-        }
-    };
-    for record in reader {
+    if !matches!(header.compression.as_str(), "" | "zstd" | "lz4") {
+        let e = mcap::McapError::UnsupportedCompression(header.compression.clone());
+        ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
+        return;
+    }
+    for record in ChunkRecords::new(&header, &body[..data_start.min(body.len()) + data.len()]) {
         match record {
             Ok(Record::Schema { header, data }) => catalog.add_schema(&header, &data),
             Ok(Record::Channel(c)) => catalog.add_channel(&c),
