@@ -68,6 +68,21 @@ pub struct ProtobufDecoder {
 
 impl ProtobufDecoder {
     pub fn from_schema(kind: MessageKind, name: &str, data: &[u8]) -> Result<Self, String> {
+        // prost-reflect 0.16 panics (index out of bounds) on a file whose syntax it does not know,
+        // instead of returning its UnknownSyntax error: check the syntaxes first.
+        let set = prost_types::FileDescriptorSet::decode(data)
+            .map_err(|e| format!("schema {name}: invalid FileDescriptorSet: {e}"))?;
+        if let Some(file) = set
+            .file
+            .iter()
+            .find(|f| !matches!(f.syntax.as_deref(), None | Some("proto2" | "proto3")))
+        {
+            return Err(format!(
+                "schema {name}: invalid FileDescriptorSet: {}: unknown syntax {:?}",
+                file.name(),
+                file.syntax()
+            ));
+        }
         let pool = DescriptorPool::decode(data)
             .map_err(|e| format!("schema {name}: invalid FileDescriptorSet: {e}"))?;
         let descriptor = pool
@@ -319,4 +334,21 @@ pub fn encode(message: &Message) -> Result<Vec<u8>, String> {
         }
     }
     Ok(m.encode_to_vec())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_of_unknown_syntax_is_an_error_not_a_panic() {
+        let data = schema_data(MessageKind::TipPose).unwrap();
+        let name = schemas::FOXGLOVE_POSE_IN_FRAME;
+        assert!(ProtobufDecoder::from_schema(MessageKind::TipPose, name, &data).is_ok());
+        let mut set = prost_types::FileDescriptorSet::decode(&data[..]).unwrap();
+        set.file[0].syntax = Some("proto4".into());
+        let err = ProtobufDecoder::from_schema(MessageKind::TipPose, name, &set.encode_to_vec())
+            .unwrap_err();
+        assert!(err.contains("unknown syntax \"proto4\""), "{err}");
+    }
 }
