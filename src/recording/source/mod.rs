@@ -47,6 +47,7 @@ impl McapFile {
         }
         let len = u64::from_le_bytes(bytes.get(9..17)?.try_into().ok()?);
         let body = bytes.get(17..17usize.checked_add(len.try_into().ok()?)?)?;
+        walk::strings_fit(mcap::records::op::HEADER, body).ok()?;
         match mcap::read::parse_record(mcap::records::op::HEADER, body) {
             Ok(mcap::records::Record::Header(h)) => Some((h.profile, h.library)),
             _ => None,
@@ -136,7 +137,9 @@ impl<'a> Source<'a> {
     /// A source over MCAP bytes in memory; `name` is used in problem reports.
     pub fn from_bytes(bytes: &'a [u8], name: String, options: ReadOptions) -> Source<'a> {
         let mut problems = ProblemLog::default();
-        let summary = match mcap::Summary::read(bytes) {
+        let summary = match walk::summary_strings_fit(bytes)
+            .and_then(|()| mcap::Summary::read(bytes).map_err(|e| e.to_string()))
+        {
             Ok(s) => s,
             Err(e) => {
                 problems.report(

@@ -94,6 +94,120 @@ fn read_u32(b: &[u8], at: usize) -> Option<u32> {
     Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
 }
 
+/// A record's fields up to its last string, as far as finding the strings goes.
+#[derive(Debug, Clone, Copy)]
+enum Field {
+    Fixed(usize),
+    /// A u32 length, then that many bytes.
+    Str,
+    /// A u32 byte length, then string pairs.
+    StrMap,
+    /// A u32 byte length, then entries of this size.
+    IntMap(usize),
+}
+
+fn string_fields(opcode: u8) -> &'static [Field] {
+    use Field::*;
+    match opcode {
+        op::HEADER => &[Str, Str],
+        op::SCHEMA => &[Fixed(2), Str, Str],
+        op::CHANNEL => &[Fixed(4), Str, Str, StrMap],
+        op::CHUNK => &[Fixed(28), Str],
+        op::CHUNK_INDEX => &[Fixed(32), IntMap(10), Fixed(8), Str],
+        op::ATTACHMENT => &[Fixed(16), Str, Str],
+        op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
+        op::METADATA => &[Str, StrMap],
+        op::METADATA_INDEX => &[Fixed(16), Str],
+        _ => &[],
+    }
+}
+
+/// Checks that every string of a record fits in its body, before `mcap::parse_record`: mcap
+/// (through binrw) reserves a string's declared length, up to 4 GiB, before reading it. `Err`
+/// holds the first declared length that runs past the end; other damage is left to mcap.
+pub fn strings_fit(opcode: u8, body: &[u8]) -> Result<(), u64> {
+    let mut pos = 0usize;
+    let u32_at = |pos: &mut usize| -> Option<u64> {
+        let v = read_u32(body, *pos)?;
+        *pos += 4;
+        Some(u64::from(v))
+    };
+    let string = |pos: &mut usize| -> Result<bool, u64> {
+        let Some(len) = u32_at(pos) else {
+            return Ok(false);
+        };
+        if len > (body.len() - *pos) as u64 {
+            return Err(len);
+        }
+        *pos += len as usize;
+        Ok(true)
+    };
+    for field in string_fields(opcode) {
+        let more = match *field {
+            Field::Fixed(n) => {
+                pos += n;
+                pos <= body.len()
+            }
+            Field::Str => string(&mut pos)?,
+            Field::StrMap => match read_u32(body, pos) {
+                Some(byte_len) => {
+                    pos += 4;
+                    let start = pos;
+                    let mut more = true;
+                    while more && pos - start < byte_len as usize {
+                        more = string(&mut pos)? && string(&mut pos)?;
+                    }
+                    more
+                }
+                None => false,
+            },
+            Field::IntMap(entry) => match read_u32(body, pos) {
+                Some(byte_len) => {
+                    pos += 4 + (byte_len as usize).div_ceil(entry) * entry;
+                    pos <= body.len()
+                }
+                None => false,
+            },
+        };
+        if !more {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Checks the strings of the summary section's records (as `mcap::Summary::read` finds them:
+/// from the footer's summary start to the end of the file) before that function parses them.
+pub fn summary_strings_fit(bytes: &[u8]) -> Result<(), String> {
+    // Footer record (opcode, length, 20-byte body) and end magic.
+    let Some(footer_at) = bytes.len().checked_sub(9 + 20 + MAGIC.len()) else {
+        return Ok(());
+    };
+    let summary_start = read_u64(bytes, footer_at + 9).unwrap_or(0);
+    let mut at = usize::try_from(summary_start).unwrap_or(usize::MAX);
+    while at < footer_at {
+        let (Some(&opcode), Some(len)) = (bytes.get(at), read_u64(bytes, at + 1)) else {
+            break;
+        };
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|len| bytes.get(at + 9..(at + 9).checked_add(len)?))
+        else {
+            break;
+        };
+        if opcode == op::CHUNK {
+            return Err(format!("a chunk at offset {at} in the summary section"));
+        }
+        if let Err(len) = strings_fit(opcode, body) {
+            return Err(format!(
+                "record {opcode:#04x} at offset {at}: a string of {len} bytes runs past its end"
+            ));
+        }
+        at += 9 + body.len();
+    }
+    Ok(())
+}
+
 /// Parses a chunk's header by hand, so that a chunk cut short still yields its leading records.
 fn chunk_header(body: &[u8]) -> Option<(ChunkHeader, usize)> {
     let start = read_u64(body, 0)?;
@@ -220,6 +334,9 @@ impl Iterator for ChunkRecords<'_> {
                     self.fed += n;
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    if let Err(len) = strings_fit(opcode, data) {
+                        return Some(Err(mcap::McapError::RecordTooLarge { opcode, len }));
+                    }
                     return Some(mcap::parse_record(opcode, data).map(Record::into_owned));
                 }
                 Err(e) => return Some(Err(e)),
@@ -345,6 +462,14 @@ pub fn read_record(
         }
         op::DATA_END | op::FOOTER => Step::End,
         op::SCHEMA | op::CHANNEL | op::MESSAGE | op::HEADER => {
+            if let Err(len) = strings_fit(opcode, body) {
+                ctx.report(
+                    ProblemKind::BadRecord,
+                    offset,
+                    format!("opcode {opcode:#04x}: a string of {len} bytes runs past its end"),
+                );
+                return Step::Next(next);
+            }
             match mcap::read::parse_record(opcode, body) {
                 Ok(Record::Schema { header, data }) => {
                     catalog.add_schema(&header, &data);
@@ -422,4 +547,32 @@ fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
         format!("{why}; nothing readable after it"),
     );
     Step::End
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut b = (s.len() as u32).to_le_bytes().to_vec();
+        b.extend(s.as_bytes());
+        b
+    }
+
+    #[test]
+    fn a_string_longer_than_its_record_is_caught_before_mcap_reserves_it() {
+        // Channel: id, schema id, topic, message encoding, metadata {"k": "v"}.
+        let mut body = vec![1, 0, 1, 0];
+        body.extend(string("/endoscope/image"));
+        body.extend(string("cdr"));
+        let map = [string("k"), string("v")].concat();
+        body.extend((map.len() as u32).to_le_bytes());
+        body.extend(map);
+        assert_eq!(strings_fit(op::CHANNEL, &body), Ok(()));
+        assert!(mcap::parse_record(op::CHANNEL, &body).is_ok());
+        body[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(strings_fit(op::CHANNEL, &body), Err(u64::from(u32::MAX)));
+        // Cut short, not overlong: left for mcap to report.
+        assert_eq!(strings_fit(op::CHANNEL, &body[..6]), Ok(()));
+    }
 }
