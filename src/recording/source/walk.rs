@@ -523,7 +523,7 @@ fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
             let plausible = match bytes[at] {
                 op::CHUNK => chunk_header(body).is_some_and(|(h, start)| {
                     (h.compression.is_empty() || h.compression == "zstd" || h.compression == "lz4")
-                        && start as u64 + h.compressed_size == len
+                        && h.compressed_size.checked_add(start as u64) == Some(len)
                 }),
                 _ => len == 4,
             };
