@@ -137,7 +137,7 @@ impl<'a> Source<'a> {
     /// A source over MCAP bytes in memory; `name` is used in problem reports.
     pub fn from_bytes(bytes: &'a [u8], name: String, options: ReadOptions) -> Source<'a> {
         let mut problems = ProblemLog::default();
-        let summary = match walk::summary_strings_fit(bytes)
+        let summary = match walk::check_summary(bytes)
             .and_then(|()| mcap::Summary::read(bytes).map_err(|e| e.to_string()))
         {
             Ok(s) => s,

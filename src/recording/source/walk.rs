@@ -176,9 +176,11 @@ pub fn strings_fit(opcode: u8, body: &[u8]) -> Result<(), u64> {
     Ok(())
 }
 
-/// Checks the strings of the summary section's records (as `mcap::Summary::read` finds them:
-/// from the footer's summary start to the end of the file) before that function parses them.
-pub fn summary_strings_fit(bytes: &[u8]) -> Result<(), String> {
+/// Checks the summary section's records (as `mcap::Summary::read` finds them: from the footer's
+/// summary start to the end of the file) before that function parses them: their strings, and
+/// that none is of a kind a summary section never holds (mcap's parser panics on some damaged
+/// ones, such as an attachment too short for its CRC; it would decompress a chunk).
+pub fn check_summary(bytes: &[u8]) -> Result<(), String> {
     // Footer record (opcode, length, 20-byte body) and end magic.
     let Some(footer_at) = bytes.len().checked_sub(9 + 20 + MAGIC.len()) else {
         return Ok(());
@@ -195,8 +197,19 @@ pub fn summary_strings_fit(bytes: &[u8]) -> Result<(), String> {
         else {
             break;
         };
-        if opcode == op::CHUNK {
-            return Err(format!("a chunk at offset {at} in the summary section"));
+        if matches!(
+            opcode,
+            op::HEADER
+                | op::MESSAGE
+                | op::CHUNK
+                | op::MESSAGE_INDEX
+                | op::ATTACHMENT
+                | op::METADATA
+                | op::DATA_END
+        ) {
+            return Err(format!(
+                "record {opcode:#04x} at offset {at} does not belong in the summary section"
+            ));
         }
         if let Err(len) = strings_fit(opcode, body) {
             return Err(format!(
@@ -334,6 +347,12 @@ impl Iterator for ChunkRecords<'_> {
                     self.fed += n;
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    // A chunk holds schemas, channels and messages: anything else is skipped
+                    // unparsed (mcap's parser panics on some damaged records, such as an
+                    // attachment too short for its CRC).
+                    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                        continue;
+                    }
                     if let Err(len) = strings_fit(opcode, data) {
                         return Some(Err(mcap::McapError::RecordTooLarge { opcode, len }));
                     }
@@ -574,5 +593,28 @@ mod tests {
         assert_eq!(strings_fit(op::CHANNEL, &body), Err(u64::from(u32::MAX)));
         // Cut short, not overlong: left for mcap to report.
         assert_eq!(strings_fit(op::CHANNEL, &body[..6]), Ok(()));
+    }
+
+    #[test]
+    fn a_summary_with_an_attachment_is_refused_before_mcap_parses_it() {
+        // An attachment with no room for its CRC (mcap's parse_record slices past it).
+        let mut body = vec![0; 16];
+        body.extend(string("a"));
+        body.extend(string("b"));
+        body.extend(0u64.to_le_bytes());
+        let mut file = MAGIC.to_vec();
+        file.push(op::ATTACHMENT);
+        file.extend((body.len() as u64).to_le_bytes());
+        file.extend(&body);
+        file.push(op::FOOTER);
+        file.extend(20u64.to_le_bytes());
+        file.extend((MAGIC.len() as u64).to_le_bytes()); // summary start
+        file.extend([0; 12]);
+        file.extend(MAGIC);
+        let err = check_summary(&file).unwrap_err();
+        assert!(
+            err.contains("does not belong in the summary section"),
+            "{err}"
+        );
     }
 }
