@@ -17,8 +17,11 @@ pub const KINDS: [MessageKind; 6] = [
     MessageKind::Annotation,
 ];
 
-pub const ENCODINGS: [WireEncoding; 3] =
-    [WireEncoding::Protobuf, WireEncoding::Ros2, WireEncoding::Json];
+pub const ENCODINGS: [WireEncoding; 3] = [
+    WireEncoding::Protobuf,
+    WireEncoding::Ros2,
+    WireEncoding::Json,
+];
 
 /// The number of (kind, encoding) channels a `decoders` input can pick.
 pub const CHANNELS: usize = KINDS.len() * ENCODINGS.len();
@@ -31,8 +34,14 @@ pub fn channel_of(selector: u8) -> (MessageKind, WireEncoding) {
 
 /// The first byte of a `decoders` input that picks `(kind, encoding)`.
 pub fn selector_of(kind: MessageKind, encoding: WireEncoding) -> u8 {
-    let k = KINDS.iter().position(|k| *k == kind).expect("a profile kind");
-    let e = ENCODINGS.iter().position(|e| *e == encoding).expect("a profile encoding");
+    let k = KINDS
+        .iter()
+        .position(|k| *k == kind)
+        .expect("a profile kind");
+    let e = ENCODINGS
+        .iter()
+        .position(|e| *e == encoding)
+        .expect("a profile encoding");
     (e * KINDS.len() + k) as u8
 }
 

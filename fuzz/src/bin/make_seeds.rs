@@ -83,7 +83,11 @@ fn main() -> Res<()> {
         let synth = synthetic(3, encoding)?;
         write(&source_dir, &format!("seed-synth-{e}.mcap"), &synth)?;
         if encoding == WireEncoding::Ros2 {
-            write(&source_dir, &format!("seed-synth-{e}-half.mcap"), &synth[..synth.len() / 2])?;
+            write(
+                &source_dir,
+                &format!("seed-synth-{e}-half.mcap"),
+                &synth[..synth.len() / 2],
+            )?;
         }
         if encoding == WireEncoding::Protobuf {
             messages = decode_all(&synth)?.into_iter().map(|(_, _, m)| m).collect();
