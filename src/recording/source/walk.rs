@@ -94,6 +94,133 @@ fn read_u32(b: &[u8], at: usize) -> Option<u32> {
     Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
 }
 
+/// A record's fields up to its last string, as far as finding the strings goes.
+#[derive(Debug, Clone, Copy)]
+enum Field {
+    Fixed(usize),
+    /// A u32 length, then that many bytes.
+    Str,
+    /// A u32 byte length, then string pairs.
+    StrMap,
+    /// A u32 byte length, then entries of this size.
+    IntMap(usize),
+}
+
+fn string_fields(opcode: u8) -> &'static [Field] {
+    use Field::*;
+    match opcode {
+        op::HEADER => &[Str, Str],
+        op::SCHEMA => &[Fixed(2), Str, Str],
+        op::CHANNEL => &[Fixed(4), Str, Str, StrMap],
+        op::CHUNK => &[Fixed(28), Str],
+        op::CHUNK_INDEX => &[Fixed(32), IntMap(10), Fixed(8), Str],
+        op::ATTACHMENT => &[Fixed(16), Str, Str],
+        op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
+        op::METADATA => &[Str, StrMap],
+        op::METADATA_INDEX => &[Fixed(16), Str],
+        _ => &[],
+    }
+}
+
+/// Checks that every string of a record fits in its body, before `mcap::parse_record`: mcap
+/// (through binrw) reserves a string's declared length, up to 4 GiB, before reading it. `Err`
+/// holds the first declared length that runs past the end; other damage is left to mcap.
+pub fn strings_fit(opcode: u8, body: &[u8]) -> Result<(), u64> {
+    let mut pos = 0usize;
+    let u32_at = |pos: &mut usize| -> Option<u64> {
+        let v = read_u32(body, *pos)?;
+        *pos += 4;
+        Some(u64::from(v))
+    };
+    let string = |pos: &mut usize| -> Result<bool, u64> {
+        let Some(len) = u32_at(pos) else {
+            return Ok(false);
+        };
+        if len > (body.len() - *pos) as u64 {
+            return Err(len);
+        }
+        *pos += len as usize;
+        Ok(true)
+    };
+    for field in string_fields(opcode) {
+        let more = match *field {
+            Field::Fixed(n) => {
+                pos += n;
+                pos <= body.len()
+            }
+            Field::Str => string(&mut pos)?,
+            Field::StrMap => match read_u32(body, pos) {
+                Some(byte_len) => {
+                    pos += 4;
+                    let start = pos;
+                    let mut more = true;
+                    while more && pos - start < byte_len as usize {
+                        more = string(&mut pos)? && string(&mut pos)?;
+                    }
+                    more
+                }
+                None => false,
+            },
+            Field::IntMap(entry) => match read_u32(body, pos) {
+                Some(byte_len) => {
+                    pos += 4 + (byte_len as usize).div_ceil(entry) * entry;
+                    pos <= body.len()
+                }
+                None => false,
+            },
+        };
+        if !more {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Checks the summary section's records (as `mcap::Summary::read` finds them: from the footer's
+/// summary start to the end of the file) before that function parses them: their strings, and
+/// that none is of a kind a summary section never holds (mcap's parser panics on some damaged
+/// ones, such as an attachment too short for its CRC; it would decompress a chunk).
+pub fn check_summary(bytes: &[u8]) -> Result<(), String> {
+    // Footer record (opcode, length, 20-byte body) and end magic.
+    let Some(footer_at) = bytes.len().checked_sub(9 + 20 + MAGIC.len()) else {
+        return Ok(());
+    };
+    let summary_start = read_u64(bytes, footer_at + 9).unwrap_or(0);
+    let mut at = usize::try_from(summary_start).unwrap_or(usize::MAX);
+    while at < footer_at {
+        let (Some(&opcode), Some(len)) = (bytes.get(at), read_u64(bytes, at + 1)) else {
+            break;
+        };
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|len| bytes.get(at + 9..(at + 9).checked_add(len)?))
+        else {
+            break;
+        };
+        if matches!(
+            opcode,
+            op::HEADER
+                | op::MESSAGE
+                | op::CHUNK
+                | op::MESSAGE_INDEX
+                | op::ATTACHMENT
+                | op::METADATA
+                | op::DATA_END
+        ) {
+            return Err(format!(
+                "record {opcode:#04x} at offset {at} does not belong in the summary section"
+            ));
+        }
+        if let Err(len) = strings_fit(opcode, body) {
+            return Err(format!(
+                "record {opcode:#04x} at offset {at}: a string of {len} bytes runs past its end"
+            ));
+        }
+        at += 9 + body.len();
+    }
+    Ok(())
+}
+
 /// Parses a chunk's header by hand, so that a chunk cut short still yields its leading records.
 fn chunk_header(body: &[u8]) -> Option<(ChunkHeader, usize)> {
     let start = read_u64(body, 0)?;
@@ -159,6 +286,85 @@ fn push_message(
     }
 }
 
+/// A record inside a chunk longer than this is damage (the profile's largest messages, raw frames,
+/// are tens of MB).
+const MAX_RECORD_IN_CHUNK: u64 = 256 << 20;
+
+/// The records of one chunk, like `mcap::read::ChunkReader` but with the length of each record
+/// bounded by the chunk's sizes and `MAX_RECORD_IN_CHUNK`: mcap reserves a compressed chunk's next
+/// record at its declared length before decompressing it, and `ChunkReader` sets no limit, so one
+/// damaged length asked for up to 2^64 bytes.
+struct ChunkRecords<'a> {
+    reader: mcap::sans_io::LinearReader,
+    /// Opcode and length of the chunk record, fed to the reader before `body`.
+    prefix: [u8; 9],
+    /// The chunk's header and (compressed) data.
+    body: &'a [u8],
+    fed: usize,
+}
+
+impl<'a> ChunkRecords<'a> {
+    fn new(header: &ChunkHeader, body: &'a [u8]) -> Self {
+        let header_len = 40 + header.compression.len() as u64;
+        let mut prefix = [op::CHUNK; 9];
+        prefix[1..].copy_from_slice(
+            &header_len
+                .saturating_add(header.compressed_size)
+                .to_le_bytes(),
+        );
+        let limit = header
+            .uncompressed_size
+            .max(body.len() as u64)
+            .min(MAX_RECORD_IN_CHUNK);
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(limit as usize);
+        ChunkRecords {
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            prefix,
+            body,
+            fed: 0,
+        }
+    }
+}
+
+impl Iterator for ChunkRecords<'_> {
+    type Item = mcap::McapResult<Record<'static>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let rest = match self.fed.checked_sub(self.prefix.len()) {
+                        None => &self.prefix[self.fed..],
+                        Some(at) => &self.body[at..],
+                    };
+                    let n = need.min(rest.len());
+                    self.reader.insert(n).copy_from_slice(&rest[..n]);
+                    self.reader.notify_read(n);
+                    self.fed += n;
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    // A chunk holds schemas, channels and messages: anything else is skipped
+                    // unparsed (mcap's parser panics on some damaged records, such as an
+                    // attachment too short for its CRC).
+                    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                        continue;
+                    }
+                    if let Err(len) = strings_fit(opcode, data) {
+                        return Some(Err(mcap::McapError::RecordTooLarge { opcode, len }));
+                    }
+                    return Some(mcap::parse_record(opcode, data).map(Record::into_owned));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// Reads a chunk record's body at `offset` (possibly cut short: `complete` false) into `out`.
 pub fn read_chunk(
     body: &[u8],
@@ -181,14 +387,12 @@ pub fn read_chunk(
             "chunk shorter than its header says",
         );
     }
-    let reader = match mcap::read::ChunkReader::new(header, data) {
-        Ok(r) => r,
-        Err(e) => {
-            ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
-            return;
-        }
-    };
-    for record in reader {
+    if !matches!(header.compression.as_str(), "" | "zstd" | "lz4") {
+        let e = mcap::McapError::UnsupportedCompression(header.compression.clone());
+        ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
+        return;
+    }
+    for record in ChunkRecords::new(&header, &body[..data_start.min(body.len()) + data.len()]) {
         match record {
             Ok(Record::Schema { header, data }) => catalog.add_schema(&header, &data),
             Ok(Record::Channel(c)) => catalog.add_channel(&c),
@@ -290,6 +494,14 @@ pub fn read_record(
         }
         op::DATA_END | op::FOOTER => Step::End,
         op::SCHEMA | op::CHANNEL | op::MESSAGE | op::HEADER => {
+            if let Err(len) = strings_fit(opcode, body) {
+                ctx.report(
+                    ProblemKind::BadRecord,
+                    offset,
+                    format!("opcode {opcode:#04x}: a string of {len} bytes runs past its end"),
+                );
+                return Step::Next(next);
+            }
             match mcap::read::parse_record(opcode, body) {
                 Ok(Record::Schema { header, data }) => {
                     catalog.add_schema(&header, &data);
@@ -343,7 +555,7 @@ fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
             let plausible = match bytes[at] {
                 op::CHUNK => chunk_header(body).is_some_and(|(h, start)| {
                     (h.compression.is_empty() || h.compression == "zstd" || h.compression == "lz4")
-                        && start as u64 + h.compressed_size == len
+                        && h.compressed_size.checked_add(start as u64) == Some(len)
                 }),
                 _ => len == 4,
             };
@@ -367,4 +579,55 @@ fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
         format!("{why}; nothing readable after it"),
     );
     Step::End
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut b = (s.len() as u32).to_le_bytes().to_vec();
+        b.extend(s.as_bytes());
+        b
+    }
+
+    #[test]
+    fn a_string_longer_than_its_record_is_caught_before_mcap_reserves_it() {
+        // Channel: id, schema id, topic, message encoding, metadata {"k": "v"}.
+        let mut body = vec![1, 0, 1, 0];
+        body.extend(string("/endoscope/image"));
+        body.extend(string("cdr"));
+        let map = [string("k"), string("v")].concat();
+        body.extend((map.len() as u32).to_le_bytes());
+        body.extend(map);
+        assert_eq!(strings_fit(op::CHANNEL, &body), Ok(()));
+        assert!(mcap::parse_record(op::CHANNEL, &body).is_ok());
+        body[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(strings_fit(op::CHANNEL, &body), Err(u64::from(u32::MAX)));
+        // Cut short, not overlong: left for mcap to report.
+        assert_eq!(strings_fit(op::CHANNEL, &body[..6]), Ok(()));
+    }
+
+    #[test]
+    fn a_summary_with_an_attachment_is_refused_before_mcap_parses_it() {
+        // An attachment with no room for its CRC (mcap's parse_record slices past it).
+        let mut body = vec![0; 16];
+        body.extend(string("a"));
+        body.extend(string("b"));
+        body.extend(0u64.to_le_bytes());
+        let mut file = MAGIC.to_vec();
+        file.push(op::ATTACHMENT);
+        file.extend((body.len() as u64).to_le_bytes());
+        file.extend(&body);
+        file.push(op::FOOTER);
+        file.extend(20u64.to_le_bytes());
+        file.extend((MAGIC.len() as u64).to_le_bytes()); // summary start
+        file.extend([0; 12]);
+        file.extend(MAGIC);
+        let err = check_summary(&file).unwrap_err();
+        assert!(
+            err.contains("does not belong in the summary section"),
+            "{err}"
+        );
+    }
 }
