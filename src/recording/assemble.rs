@@ -8,7 +8,7 @@ use std::sync::Arc;
 use crate::ground_truth;
 use crate::recording::annotation::DissectionAnnotation;
 use crate::recording::messages::{
-    CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, PixelEncoding, TipPoseMsg,
+    CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg, check_raw_layout,
 };
 use crate::recording::profile::Role;
 use crate::recording::source::problems::{Location, ProblemKind, ProblemLog};
@@ -157,19 +157,7 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), String> {
             step,
             data,
         } => {
-            let enc = PixelEncoding::parse(encoding)
-                .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
-            let row = u64::from(*width) * u64::from(enc.bytes_per_pixel());
-            if u64::from(*step) < row {
-                return Err(format!("step {step} is shorter than a row of {row} bytes"));
-            }
-            let need = u64::from(*step) * u64::from(height.saturating_sub(1)) + row;
-            if (data.len() as u64) < need {
-                return Err(format!(
-                    "{width}x{height} {encoding} needs {need} bytes, the message has {}",
-                    data.len()
-                ));
-            }
+            check_raw_layout(*width, *height, encoding, *step, data.len())?;
             (*width, *height)
         }
     };

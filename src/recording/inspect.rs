@@ -10,22 +10,16 @@ use crate::error::Result;
 use crate::recording::assemble::{AssembleOptions, Frames};
 use crate::recording::messages::ImagePayload;
 use crate::recording::profile::Role;
+use crate::recording::source::ReadMode;
 use crate::recording::source::problems::{Problem, ProblemKind};
-use crate::recording::source::{ChannelInfo, ReadMode};
-use crate::recording::stream::Recording;
+use crate::recording::stream::{ChannelCount, Recording};
 
-/// One channel's line of the report.
+/// One channel's line of the report: what it held, its rate, and the role it plays.
 #[derive(Debug, Clone, Serialize)]
 pub struct ChannelReport {
     #[serde(flatten)]
-    pub channel: ChannelInfo,
-    pub messages: u64,
-    pub decode_errors: u64,
-    pub first_log_time_ns: Option<u64>,
-    pub last_log_time_ns: Option<u64>,
+    pub count: ChannelCount,
     pub rate_hz: Option<f64>,
-    /// `ok`, `unknown schema (skipped)`, or why it cannot be decoded.
-    pub decoder: String,
     pub role: Option<Role>,
 }
 
@@ -126,34 +120,35 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport> {
         .channel_counts()
         .values()
         .map(|c| ChannelReport {
-            channel: c.channel.clone(),
-            messages: c.messages,
-            decode_errors: c.decode_errors,
-            first_log_time_ns: c.first_log_time_ns,
-            last_log_time_ns: c.last_log_time_ns,
+            count: c.clone(),
             rate_hz: match (c.first_log_time_ns, c.last_log_time_ns) {
                 (Some(a), Some(b)) if c.messages > 1 && b > a => {
                     Some((c.messages - 1) as f64 / ((b - a) as f64 * 1e-9))
                 }
                 _ => None,
             },
-            decoder: c.decoder.clone(),
             role: roles
                 .iter()
                 .find(|(_, t)| **t == c.channel.topic)
                 .map(|(r, _)| *r),
         })
         .collect();
-    channels.sort_by_key(|c| c.channel.id);
-    let start = channels.iter().filter_map(|c| c.first_log_time_ns).min();
-    let end = channels.iter().filter_map(|c| c.last_log_time_ns).max();
+    channels.sort_by_key(|c| (c.count.file, c.count.channel.id));
+    let start = channels
+        .iter()
+        .filter_map(|c| c.count.first_log_time_ns)
+        .min();
+    let end = channels
+        .iter()
+        .filter_map(|c| c.count.last_log_time_ns)
+        .max();
     Ok(InspectReport {
         path: file.path().display().to_string(),
         size_bytes: file.bytes().len() as u64,
         profile,
         library,
         read_mode: recording.stream(&Default::default()).modes()[0],
-        messages: channels.iter().map(|c| c.messages).sum(),
+        messages: channels.iter().map(|c| c.count.messages).sum(),
         time_range: start.zip(end).map(|(s, e)| TimeRange {
             start_ns: s,
             end_ns: e,
@@ -201,7 +196,12 @@ pub fn render_text(r: &InspectReport) -> String {
         "  {:<30} {:<32} {:<10} {:>8} {:>8}  {:<13} decoder",
         "topic", "schema", "encoding", "messages", "rate Hz", "role"
     );
-    for c in &r.channels {
+    for ChannelReport {
+        count: c,
+        rate_hz,
+        role,
+    } in &r.channels
+    {
         let _ = writeln!(
             out,
             "  {:<30} {:<32} {:<10} {:>8} {:>8}  {:<13} {}{}",
@@ -209,8 +209,8 @@ pub fn render_text(r: &InspectReport) -> String {
             c.channel.schema,
             c.channel.message_encoding,
             c.messages,
-            c.rate_hz.map_or("-".into(), |h| format!("{h:.1}")),
-            c.role.map_or("-", |r| r.name()),
+            rate_hz.map_or("-".into(), |h| format!("{h:.1}")),
+            role.map_or("-", |r| r.name()),
             c.decoder,
             if c.decode_errors > 0 {
                 format!(", {} decode errors", c.decode_errors)

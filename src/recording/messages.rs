@@ -60,6 +60,33 @@ pub enum ImagePayload {
     },
 }
 
+/// Checks that raw rows of `width` x `height` pixels in `encoding`, `step` bytes apart, fit in
+/// `len` bytes; returns the pixel encoding.
+pub fn check_raw_layout(
+    width: u32,
+    height: u32,
+    encoding: &str,
+    step: u32,
+    len: usize,
+) -> Result<PixelEncoding, String> {
+    let enc = PixelEncoding::parse(encoding)
+        .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
+    if width == 0 || height == 0 {
+        return Err(format!("zero-sized image ({width}x{height})"));
+    }
+    let row = u64::from(width) * u64::from(enc.bytes_per_pixel());
+    if u64::from(step) < row {
+        return Err(format!("step {step} is shorter than a row of {row} bytes"));
+    }
+    let need = u64::from(step) * u64::from(height - 1) + row;
+    if (len as u64) < need {
+        return Err(format!(
+            "{width}x{height} {encoding} needs {need} bytes, the message has {len}"
+        ));
+    }
+    Ok(enc)
+}
+
 /// An endoscope frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImageMsg {
@@ -82,16 +109,9 @@ impl ImageMsg {
                 step,
                 data,
             } => {
-                let enc = PixelEncoding::parse(encoding)
-                    .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
-                let (w, h, step) = (*width as usize, *height as usize, *step as usize);
+                let enc = check_raw_layout(*width, *height, encoding, *step, data.len())?;
+                let (w, step) = (*width as usize, *step as usize);
                 let bpp = enc.bytes_per_pixel() as usize;
-                if w == 0 || h == 0 || step < w * bpp || data.len() < step * (h - 1) + w * bpp {
-                    return Err(format!(
-                        "{width}x{height} {encoding} does not fit {} bytes",
-                        data.len()
-                    ));
-                }
                 let mut out = image::RgbImage::new(*width, *height);
                 for (y, row) in out.rows_mut().enumerate() {
                     let src = &data[y * step..y * step + w * bpp];
