@@ -34,7 +34,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.select.assemble_options(),
         &args.out,
         &options,
-        |n| bar.set_position(n),
+        |n, total| {
+            bar.set_length(total);
+            bar.set_position(n)
+        },
     )?;
     bar.finish_and_clear();
     eprintln!(

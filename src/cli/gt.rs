@@ -31,7 +31,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &args.export,
         args.resolution,
         &GtOptions::default().with_kappa(args.kappa),
-        |n| bar.set_position(n),
+        |n, total| {
+            bar.set_length(total);
+            bar.set_position(n)
+        },
     )?;
     bar.finish_and_clear();
     eprintln!(

@@ -39,17 +39,18 @@ fn write_png_l(path: &Path, width: u32, height: u32, levels: Vec<u8>) -> Result<
 }
 
 /// One 8-bit PNG (`round(255·C)`) per annotated frame, named `<image_timestamp_ns>.png`, at
-/// `resolution` or the frame's own size.
+/// `resolution` or the frame's own size. `progress` gets (maps written, annotations in the recording).
 pub fn export_gt(
     recording: &Recording,
     assemble: AssembleOptions,
     dir: &Path,
     resolution: Option<(u32, u32)>,
     gt: &GtOptions,
-    mut progress: impl FnMut(u64),
+    mut progress: impl FnMut(u64, u64),
 ) -> Result<GtExportSummary> {
     create_dir(dir)?;
     let mut frames = Frames::new(recording, assemble);
+    let total = frames.annotation_count() as u64;
     let (mut maps, mut size) = (0u64, (0, 0));
     for frame in frames.by_ref() {
         let Some(ann) = &frame.annotation else {
@@ -65,7 +66,7 @@ pub fn export_gt(
         )?;
         maps += 1;
         size = (w, h);
-        progress(maps);
+        progress(maps, total);
     }
     Ok(GtExportSummary {
         maps,
@@ -156,7 +157,7 @@ pub fn export_mmseg(
     assemble: AssembleOptions,
     dir: &Path,
     options: &ExportOptions,
-    mut progress: impl FnMut(u64),
+    mut progress: impl FnMut(u64, u64),
 ) -> Result<ExportSummary> {
     if !(options.val_fraction >= 0.0 && options.val_fraction < 1.0) {
         return Err(Error::InvalidArgument(format!(
@@ -192,6 +193,7 @@ pub fn export_mmseg(
     let mut entries: BTreeMap<String, TrajectoryEntry> = BTreeMap::new();
     let (mut training, mut validation, mut k) = (0u64, 0u64, 0u64);
     let mut frames = Frames::new(recording, assemble);
+    let total = frames.annotation_count() as u64;
     for frame in frames.by_ref() {
         let Some(ann) = frame.annotation.clone() else {
             continue;
@@ -241,7 +243,7 @@ pub fn export_mmseg(
         } else {
             training += 1;
         }
-        progress(training + validation);
+        progress(training + validation, total);
     }
     let json_path = dir.join("trajectories.json");
     let json = serde_json::to_vec_pretty(&entries).map_err(|e| Error::Encode {
