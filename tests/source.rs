@@ -501,3 +501,43 @@ fn lz4_uncompressed_and_unchunked_files_read_like_zstd() {
         );
     }
 }
+
+#[test]
+fn annotations_logged_after_the_selected_window_still_reach_their_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("late.mcap");
+    let good = jpeg(32, 24);
+    let square = vec![[4.0, 4.0], [28.0, 4.0], [28.0, 20.0], [4.0, 20.0]];
+    let mut out: Vec<RawOut> = (0..10u64)
+        .map(|k| {
+            let t = T0 + k * 100 * MS;
+            RawOut::valid(
+                topics::IMAGE_COMPRESSED,
+                WireEncoding::Protobuf,
+                t,
+                &image(t, good.clone()),
+            )
+        })
+        .collect();
+    // The annotator publishes the annotation of the image at 400 ms two seconds later.
+    let a = annotation(T0 + 400 * MS, vec![[5.0, 12.0], [27.0, 12.0]], square);
+    out.push(RawOut::valid(
+        topics::ANNOTATION,
+        WireEncoding::Json,
+        T0 + 2400 * MS,
+        &a,
+    ));
+    write_mcap(&path, Some(Some(mcap::Compression::Zstd)), &out);
+    let window = AssembleOptions::default().with_range(
+        Some(TimeBound::SecondsFromStart(0.2)),
+        Some(TimeBound::SecondsFromStart(0.5)),
+    );
+    let (frames, p) = frames_of(&[&path], window);
+    assert_eq!(frames.len(), 4);
+    let annotated: Vec<u64> = frames
+        .iter()
+        .filter(|f| f.annotation.is_some())
+        .map(|f| (f.log_time_ns - T0) / MS)
+        .collect();
+    assert_eq!(annotated, vec![400], "{p:?}");
+}

@@ -239,9 +239,14 @@ impl<'a> Frames<'a> {
             .iter()
             .fold(0.0f64, |a, b| a.max(*b))
             .mul_add(1e9, 0.5e9) as u64;
+        // Annotations of the selected frames may be logged before or after their images: read
+        // far enough to meet them.
+        let annotation_times = pre.annotated.range(range.0..=range.1).map(|(_, log)| *log);
+        let (first_annotation, last_annotation) =
+            annotation_times.fold((u64::MAX, 0), |(lo, hi), t| (lo.min(t), hi.max(t)));
         let read = ReadOptions {
-            start_ns: (range.0 > 0).then(|| range.0.saturating_sub(lead_ns)),
-            end_ns: (range.1 < u64::MAX).then_some(range.1),
+            start_ns: (range.0 > 0).then(|| range.0.saturating_sub(lead_ns).min(first_annotation)),
+            end_ns: (range.1 < u64::MAX).then_some(range.1.max(last_annotation)),
             topics: (!options.all_channels).then(|| roles.values().cloned().collect()),
         };
         let role_of_topic = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
