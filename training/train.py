@@ -382,7 +382,7 @@ def eval_confidence(model: nn.Module, split) -> dict:
         wmse += weighted_mse(p, g).item() * len(idx)
         mse += F.mse_loss(p, g).item() * len(idx)
         mae += (p - g).abs().mean().item() * len(idx)
-        pm, gm = p > 0.5 * 255, g > 0
+        pm, gm = p > 0.5 * 255, g > 0.5 * 255  # margin IoU as DESIGN section 7: both above half confidence
         inter += (pm & gm).sum().item()
         union += (pm | gm).sum().item()
     return {"val_weighted_mse": wmse / n, "val_mse": mse / n, "val_mae": mae / n, "val_iou": inter / max(union, 1)}
@@ -420,8 +420,8 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="an `esd-replay export` folder, or a folder of them")
     ap.add_argument("--out", type=Path, required=True, help="where trajectory.onnx/.json and confidence.onnx/.json go")
     ap.add_argument("--task", choices=["all", "trajectory", "confidence"], default="all")
-    ap.add_argument("--epochs-trajectory", type=int, default=20)
-    ap.add_argument("--epochs-confidence", type=int, default=18)
+    ap.add_argument("--epochs-trajectory", type=int, default=40)
+    ap.add_argument("--epochs-confidence", type=int, default=45)
     ap.add_argument("--confidence-crop", type=int, default=112,
                     help="train the confidence model on square crops of this size (a multiple of 4; 224: whole frames)")
     ap.add_argument("--trained-on", default="", help="the data's provenance, written into the cards")
@@ -467,7 +467,7 @@ def main() -> None:
         s["onnx_max_abs_diff_vs_torch"] = export_onnx(model, ex, args.out / "confidence.onnx", "image", "confidence")
         s.update(epochs=args.epochs_confidence, batch_size=bs, lr=lr, crop=args.confidence_crop)
         write_card(args.out / "confidence.json", {
-            "name": "esd-replay-unet-synth", "version": VERSION, "task": "confidence",
+            "name": "esd-replay-encdec-synth", "version": VERSION, "task": "confidence",
             "input": "image", "output": "confidence", "height": CONF_SIZE, "width": CONF_SIZE,
             "normalization": norm, "scale": 255,
             "trained_on": args.trained_on,
