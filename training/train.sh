@@ -5,12 +5,14 @@
 #   3. `esd-replay export` of each (mmseg layout + trajectories.json, clips held out for validation)
 #   4. train.py: trains both models, exports ONNX, writes the model cards
 # Usage: training/train.sh            (ESD_REPLAY=/path/to/esd-replay to skip `cargo build --release`)
-# Environment: EPOCHS_TRAJ, EPOCHS_CONF (defaults in train.py), DATA (default training/data).
+# Environment: EPOCHS_TRAJ, EPOCHS_CONF (defaults in train.py), DATA (default training/data),
+# OUT (default models/: the committed default models are overwritten).
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 DATA="${DATA:-$HERE/data}"
 VENV="$HERE/.venv"
+OUT="${OUT:-$ROOT/models}"
 
 if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
@@ -45,6 +47,7 @@ for s in $SEEDS; do
 done
 
 cd "$HERE"
-"$VENV/bin/python" train.py --data "$DATA/export" --out "$ROOT/models" \
+mkdir -p "$OUT"
+"$VENV/bin/python" train.py --data "$DATA/export" --out "$OUT" \
     --trained-on "esd-replay synth --frames $FRAMES --fps $FPS --size $SIZE --seed {$(echo $SEEDS | tr ' ' ,)}; esd-replay export --split-by clip --val-fraction 0.2 and esd-replay gt --resolution 224x224 (per recording)" \
     ${EPOCHS_TRAJ:+--epochs-trajectory $EPOCHS_TRAJ} ${EPOCHS_CONF:+--epochs-confidence $EPOCHS_CONF}
