@@ -28,6 +28,10 @@ pub enum Error {
     Image(#[from] image::ImageError),
     #[error(transparent)]
     Corrupt(#[from] crate::corrupt::CorruptError),
+    #[error("model {path}: {message}")]
+    Model { path: PathBuf, message: String },
+    #[error("Rerun: {0}")]
+    Rerun(String),
 }
 
 impl Error {
@@ -36,6 +40,10 @@ impl Error {
             path: path.into(),
             source,
         }
+    }
+
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Error::InvalidArgument(message.into())
     }
 }
 

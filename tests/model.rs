@@ -1,0 +1,208 @@
+//! Model cards, preprocessing and the mock engine (the ONNX engines are tested on the
+//! PyTorch-exported fixtures in `tests/backends.rs`).
+
+use std::path::Path;
+
+use esd_replay::model::card::{ModelCard, Normalization, TensorSpec};
+use esd_replay::model::mock::MockBackend;
+use esd_replay::model::preprocess::{normalize_into, resize_bilinear, stacked_input, to_image_px};
+use esd_replay::model::{Engine, InferenceError, Model};
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const TRAJECTORY: &str = r#"{"task": "trajectory", "name": "t", "input": "frames", "output": "points", "frames": 3,
+  "frame_interval_s": 1.0, "height": 32, "width": 32, "layout": "frames_on_channels_oldest_first",
+  "normalization": {"scale": 0.00392156862745098, "mean": [0.5, 0.5, 0.5], "std": [0.25, 0.25, 0.25]},
+  "points": 6, "coordinates": "model_input_pixels"}"#;
+
+const CONFIDENCE: &str = r#"{"task": "confidence", "input": "image", "output": "confidence", "height": 28, "width": 28,
+  "normalization": {"scale": 0.00392156862745098, "mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225]}, "scale": 255}"#;
+
+#[test]
+fn cards_parse_and_state_their_tensor_shapes() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = ModelCard::load(&write(dir.path(), "t.json", TRAJECTORY)).unwrap();
+    assert_eq!(t.input_shape(), [1, 9, 32, 32]);
+    assert_eq!(t.output_shape(), vec![1, 6, 2]);
+    let c = ModelCard::load(&write(dir.path(), "c.json", CONFIDENCE)).unwrap();
+    assert_eq!(c.input_shape(), [1, 3, 28, 28]);
+    assert_eq!(c.output_shape(), vec![1, 1, 28, 28]);
+    assert_eq!(
+        ModelCard::onnx_path(Path::new("models/c.json")),
+        Path::new("models/c.onnx")
+    );
+}
+
+#[test]
+fn bad_cards_and_missing_models_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (r#"{"task": "segmentation"}"#, "invalid model card"),
+        (
+            &TRAJECTORY.replace("\"height\": 32", "\"height\": 0"),
+            "no pixels",
+        ),
+        (
+            &CONFIDENCE.replace("[0.229, 0.224, 0.225]", "[0.229, 0.0, 0.225]"),
+            "positive std",
+        ),
+        ("{", "invalid model card"),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let err = ModelCard::load(&write(dir.path(), &format!("{i}.json"), text))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(needle), "{err}");
+    }
+    let card = write(dir.path(), "alone.json", CONFIDENCE);
+    let err = Model::load(&card, &Engine::tract())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("model file not found"), "{err}");
+    let err = ModelCard::load(&dir.path().join("absent.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("absent.json"), "{err}");
+}
+
+#[test]
+fn graph_checks_name_rank_size_and_dtype() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = ModelCard::load(&write(dir.path(), "c.json", CONFIDENCE)).unwrap();
+    let spec = |name: &str, shape: &[Option<usize>], f32: bool| TensorSpec {
+        name: name.into(),
+        shape: shape.to_vec(),
+        is_f32: f32,
+    };
+    let good_in = spec("image", &[Some(1), Some(3), Some(28), Some(28)], true);
+    let good_out = spec("confidence", &[Some(1), Some(1), Some(28), Some(28)], true);
+    assert!(c.check_graph(&good_in, &good_out).is_ok());
+    // A symbolic batch is fine.
+    assert!(
+        c.check_graph(
+            &spec("image", &[None, Some(3), Some(28), Some(28)], true),
+            &good_out
+        )
+        .is_ok()
+    );
+    for (input, output, needle) in [
+        (
+            spec("x", &[Some(1), Some(3), Some(28), Some(28)], true),
+            good_out.clone(),
+            "named \"x\"",
+        ),
+        (
+            spec("image", &[Some(1), Some(3), Some(32), Some(32)], true),
+            good_out.clone(),
+            "[1, 3, 32, 32]",
+        ),
+        (
+            spec("image", &[Some(3), Some(28), Some(28)], true),
+            good_out.clone(),
+            "the card needs",
+        ),
+        (
+            good_in.clone(),
+            spec("confidence", &[Some(1), Some(1), Some(28), Some(28)], false),
+            "not float32",
+        ),
+    ] {
+        let err = c.check_graph(&input, &output).unwrap_err();
+        assert!(err.contains(needle), "{err}");
+    }
+}
+
+#[test]
+fn normalisation_is_scale_then_mean_and_std_per_rgb_plane() {
+    let norm = Normalization {
+        scale: 1.0 / 255.0,
+        mean: [0.485, 0.456, 0.406],
+        std: [0.229, 0.224, 0.225],
+    };
+    let img = image::RgbImage::from_fn(2, 1, |x, _| {
+        if x == 0 {
+            image::Rgb([255, 0, 51])
+        } else {
+            image::Rgb([0, 255, 102])
+        }
+    });
+    let mut out = vec![0.0; 6];
+    normalize_into(&img, &norm, &mut out);
+    let expect = |v: f32, c: usize| (v / 255.0 - norm.mean[c]) / norm.std[c];
+    let want = [
+        expect(255.0, 0),
+        expect(0.0, 0),
+        expect(0.0, 1),
+        expect(255.0, 1),
+        expect(51.0, 2),
+        expect(102.0, 2),
+    ];
+    for (o, w) in out.iter().zip(want) {
+        assert!((o - w).abs() < 1e-5, "{o} vs {w}");
+    }
+    // Frames stack on channels, oldest first.
+    let a = image::RgbImage::from_pixel(4, 4, image::Rgb([0, 0, 0]));
+    let b = image::RgbImage::from_pixel(4, 4, image::Rgb([255, 255, 255]));
+    let s = stacked_input(&[&a, &b], 2, 2, &norm);
+    assert_eq!(s.len(), 2 * 3 * 4);
+    assert!((s[0] - expect(0.0, 0)).abs() < 1e-5 && (s[12] - expect(255.0, 0)).abs() < 1e-5);
+}
+
+#[test]
+fn bilinear_resize_keeps_flat_images_and_averages_on_downscale() {
+    let flat = image::RgbImage::from_pixel(37, 23, image::Rgb([10, 200, 77]));
+    assert!(
+        resize_bilinear(&flat, 16, 9)
+            .pixels()
+            .all(|p| p.0 == [10, 200, 77])
+    );
+    // A 2x2 checker down to 1x1 is the mean.
+    let checker = image::RgbImage::from_fn(2, 2, |x, y| {
+        if (x + y) % 2 == 0 {
+            image::Rgb([0, 0, 0])
+        } else {
+            image::Rgb([200, 100, 50])
+        }
+    });
+    let one = resize_bilinear(&checker, 1, 1);
+    assert_eq!(one.get_pixel(0, 0).0, [100, 50, 25]);
+}
+
+#[test]
+fn predictions_map_back_to_image_pixels() {
+    let p = to_image_px(&[[64.0, 32.0], [128.0, 128.0]], 128, 128, 1300, 1024);
+    assert_eq!(p, vec![[650.0, 256.0], [1300.0, 1024.0]]);
+}
+
+#[test]
+fn the_mock_is_deterministic_and_its_nan_output_is_an_inference_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let card = ModelCard::load(&write(dir.path(), "t.json", TRAJECTORY)).unwrap();
+    let input: Vec<f32> = (0..9 * 32 * 32).map(|i| (i % 17) as f32 / 17.0).collect();
+    let mut m = Model::with_backend(card.clone(), Box::new(MockBackend::new(card.clone())));
+    let a = m.run(&input).unwrap();
+    assert_eq!(a.len(), 12);
+    assert_eq!(a, m.run(&input).unwrap());
+    let other: Vec<f32> = input.iter().map(|v| v + 1.0).collect();
+    assert_ne!(a, m.run(&other).unwrap());
+    let mut nan = Model::with_backend(
+        card.clone(),
+        Box::new(MockBackend::new(card).with_nan(true)),
+    );
+    assert_eq!(
+        nan.run(&input),
+        Err(InferenceError::NonFinite {
+            count: 12,
+            total: 12
+        })
+    );
+    assert!(matches!(
+        m.run(&input[..10]),
+        Err(InferenceError::Backend { .. })
+    ));
+}
