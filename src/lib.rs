@@ -7,7 +7,10 @@ pub mod dataset;
 pub mod error;
 pub mod ground_truth;
 pub mod metrics;
+pub mod model;
 pub mod output;
+pub mod pipeline;
 pub mod recording;
+pub mod robustness;
 
 pub use error::{Error, Result};

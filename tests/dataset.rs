@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::{RawOut, bin, demo, run_ok, write_mcap};
-use esd_replay::dataset::{GtSource, frame_ground_truth};
+use esd_replay::dataset::{GtSource, RenderOn, frame_ground_truth};
 use esd_replay::ground_truth::{GtOptions, confidence_map};
 use esd_replay::metrics::{confidence_errors, resample_by_arc_length, trajectory_metrics};
 use esd_replay::recording::annotation::DissectionAnnotation;
@@ -176,9 +176,11 @@ fn export_then_import_keeps_images_maps_annotations_and_metrics() {
         let mut no_polygons = b.clone();
         no_polygons.annotation = None;
         let (recorded, source) =
-            frame_ground_truth(&no_polygons, 650, 512, &gt).expect("a recorded map");
+            frame_ground_truth(&no_polygons, 650, 512, &gt, RenderOn::AllCores)
+                .expect("a recorded map");
         assert_eq!(source, GtSource::Recorded);
-        let (rendered, source) = frame_ground_truth(b, 650, 512, &gt).unwrap();
+        let (rendered, source) =
+            frame_ground_truth(b, 650, 512, &gt, RenderOn::ThisThread).unwrap();
         assert_eq!(source, GtSource::Annotation);
         assert!(
             recorded

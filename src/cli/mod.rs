@@ -1,9 +1,13 @@
 //! The command line: clap definitions and dispatch, one module per subcommand.
 
+mod eval;
 mod export;
 mod gt;
 mod import;
 mod inspect;
+mod replay;
+mod robustness;
+mod run_args;
 mod select;
 mod synth;
 
@@ -28,6 +32,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: run both models on every frame, compare with the ground truth, log to Rerun.
+    Replay(Box<replay::Args>),
+    /// Metrics only (per frame, per clip, run; the paper's units), no Rerun output.
+    Eval(Box<eval::Args>),
+    /// The paper's robustness protocol: 13 corruptions x 5 severities on every annotated frame.
+    Robustness(Box<robustness::Args>),
     /// Write a synthetic but realistic ESD recording (the demo and test data).
     Synth(synth::Args),
     /// Describe a recording: channels, schemas, counts, time range, images, annotations, roles.
@@ -56,6 +66,9 @@ impl std::error::Error for UsageError {}
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Replay(args) => replay::run(*args),
+        Command::Eval(args) => eval::run(*args),
+        Command::Robustness(args) => robustness::run(*args),
         Command::Synth(args) => synth::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Gt(args) => gt::run(args),

@@ -21,6 +21,14 @@ pub enum GtSource {
     Recorded,
 }
 
+/// Where a ground-truth map is rendered: split over all cores (one frame at a time, as `gt`
+/// does), or on the calling thread (a worker of the replay pool, which is already parallel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RenderOn {
+    AllCores,
+    ThisThread,
+}
+
 /// A frame's ground-truth confidence map at `width` x `height`: from its annotation when it has
 /// one, else from a recorded map; `None` when it has neither (or the recorded map is unusable).
 pub fn frame_ground_truth(
@@ -28,12 +36,14 @@ pub fn frame_ground_truth(
     width: u32,
     height: u32,
     opts: &GtOptions,
+    on: RenderOn,
 ) -> Option<(ConfidenceMap, GtSource)> {
     if let Some(ann) = &frame.annotation {
-        return Some((
-            render_parallel(ann, width, height, opts),
-            GtSource::Annotation,
-        ));
+        let map = match on {
+            RenderOn::AllCores => render_parallel(ann, width, height, opts),
+            RenderOn::ThisThread => crate::ground_truth::confidence_map(ann, width, height, opts),
+        };
+        return Some((map, GtSource::Annotation));
     }
     let recorded = frame.gt_confidence.as_ref()?.to_rgb().ok()?;
     let gray = image::DynamicImage::ImageRgb8(recorded).to_luma8();

@@ -45,6 +45,11 @@ impl AtomicFile {
         &self.target
     }
 
+    /// The temporary file, for writers that open the path themselves (Rerun's file sink).
+    pub fn temp_path(&self) -> &Path {
+        self.temp.path()
+    }
+
     /// A buffered writer over the temporary file.
     pub fn writer(&self) -> Result<BufWriter<File>> {
         let file = self
@@ -62,6 +67,12 @@ impl AtomicFile {
             .and_then(|_| writer.seek(SeekFrom::End(0)).map(|_| ()))
             .map_err(|e| Error::io(self.temp.path(), e))?;
         drop(writer);
+        self.persist()
+    }
+
+    /// Syncs the temporary file (written through [`AtomicFile::temp_path`] or a writer that was
+    /// flushed) and renames it onto the target.
+    pub fn persist(self) -> Result<PathBuf> {
         let file = self.temp.as_file();
         file.sync_all()
             .map_err(|e| Error::io(self.temp.path(), e))?;

@@ -1,3 +1,7 @@
-//! Outputs: files written atomically (and, later, Rerun recordings and report serialisers).
+//! Outputs: files written atomically, Rerun recordings (layout, blueprint, destinations), and the
+//! report serialisers.
 
 pub mod atomic;
+pub mod colormap;
+pub mod report;
+pub mod rerun;

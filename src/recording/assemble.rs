@@ -173,10 +173,14 @@ struct Prepass {
     channels: Vec<ChannelInfo>,
     start_ns: u64,
     annotated: BTreeMap<u64, u64>,
+    /// Messages per topic over all files, when every file's summary counts them.
+    topic_counts: Option<BTreeMap<String, u64>>,
 }
 
 /// The frames of a recording, in log-time order.
 pub struct Frames<'a> {
+    /// The frames the summary promises (no time range), for progress bars.
+    expected_frames: Option<u64>,
     stream: MessageStream<'a>,
     roles: BTreeMap<Role, String>,
     role_of_topic: HashMap<String, Role>,
@@ -250,7 +254,16 @@ impl<'a> Frames<'a> {
             topics: (!options.all_channels).then(|| roles.values().cloned().collect()),
         };
         let role_of_topic = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
+        let expected_frames = match (&pre.topic_counts, roles.get(&Role::Image)) {
+            (Some(counts), Some(topic)) if options.start.is_none() && options.end.is_none() => {
+                counts
+                    .get(topic)
+                    .map(|n| n.div_ceil(u64::from(options.every.max(1))))
+            }
+            _ => None,
+        };
         Frames {
+            expected_frames,
             stream: recording.stream(&read),
             roles,
             role_of_topic,
@@ -288,6 +301,12 @@ impl<'a> Frames<'a> {
     }
 
     /// Annotations in the recording (whether or not their frames are selected).
+    /// How many frames the recordings' summaries promise (indexed files, no time range); the
+    /// frames delivered may be fewer (damage) — an estimate for progress.
+    pub fn expected_frames(&self) -> Option<u64> {
+        self.expected_frames
+    }
+
     pub fn annotation_count(&self) -> usize {
         self.annotated.len()
     }
@@ -597,9 +616,18 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
     let mut channels: Vec<ChannelInfo> = Vec::new();
     let mut by_topic: BTreeMap<String, BTreeMap<u64, u64>> = BTreeMap::new();
     let mut start_ns = u64::MAX;
+    let mut topic_counts: Option<BTreeMap<String, u64>> = Some(BTreeMap::new());
     for file in &recording.files {
         let mut registry = SchemaRegistry::default();
         let probe = Source::new(file, ReadOptions::default());
+        match (probe.topic_counts(), topic_counts.as_mut()) {
+            (Some(counts), Some(all)) => {
+                for (t, n) in counts {
+                    *all.entry(t.clone()).or_insert(0) += n;
+                }
+            }
+            _ => topic_counts = None,
+        }
         // Indexed files: channels and start time from the summary, and only the chunks that hold
         // annotations are read. Others are read through once.
         let annotation_topics: Option<BTreeSet<String>> =
@@ -657,5 +685,6 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
         channels,
         start_ns: if start_ns == u64::MAX { 0 } else { start_ns },
         annotated,
+        topic_counts,
     }
 }

@@ -6,7 +6,7 @@ mod registry;
 mod walk;
 
 use std::cmp::Reverse;
-use std::collections::{BTreeSet, BinaryHeap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, BinaryHeap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -130,6 +130,8 @@ pub struct Source<'a> {
     sequence: u64,
     last_time_per_channel: HashMap<u16, u64>,
     expected_messages: Option<u64>,
+    /// Messages per topic from the summary's statistics (indexed files).
+    topic_counts: Option<BTreeMap<String, u64>>,
     stats_start_ns: Option<u64>,
     delivered: u64,
 }
@@ -184,6 +186,7 @@ impl<'a> Source<'a> {
             sequence: 0,
             last_time_per_channel: HashMap::new(),
             expected_messages: None,
+            topic_counts: None,
             stats_start_ns: None,
             delivered: 0,
         };
@@ -225,6 +228,15 @@ impl<'a> Source<'a> {
                     && source.options.end_ns.is_none()
                     && source.options.topics.is_none();
                 source.stats_start_ns = summary.stats.as_ref().map(|s| s.message_start_time);
+                source.topic_counts = summary.stats.as_ref().map(|s| {
+                    let mut counts = BTreeMap::new();
+                    for (id, n) in &s.channel_message_counts {
+                        if let Some(c) = summary.channels.get(id) {
+                            *counts.entry(c.topic.clone()).or_insert(0) += n;
+                        }
+                    }
+                    counts
+                });
                 source.expected_messages = summary
                     .stats
                     .as_ref()
@@ -273,6 +285,11 @@ impl<'a> Source<'a> {
         let mut c: Vec<_> = self.catalog.channels.values().cloned().collect();
         c.sort_by_key(|c| c.id);
         c
+    }
+
+    /// Messages per topic according to the summary's statistics (indexed files with statistics).
+    pub fn topic_counts(&self) -> Option<&BTreeMap<String, u64>> {
+        self.topic_counts.as_ref()
     }
 
     /// The first message's log time according to the summary (indexed files).

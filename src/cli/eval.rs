@@ -1,0 +1,59 @@
+//! `esd-replay eval`: both models on every selected frame, metrics against the ground truth per
+//! frame, per clip and over the run (the paper's units), no Rerun output.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use esd_replay::output::atomic::AtomicFile;
+use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
+
+use super::run_args::{
+    CheckArgs, ModelArgs, config, finish, prepare, run_with_progress, setup, stop_flag,
+};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    select: super::select::Selection,
+    #[command(flatten)]
+    models: ModelArgs,
+    #[command(flatten)]
+    checks: CheckArgs,
+    /// Write the report (per frame, per clip, run) as JSON (the same as --report).
+    #[arg(long, value_name = "F.json")]
+    json: Option<PathBuf>,
+    /// Write the per-frame metrics as CSV.
+    #[arg(long, value_name = "F.csv")]
+    csv: Option<PathBuf>,
+    /// Also print the per-frame table (frames with a ground truth).
+    #[arg(long)]
+    per_frame: bool,
+}
+
+fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    let file = AtomicFile::create(path)?;
+    let mut w = file.writer()?;
+    std::io::Write::write_all(&mut w, text.as_bytes())
+        .map_err(|e| esd_replay::Error::io(path, e))?;
+    file.commit(w)?;
+    Ok(())
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let cfg = config(&args.select, &args.models, &args.checks)?;
+    let prepared = prepare(cfg)?;
+    let stop = stop_flag();
+    let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |_| Ok(()))?;
+    let report = Report::new(setup(&prepared), &totals, frames, 1, None);
+    if args.per_frame {
+        println!("{}", frames_table(&report));
+    }
+    println!("{}", terminal_tables(&report));
+    if let Some(path) = &args.json {
+        write(path, &report.to_json())?;
+    }
+    if let Some(path) = &args.csv {
+        write(path, &frames_csv(&report.frames))?;
+    }
+    finish(&report, args.checks.report.as_deref(), &totals)
+}

@@ -1,0 +1,149 @@
+//! `esd-replay replay`: the main job — stream the recordings, run both models in the worker
+//! pool, compare with the ground truth, and log everything to Rerun.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use esd_replay::output::report::{Report, markdown_summary, terminal_tables};
+use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink, Split};
+
+use super::UsageError;
+use super::run_args::{
+    CheckArgs, ModelArgs, config, finish, parse_corruption, prepare, run_with_progress, setup,
+    stop_flag,
+};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    select: super::select::Selection,
+    #[command(flatten)]
+    models: ModelArgs,
+    #[command(flatten)]
+    checks: CheckArgs,
+    /// The Rerun recording to write (default: beside the first recording, `REC.rrd`).
+    #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect"])]
+    output: Option<PathBuf>,
+    /// Start a viewer and stream to it (`rerun` on the PATH: `pip install rerun-sdk==0.36.3`).
+    #[arg(long, conflicts_with = "connect")]
+    spawn: bool,
+    /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL")]
+    connect: Option<String>,
+    /// Pace to the recorded time (optionally faster or slower: --realtime=2), for live sessions.
+    #[arg(long, value_name = "SPEED", num_args = 0..=1, default_missing_value = "1", value_parser = super::parse_positive)]
+    realtime: Option<f64>,
+    /// Log the views of every N-th frame only (metrics and events still for every frame).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    log_every: u32,
+    /// Re-encode the logged frames at this scale (e.g. 0.5) to keep long procedures small.
+    #[arg(long, value_name = "F", default_value_t = 1.0, value_parser = parse_scale)]
+    log_scale: f32,
+    /// One `.rrd` per clip, or per window of MINUTES, plus an index `.rrd` of the run's curves
+    /// and events (written to OUT.rrd).
+    #[arg(long, value_name = "clip|MINUTES", value_parser = Split::parse)]
+    split: Option<Split>,
+    /// Also log the model inputs as images (`inputs/...`).
+    #[arg(long)]
+    log_inputs: bool,
+    /// Opacity of the confidence overlays.
+    #[arg(long, default_value_t = 0.55, value_parser = parse_unit)]
+    opacity: f32,
+    /// Apply one corruption of the robustness protocol to every frame, NAME:SEVERITY (e.g.
+    /// fog:3), to review the models' behaviour under it.
+    #[arg(long, value_name = "NAME:SEVERITY", value_parser = parse_corruption)]
+    corrupt: Option<(
+        esd_replay::corrupt::Corruption,
+        esd_replay::corrupt::Severity,
+    )>,
+    /// Seed of the corruption's randomness.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn parse_scale(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("expected a scale in (0, 1], got {s:?}")),
+    }
+}
+
+fn parse_unit(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected a value in [0, 1], got {s:?}")),
+    }
+}
+
+/// `REC.mcap` → `REC.rrd`.
+fn default_output(first: &Path) -> PathBuf {
+    first.with_extension("rrd")
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let destination = match (&args.output, args.spawn, &args.connect) {
+        (Some(p), _, _) => Destination::File(p.clone()),
+        (None, true, _) => Destination::Spawn,
+        (None, false, Some(url)) => Destination::Connect(url.clone()),
+        (None, false, None) => Destination::File(default_output(&args.select.recordings[0])),
+    };
+    if args.realtime.is_some() && matches!(destination, Destination::File(_)) {
+        eprintln!(
+            "note: --realtime paces a live viewer; writing a file it only slows the run down"
+        );
+    }
+    if args.split.is_some() && !matches!(destination, Destination::File(_)) {
+        return Err(UsageError(
+            "--split writes .rrd files; use it with -o, not --spawn or --connect".into(),
+        )
+        .into());
+    }
+    let mut cfg = config(&args.select, &args.models, &args.checks)?;
+    cfg.realtime = args.realtime;
+    let mut rr = RerunOptions::new(destination.clone());
+    rr.log_every = args.log_every;
+    rr.log_scale = args.log_scale;
+    rr.log_inputs = args.log_inputs;
+    rr.overlay_opacity = args.opacity;
+    rr.split = args.split;
+    rr.recording_name = args.select.recordings[0]
+        .file_stem()
+        .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned());
+    cfg.frame.keep_inputs = args.log_inputs;
+    cfg.frame.corrupt = args.corrupt.map(|(c, s)| (c, s, args.seed));
+    cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some();
+    if let Some((c, s)) = args.corrupt {
+        rr.recording_name = format!("{} ({} {})", rr.recording_name, c.name(), s.get());
+    }
+
+    let prepared = prepare(cfg)?;
+    let mut sink = RerunSink::open(rr)?;
+    let stop = stop_flag();
+    let (totals, frames) = run_with_progress(&prepared, "replay", &stop, |r| sink.log_frame(r))?;
+    let logged = sink.logged_frames();
+    let report = Report::new(
+        setup(&prepared),
+        &totals,
+        frames,
+        args.log_every,
+        Some(logged),
+    );
+    let problems: Vec<String> = totals
+        .problems
+        .first
+        .iter()
+        .map(|p| p.to_string())
+        .collect();
+    let written = sink.finish(&markdown_summary(&report), &problems)?;
+    println!("{}", terminal_tables(&report));
+    for path in &written {
+        eprintln!("wrote {}", path.display());
+    }
+    if matches!(destination, Destination::File(_)) && !written.is_empty() {
+        eprintln!(
+            "open it with: rerun {}",
+            written.last().expect("not empty").display()
+        );
+    }
+    finish(&report, args.checks.report.as_deref(), &totals)
+}

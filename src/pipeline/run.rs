@@ -1,0 +1,224 @@
+//! One run over recordings: open them, resolve the engine, load the models (a clear error before
+//! any frame), assemble frames, process them in the pool and hand each result, in order, to the
+//! caller; then the run's records, stage times, counts and reading problems.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::frame::{ContextCache, EventKind, FrameOptions, FrameResult, Processor, StageTimes};
+use super::pool::{PoolOptions, PoolStats, run_pool};
+use crate::error::{Error, Result};
+use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
+use crate::recording::assemble::{AssembleOptions, Frame, Frames};
+use crate::recording::source::problems::ProblemLog;
+use crate::recording::stream::Recording;
+
+/// A validated run configuration (what `replay`, `eval` and `robustness` share).
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub recordings: Vec<PathBuf>,
+    pub assemble: AssembleOptions,
+    pub models: ModelPaths,
+    pub engine: EngineOptions,
+    pub workers: usize,
+    pub frame: FrameOptions,
+    /// Pace the delivery to the recorded time divided by this speed.
+    pub realtime: Option<f64>,
+}
+
+impl RunConfig {
+    pub fn new(recordings: Vec<PathBuf>, models: ModelPaths) -> RunConfig {
+        RunConfig {
+            recordings,
+            assemble: AssembleOptions::default(),
+            models,
+            engine: EngineOptions::default(),
+            workers: default_workers(),
+            frame: FrameOptions::default(),
+            realtime: None,
+        }
+    }
+}
+
+/// One worker per core.
+pub fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A run that is ready to go: recording open, engine resolved, models checked.
+pub struct Prepared {
+    pub config: RunConfig,
+    pub recording: Recording,
+    pub engine: Engine,
+    /// The first worker's models (loaded here to fail before any frame).
+    first: Mutex<Option<ModelPair>>,
+    /// Said once on stderr by the caller: the backend fallback, CUDA unavailable.
+    pub notes: Vec<String>,
+    pub trajectory_name: String,
+    pub confidence_name: String,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunTotals {
+    pub frames: u64,
+    pub failed: u64,
+    pub annotated: u64,
+    pub events: std::collections::BTreeMap<EventKind, u64>,
+    pub stages: StageTimes,
+    pub pool: PoolStats,
+    pub elapsed: Duration,
+    pub problems: ProblemLog,
+    pub interrupted: bool,
+}
+
+impl RunTotals {
+    pub fn frames_per_s(&self) -> f64 {
+        self.frames as f64 / self.elapsed.as_secs_f64().max(1e-9)
+    }
+}
+
+impl Prepared {
+    pub fn new(config: RunConfig) -> Result<Prepared> {
+        let engine = config.engine.resolve()?;
+        let models = ModelPair::load(&config.models, &engine)?;
+        let recording = Recording::open(&config.recordings)?;
+        let mut notes: Vec<String> = engine.note.iter().cloned().collect();
+        notes.extend(models.warnings.iter().cloned());
+        let name = |m: &crate::model::Model| match &m.card {
+            crate::model::card::ModelCard::Trajectory(c) if !c.name.is_empty() => c.name.clone(),
+            crate::model::card::ModelCard::Confidence(c) if !c.name.is_empty() => c.name.clone(),
+            _ => m.path.display().to_string(),
+        };
+        Ok(Prepared {
+            trajectory_name: name(&models.trajectory),
+            confidence_name: name(&models.confidence),
+            config,
+            recording,
+            engine,
+            first: Mutex::new(Some(models)),
+            notes,
+        })
+    }
+
+    /// Runs every selected frame; `on_start` gets the number of frames the summaries promise
+    /// (if known), `on_frame` the results in frame order.
+    pub fn run(
+        &self,
+        stop: &AtomicBool,
+        on_start: impl FnOnce(Option<u64>),
+        mut on_frame: impl FnMut(&FrameResult) -> Result<()>,
+    ) -> Result<RunTotals> {
+        let mut totals = RunTotals::default();
+        let realtime = self.config.realtime;
+        let mut pace: Option<(Instant, u64)> = None;
+        let outcome = self.run_frames(
+            stop,
+            on_start,
+            |_| true,
+            |p, frame| p.process(frame),
+            |result: FrameResult| {
+                if let Some(speed) = realtime {
+                    let (wall0, t0) = *pace.get_or_insert((Instant::now(), result.log_time_ns));
+                    let due = Duration::from_secs_f64(
+                        result.log_time_ns.saturating_sub(t0) as f64 / 1e9 / speed,
+                    );
+                    if let Some(wait) = due.checked_sub(wall0.elapsed()) {
+                        std::thread::sleep(wait);
+                    }
+                }
+                totals.count(&result);
+                on_frame(&result)
+            },
+        )?;
+        totals.finish(outcome);
+        Ok(totals)
+    }
+
+    /// The general form: `work` runs in the workers on every selected frame that `keep` keeps,
+    /// `on_result` gets its results in frame order.
+    pub fn run_frames<R: Send>(
+        &self,
+        stop: &AtomicBool,
+        on_start: impl FnOnce(Option<u64>),
+        keep: impl Fn(&Frame) -> bool + Send,
+        work: impl Fn(&mut Processor, Frame) -> R + Sync,
+        on_result: impl FnMut(R) -> Result<()>,
+    ) -> Result<RunOutcome> {
+        let cfg = &self.config;
+        let first = self
+            .first
+            .lock()
+            .map_err(|_| Error::invalid("model lock poisoned"))?
+            .take();
+        let offsets = match &first {
+            Some(m) => Processor::context_offsets_s(&m.trajectory.card),
+            None => return Err(Error::invalid("a prepared run runs once")),
+        };
+        let first = Mutex::new(first);
+        let horizon_ns = ((offsets.first().copied().unwrap_or(0.0) + 2.0) * 1e9) as u64;
+        let cache = Arc::new(ContextCache::new(horizon_ns));
+        let options = Arc::new(cfg.frame.clone());
+        let mut frames = Frames::new(
+            &self.recording,
+            cfg.assemble.clone().with_context_offsets_s(offsets),
+        );
+        on_start(frames.expected_frames());
+        let started = Instant::now();
+        let make_worker = |_w: usize| -> Result<Processor> {
+            let models = match first.lock().ok().and_then(|mut f| f.take()) {
+                Some(m) => m,
+                None => ModelPair::load(&cfg.models, &self.engine)?,
+            };
+            Ok(Processor::new(
+                models,
+                Arc::clone(&cache),
+                Arc::clone(&options),
+            ))
+        };
+        let mut on_result = on_result;
+        let pool = run_pool(
+            (&mut frames).filter(keep),
+            PoolOptions::new(cfg.workers),
+            make_worker,
+            |p: &mut Processor, _i, frame| work(p, frame),
+            |_i, r| on_result(r),
+            stop,
+        )?;
+        Ok(RunOutcome {
+            pool,
+            elapsed: started.elapsed(),
+            problems: frames.problems(),
+        })
+    }
+}
+
+/// What the pool and the reader report at the end of a run.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub pool: PoolStats,
+    pub elapsed: Duration,
+    pub problems: ProblemLog,
+}
+
+impl RunTotals {
+    /// Counts one frame's result.
+    pub fn count(&mut self, result: &FrameResult) {
+        self.frames += 1;
+        self.failed += u64::from(result.failed());
+        self.annotated += u64::from(result.gt_map.is_some());
+        for e in &result.events {
+            *self.events.entry(e.kind).or_insert(0) += 1;
+        }
+        self.stages.add(&result.times);
+    }
+
+    pub fn finish(&mut self, outcome: RunOutcome) {
+        self.pool = outcome.pool;
+        self.interrupted = outcome.pool.stopped;
+        self.elapsed = outcome.elapsed;
+        self.problems = outcome.problems;
+    }
+}
