@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use esd_replay::recording::assemble::{AssembleOptions, Frames};
-use esd_replay::recording::messages::Message;
-use esd_replay::recording::source::{McapFile, ReadOptions, Source};
 use esd_replay::recording::stream::Recording;
+
+#[path = "common/mod.rs"]
+mod common;
 
 fn peak_rss_kib() -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
@@ -58,47 +59,6 @@ fn stream(path: &Path) {
     );
 }
 
-/// The demo repeated `times` times, each copy shifted by the demo's length.
-fn repeat(demo: &Path, out: &Path, times: u64) {
-    let file = McapFile::open(demo).unwrap();
-    let messages: Vec<_> = Source::new(&file, ReadOptions::default()).collect();
-    let span = messages.iter().map(|m| m.log_time_ns).max().unwrap()
-        - messages.iter().map(|m| m.log_time_ns).min().unwrap()
-        + 100_000_000;
-    let mut w = mcap::WriteOptions::new()
-        .create(std::io::BufWriter::new(std::fs::File::create(out).unwrap()))
-        .unwrap();
-    let mut ids = std::collections::BTreeMap::new();
-    for k in 0..times {
-        for (seq, m) in messages.iter().enumerate() {
-            let c = &m.channel;
-            let id = *ids.entry(c.id).or_insert_with(|| {
-                let s = w
-                    .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)
-                    .unwrap();
-                w.add_channel(s, &c.topic, &c.message_encoding, &Default::default())
-                    .unwrap()
-            });
-            let mut data = m.data.clone();
-            if c.schema_name == esd_replay::recording::annotation::SCHEMA_NAME {
-                let mut a: esd_replay::recording::annotation::DissectionAnnotation =
-                    serde_json::from_slice(&data).unwrap();
-                a.image_timestamp_ns += k * span;
-                data = esd_replay::recording::codec::json::encode(&Message::Annotation(a)).unwrap();
-            }
-            let t = m.log_time_ns + k * span;
-            let header = mcap::records::MessageHeader {
-                channel_id: id,
-                sequence: seq as u32,
-                log_time: t,
-                publish_time: t,
-            };
-            w.write_to_known_channel(&header, &data).unwrap();
-        }
-    }
-    w.finish().unwrap();
-}
-
 fn measure(exe: &Path, path: &Path) -> (u64, u64) {
     let out = Command::new(exe)
         .arg("--stream")
@@ -130,10 +90,7 @@ fn main() {
     )
     .join("bench-data");
     std::fs::create_dir_all(&dir).unwrap();
-    let long = dir.join("demo_x10.mcap");
-    if !long.exists() {
-        repeat(&demo, &long, 10);
-    }
+    let long = common::demo_x10(&root);
     let exe = std::env::current_exe().unwrap();
     let (n1, rss1) = measure(&exe, &demo);
     let (n10, rss10) = measure(&exe, &long);

@@ -1,0 +1,106 @@
+//! Shared by the benchmarks: the demo repeated ten times, the release binary, a model's
+//! throughput on its own.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use esd_replay::model::{Engine, Model};
+use esd_replay::recording::messages::Message;
+use esd_replay::recording::source::{McapFile, ReadOptions, Source};
+
+/// The demo repeated `times` times, each copy shifted by the demo's length.
+fn repeat(demo: &Path, out: &Path, times: u64) {
+    let file = McapFile::open(demo).unwrap();
+    let messages: Vec<_> = Source::new(&file, ReadOptions::default()).collect();
+    let span = messages.iter().map(|m| m.log_time_ns).max().unwrap()
+        - messages.iter().map(|m| m.log_time_ns).min().unwrap()
+        + 100_000_000;
+    let mut w = mcap::WriteOptions::new()
+        .create(std::io::BufWriter::new(std::fs::File::create(out).unwrap()))
+        .unwrap();
+    let mut ids = std::collections::BTreeMap::new();
+    for k in 0..times {
+        for (seq, m) in messages.iter().enumerate() {
+            let c = &m.channel;
+            let id = *ids.entry(c.id).or_insert_with(|| {
+                let s = w
+                    .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)
+                    .unwrap();
+                w.add_channel(s, &c.topic, &c.message_encoding, &Default::default())
+                    .unwrap()
+            });
+            let mut data = m.data.clone();
+            if c.schema_name == esd_replay::recording::annotation::SCHEMA_NAME {
+                let mut a: esd_replay::recording::annotation::DissectionAnnotation =
+                    serde_json::from_slice(&data).unwrap();
+                a.image_timestamp_ns += k * span;
+                data = esd_replay::recording::codec::json::encode(&Message::Annotation(a)).unwrap();
+            }
+            let t = m.log_time_ns + k * span;
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: seq as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, &data).unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+/// `target/bench-data/demo_x10.mcap`: the demo ten times on one timeline (made once).
+pub fn demo_x10(root: &Path) -> PathBuf {
+    let dir = PathBuf::from(
+        std::env::var("CARGO_TARGET_DIR")
+            .unwrap_or_else(|_| root.join("target").display().to_string()),
+    )
+    .join("bench-data");
+    std::fs::create_dir_all(&dir).unwrap();
+    let long = dir.join("demo_x10.mcap");
+    if !long.exists() {
+        repeat(&root.join("recordings/demo.mcap"), &long, 10);
+    }
+    long
+}
+
+/// The `esd-replay` binary of this profile (beside the bench executable's `deps/`).
+pub fn binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().unwrap().parent().unwrap().join("esd-replay");
+    assert!(
+        bin.exists(),
+        "{} not built: run `cargo build --release` first",
+        bin.display()
+    );
+    bin
+}
+
+/// Frames/s of the model of `card` alone: `sessions` sessions (one thread each) running at once,
+/// `runs` runs each after a warm-up run.
+pub fn model_only_fps(card: &Path, engine: &Engine, sessions: usize, runs: usize) -> f64 {
+    let mut engine = engine.clone();
+    engine.intra_threads = 1;
+    let models: Vec<Model> = (0..sessions)
+        .map(|_| Model::load(card, &engine).unwrap())
+        .collect();
+    let n: usize = models[0].card.input_shape().iter().product();
+    let input = vec![0.1f32; n];
+    let barrier = std::sync::Barrier::new(sessions + 1);
+    let t = std::thread::scope(|s| {
+        for mut m in models {
+            let (input, barrier) = (&input, &barrier);
+            s.spawn(move || {
+                m.run(input).unwrap();
+                barrier.wait();
+                for _ in 0..runs {
+                    m.run(input).unwrap();
+                }
+            });
+        }
+        barrier.wait();
+        Instant::now()
+    });
+    (sessions * runs) as f64 / t.elapsed().as_secs_f64()
+}
