@@ -2,8 +2,8 @@
 //! alone in the same run:
 //!
 //! 1. parallel efficiency: end-to-end frames/s of `replay` on the demo recording against the
-//!    ceiling `cores / Σ per-frame stage costs` (decode, preprocess, both models, GT, metrics —
-//!    one thread, in this process — plus Rerun encoding, timed alone);
+//!    ceiling `cores / Σ per-frame stage costs` (read, decode, preprocess, both models, GT,
+//!    metrics — one worker, in this process — plus Rerun encoding, timed alone as CPU time);
 //! 2. with RCMNet at 224 as the confidence model (`ESD_REPLAY_RCMNET=…/rcmnet_224.json`):
 //!    end-to-end frames/s against the model alone at the same thread budget;
 //! 3. against `benches/python_baseline.py` (mcap, PIL/numpy, onnxruntime, rerun-sdk) side by side;
@@ -17,6 +17,8 @@ use std::process::Command;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+use esd_replay::model::card::ModelCard;
+use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
 use esd_replay::model::{BackendKind, EngineOptions, ModelPaths};
 use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink};
 use esd_replay::pipeline::{FrameResult, Prepared, RunConfig};
@@ -73,20 +75,22 @@ fn stages_alone(
             },
         )
         .unwrap();
-    let work_ms = t.elapsed().as_secs_f64() * 1e3 / totals.frames as f64;
     let n = totals.frames as f64;
     let s = totals.stages;
     let ms = |ns: u64| ns as f64 / 1e6 / n;
     let read_ms = totals.pool.read_ns as f64 / 1e6 / n;
-    // Rerun encoding alone: the same results logged to a file and flushed.
-    let t = Instant::now();
+    // Rerun encoding alone: the same results logged to a file and flushed; its cost is the
+    // process's CPU time (the SDK's batcher and file-writer threads included).
+    let _ = t;
+    let cpu0 = common::cpu_time_s();
     let mut sink =
         RerunSink::open(RerunOptions::new(Destination::File(dir.join("stages.rrd")))).unwrap();
     for r in &results {
         sink.log_frame(r).unwrap();
     }
     sink.finish("", &[]).unwrap();
-    let log_ms = t.elapsed().as_secs_f64() * 1e3 / n;
+    let log_ms = (common::cpu_time_s() - cpu0) * 1e3 / n;
+    let work_ms = (s.total_ns() + totals.pool.read_ns) as f64 / 1e6 / n;
     let breakdown = format!(
         "read {read_ms:.2}, decode {:.2}, preprocess {:.2}, trajectory {:.2}, confidence {:.2}, GT {:.2}, metrics {:.2}, log {log_ms:.2} ms/frame",
         ms(s.decode_ns),
@@ -205,9 +209,24 @@ fn main() {
     // 2. RCMNet at 224, compute-bound.
     match std::env::var("ESD_REPLAY_RCMNET") {
         Ok(card) if engine.kind == BackendKind::Onnxruntime => {
-            let frames = 24u64;
-            // The model alone: one session per core, all running at once.
-            let model_fps = common::model_only_fps(&PathBuf::from(&card), &engine, cores, 6);
+            let frames = 40u64;
+            // The model alone: one session per core, all running at once, on a real frame.
+            let card_path = PathBuf::from(&card);
+            let rcm_card = esd_replay::model::card::ModelCard::load(&card_path).unwrap();
+            let frame = image::open(root.join("docs/demo-frame.png"))
+                .unwrap()
+                .to_rgb8();
+            let [_, _, h, w] = rcm_card.input_shape();
+            let ModelCard::Confidence(c) = &rcm_card else {
+                panic!("{card} is not a confidence model")
+            };
+            let mut input = vec![0.0; 3 * w * h];
+            normalize_into(
+                &resize_bilinear(&frame, w as u32, h as u32),
+                &c.normalization,
+                &mut input,
+            );
+            let model_fps = common::model_only_fps(&card_path, &engine, &input, cores, 12);
             let end = format!("{}", frames as f64 / 10.0 - 0.05);
             let (fps, _) = replay(
                 &exe,

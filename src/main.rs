@@ -2,6 +2,12 @@
 
 mod cli;
 
+/// mimalloc: glibc's allocator fragments under the workers' large per-frame buffers (decoded
+/// frames, model tensors) and the heap grows with the recording's length; mimalloc keeps peak
+/// memory flat (benches/README.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> std::process::ExitCode {
     cli::main()
 }

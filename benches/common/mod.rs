@@ -77,20 +77,24 @@ pub fn binary() -> PathBuf {
     bin
 }
 
-/// Frames/s of the model of `card` alone: `sessions` sessions (one thread each) running at once,
-/// `runs` runs each after a warm-up run.
-pub fn model_only_fps(card: &Path, engine: &Engine, sessions: usize, runs: usize) -> f64 {
+/// Frames/s of the model of `card` alone on `input`: `sessions` sessions (one thread each)
+/// running at once, `runs` runs each after a warm-up run.
+pub fn model_only_fps(
+    card: &Path,
+    engine: &Engine,
+    input: &[f32],
+    sessions: usize,
+    runs: usize,
+) -> f64 {
     let mut engine = engine.clone();
     engine.intra_threads = 1;
     let models: Vec<Model> = (0..sessions)
         .map(|_| Model::load(card, &engine).unwrap())
         .collect();
-    let n: usize = models[0].card.input_shape().iter().product();
-    let input = vec![0.1f32; n];
     let barrier = std::sync::Barrier::new(sessions + 1);
     let t = std::thread::scope(|s| {
         for mut m in models {
-            let (input, barrier) = (&input, &barrier);
+            let barrier = &barrier;
             s.spawn(move || {
                 m.run(input).unwrap();
                 barrier.wait();
@@ -103,4 +107,16 @@ pub fn model_only_fps(card: &Path, engine: &Engine, sessions: usize, runs: usize
         Instant::now()
     });
     (sessions * runs) as f64 / t.elapsed().as_secs_f64()
+}
+
+/// CPU seconds used by this process so far (all threads).
+pub fn cpu_time_s() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::uninit();
+    // SAFETY: getrusage fills the struct it is given.
+    let usage = unsafe {
+        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
+        usage.assume_init()
+    };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(usage.ru_utime) + tv(usage.ru_stime)
 }

@@ -115,6 +115,9 @@ pub mod entity {
     ];
 }
 
+/// Logged frames between waits for the SDK's writer (see [`RerunSink::log_frame`]).
+const FLUSH_EVERY_FRAMES: u64 = 64;
+
 const RED: [u8; 3] = [235, 50, 40];
 const GREEN: [u8; 3] = [40, 220, 80];
 const YELLOW: [u8; 3] = [250, 220, 40];
@@ -333,6 +336,13 @@ impl RerunSink {
         if log_full {
             self.log_views(r)?;
             self.logged_frames += 1;
+            // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for
+            // it now and then keeps memory flat however long the recording is.
+            if self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES) {
+                for s in std::iter::once(&self.current).chain(self.index.as_ref()) {
+                    s.rec.flush_blocking().map_err(rerun_err)?;
+                }
+            }
         }
         for s in std::iter::once(&self.current).chain(self.index.as_ref()) {
             log_metrics(&s.rec, r)?;

@@ -52,8 +52,9 @@ pub struct Prepared {
     pub config: RunConfig,
     pub recording: Recording,
     pub engine: Engine,
-    /// The first worker's models (loaded here to fail before any frame).
-    first: Mutex<Option<ModelPair>>,
+    /// Every worker's models, loaded here: a bad model fails before any frame, and the run's
+    /// clock does not count the loading.
+    models: Mutex<Vec<ModelPair>>,
     /// Said once on stderr by the caller: the backend fallback, CUDA unavailable.
     pub notes: Vec<String>,
     pub trajectory_name: String,
@@ -83,8 +84,8 @@ impl RunTotals {
 impl Prepared {
     pub fn new(config: RunConfig) -> Result<Prepared> {
         let engine = config.engine.resolve()?;
-        let models = ModelPair::load(&config.models, &engine)?;
         let recording = Recording::open(&config.recordings)?;
+        let models = ModelPair::load(&config.models, &engine)?;
         let mut notes: Vec<String> = engine.note.iter().cloned().collect();
         notes.extend(models.warnings.iter().cloned());
         let name = |m: &crate::model::Model| match &m.card {
@@ -92,13 +93,19 @@ impl Prepared {
             crate::model::card::ModelCard::Confidence(c) if !c.name.is_empty() => c.name.clone(),
             _ => m.path.display().to_string(),
         };
+        let (trajectory_name, confidence_name) =
+            (name(&models.trajectory), name(&models.confidence));
+        let mut all = vec![models];
+        for _ in 1..config.workers.max(1) {
+            all.push(ModelPair::load(&config.models, &engine)?);
+        }
         Ok(Prepared {
-            trajectory_name: name(&models.trajectory),
-            confidence_name: name(&models.confidence),
+            trajectory_name,
+            confidence_name,
             config,
             recording,
             engine,
-            first: Mutex::new(Some(models)),
+            models: Mutex::new(all),
             notes,
         })
     }
@@ -148,16 +155,17 @@ impl Prepared {
         on_result: impl FnMut(R) -> Result<()>,
     ) -> Result<RunOutcome> {
         let cfg = &self.config;
-        let first = self
-            .first
-            .lock()
-            .map_err(|_| Error::invalid("model lock poisoned"))?
-            .take();
-        let offsets = match &first {
+        let models = std::mem::take(
+            &mut *self
+                .models
+                .lock()
+                .map_err(|_| Error::invalid("model lock poisoned"))?,
+        );
+        let offsets = match models.first() {
             Some(m) => Processor::context_offsets_s(&m.trajectory.card),
             None => return Err(Error::invalid("a prepared run runs once")),
         };
-        let first = Mutex::new(first);
+        let models = Mutex::new(models);
         let horizon_ns = ((offsets.first().copied().unwrap_or(0.0) + 2.0) * 1e9) as u64;
         let cache = Arc::new(ContextCache::new(horizon_ns));
         let options = Arc::new(cfg.frame.clone());
@@ -168,12 +176,12 @@ impl Prepared {
         on_start(frames.expected_frames());
         let started = Instant::now();
         let make_worker = |_w: usize| -> Result<Processor> {
-            let models = match first.lock().ok().and_then(|mut f| f.take()) {
+            let pair = match models.lock().ok().and_then(|mut m| m.pop()) {
                 Some(m) => m,
                 None => ModelPair::load(&cfg.models, &self.engine)?,
             };
             Ok(Processor::new(
-                models,
+                pair,
                 Arc::clone(&cache),
                 Arc::clone(&options),
             ))
