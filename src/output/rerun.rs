@@ -116,7 +116,7 @@ pub mod entity {
 }
 
 /// Logged frames between waits for the SDK's writer (see [`RerunSink::log_frame`]).
-const FLUSH_EVERY_FRAMES: u64 = 64;
+const FLUSH_EVERY_FRAMES: u64 = 128;
 
 const RED: [u8; 3] = [235, 50, 40];
 const GREEN: [u8; 3] = [40, 220, 80];

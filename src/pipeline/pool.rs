@@ -20,7 +20,7 @@ impl PoolOptions {
         let workers = workers.max(1);
         PoolOptions {
             workers,
-            in_flight: 4 * workers,
+            in_flight: 8 * workers,
         }
     }
 
