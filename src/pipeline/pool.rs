@@ -215,7 +215,7 @@ mod tests {
             "nothing arrived out of order: {stats:?}"
         );
         assert!(
-            stats.max_reordered < 16,
+            stats.max_reordered < PoolOptions::new(4).in_flight,
             "more than in_flight frames buffered: {stats:?}"
         );
     }
@@ -278,6 +278,9 @@ mod tests {
         .unwrap();
         assert!(stats.stopped);
         assert_eq!(stats.delivered, count);
-        assert!((51..=51 + 8).contains(&count), "{count}");
+        assert!(
+            (51..=51 + PoolOptions::new(2).in_flight as u64).contains(&count),
+            "{count}"
+        );
     }
 }
