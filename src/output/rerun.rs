@@ -123,8 +123,9 @@ const GREEN: [u8; 3] = [40, 220, 80];
 const YELLOW: [u8; 3] = [250, 220, 40];
 
 /// The layout the recording opens on: the endoscope view with its overlays and the kinematics
-/// on the left; the error curves and the event log (with the summary) on the right.
-pub fn blueprint() -> Blueprint {
+/// on the left (and the model inputs with `--log-inputs`); the error curves and the event log
+/// (with the summary) on the right.
+pub fn blueprint(log_inputs: bool) -> Blueprint {
     let endoscope = Spatial2DView::new("Endoscope").with_origin("endoscope");
     let kinematics = TimeSeriesView::new("Kinematics").with_origin("kinematics");
     let trajectory = TimeSeriesView::new("Trajectory error (px)").with_origin("metrics/trajectory");
@@ -142,7 +143,25 @@ pub fn blueprint() -> Blueprint {
             .with_origin(entity::SUMMARY)
             .into(),
     ]);
-    let left = Vertical::new([endoscope.into(), kinematics.into()]).with_row_shares([3.0, 1.0]);
+    let left = if log_inputs {
+        let inputs = Horizontal::new(
+            [
+                "inputs/trajectory/t-2",
+                "inputs/trajectory/t-1",
+                "inputs/trajectory/t",
+                "inputs/confidence",
+            ]
+            .map(|o| {
+                Spatial2DView::new(o.trim_start_matches("inputs/"))
+                    .with_origin(o)
+                    .into()
+            }),
+        );
+        Vertical::new([endoscope.into(), inputs.into(), kinematics.into()])
+            .with_row_shares([3.0, 1.0, 1.0])
+    } else {
+        Vertical::new([endoscope.into(), kinematics.into()]).with_row_shares([3.0, 1.0])
+    };
     let right = Vertical::new([trajectory.into(), mae.into(), unit.into(), log.into()])
         .with_row_shares([1.0, 1.0, 1.0, 1.2]);
     Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
@@ -163,7 +182,7 @@ impl Stream {
     fn open(opts: &RerunOptions, destination: &Destination, name: &str) -> Result<Stream> {
         let builder = RecordingStreamBuilder::new(opts.application_id)
             .recording_name(name.to_owned())
-            .with_blueprint(blueprint());
+            .with_blueprint(blueprint(opts.log_inputs));
         let (rec, file) = match destination {
             Destination::File(path) => {
                 let file = AtomicFile::create(path)?;
