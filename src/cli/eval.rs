@@ -4,7 +4,6 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::output::atomic::AtomicFile;
 use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
 
 use super::run_args::{
@@ -30,15 +29,6 @@ pub struct Args {
     per_frame: bool,
 }
 
-fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    let file = AtomicFile::create(path)?;
-    let mut w = file.writer()?;
-    std::io::Write::write_all(&mut w, text.as_bytes())
-        .map_err(|e| esd_replay::Error::io(path, e))?;
-    file.commit(w)?;
-    Ok(())
-}
-
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let cfg = config(&args.select, &args.models, &args.checks)?;
     let prepared = prepare(cfg)?;
@@ -50,10 +40,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     println!("{}", terminal_tables(&report));
     if let Some(path) = &args.json {
-        write(path, &report.to_json())?;
+        super::write_text(path, &report.to_json())?;
     }
     if let Some(path) = &args.csv {
-        write(path, &frames_csv(&report.frames))?;
+        super::write_text(path, &frames_csv(&report.frames))?;
     }
     finish(&report, args.checks.report.as_deref(), &totals)
 }

@@ -106,6 +106,16 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
+/// Writes `text` to `path` atomically (a temporary file renamed when complete).
+pub fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    let file = esd_replay::output::atomic::AtomicFile::create(path)?;
+    let mut w = file.writer()?;
+    std::io::Write::write_all(&mut w, text.as_bytes())
+        .map_err(|e| esd_replay::Error::io(path, e))?;
+    file.commit(w)?;
+    Ok(())
+}
+
 /// Parses a positive, finite number.
 pub fn parse_positive(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {

@@ -6,7 +6,6 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use esd_replay::corrupt::{parse_list, parse_severities};
-use esd_replay::output::atomic::AtomicFile;
 use esd_replay::output::rerun::{RobustnessRecording, condition_path, encode_jpeg};
 use esd_replay::robustness::{ConditionResult, RobustnessOptions, RobustnessTable};
 
@@ -44,15 +43,6 @@ pub struct Args {
     /// Also log the corrupted frames with their predictions and the MAE by severity to Rerun.
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
-}
-
-fn write(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    let file = AtomicFile::create(path)?;
-    let mut w = file.writer()?;
-    std::io::Write::write_all(&mut w, text.as_bytes())
-        .map_err(|e| esd_replay::Error::io(path, e))?;
-    file.commit(w)?;
-    Ok(())
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -128,13 +118,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let table = RobustnessTable::build(&results, &options, started.elapsed().as_secs_f64());
     println!("{}", table.terminal());
     if let Some(p) = &args.json {
-        write(p, &table.to_json())?;
+        super::write_text(p, &table.to_json())?;
     }
     if let Some(p) = &args.csv {
-        write(p, &table.csv())?;
+        super::write_text(p, &table.csv())?;
     }
     if let Some(p) = &args.markdown {
-        write(p, &table.markdown())?;
+        super::write_text(p, &table.markdown())?;
     }
     if let Some(rec) = rrd
         && let Some(p) = rec.finish(&table)?

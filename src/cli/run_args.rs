@@ -220,11 +220,7 @@ pub fn finish(
     totals: &RunTotals,
 ) -> anyhow::Result<ExitCode> {
     if let Some(path) = report_path {
-        let file = esd_replay::output::atomic::AtomicFile::create(path)?;
-        let mut w = file.writer()?;
-        std::io::Write::write_all(&mut w, report.to_json().as_bytes())
-            .map_err(|e| esd_replay::Error::io(path, e))?;
-        file.commit(w)?;
+        super::write_text(path, &report.to_json())?;
     }
     super::print_problems(&totals.problems);
     eprintln!(

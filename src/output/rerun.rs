@@ -384,23 +384,7 @@ impl RerunSink {
                 .map_err(e)?;
             }
             (_, Some(rgb)) => {
-                let (w, h) = (
-                    ((rgb.width() as f32) * scale).round().max(1.0) as u32,
-                    ((rgb.height() as f32) * scale).round().max(1.0) as u32,
-                );
-                let small = crate::model::preprocess::resize_bilinear(rgb, w, h);
-                let mut jpeg = Vec::new();
-                jpeg_encoder::Encoder::new(&mut jpeg, 90)
-                    .encode(
-                        small.as_raw(),
-                        w as u16,
-                        h as u16,
-                        jpeg_encoder::ColorType::Rgb,
-                    )
-                    .map_err(|err| Error::Encode {
-                        what: "logged frame".into(),
-                        message: err.to_string(),
-                    })?;
+                let (jpeg, w, h) = encode_jpeg(rgb, scale)?;
                 rec.log(
                     entity::IMAGE,
                     &rerun::EncodedImage::from_file_contents(jpeg).with_draw_order(0.0),
@@ -561,7 +545,6 @@ impl RerunSink {
         Ok(())
     }
 
-    /// An RGBA overlay at the model's resolution, scaled onto the frame by its transform.
     fn log_overlay(
         &self,
         path: &str,
@@ -570,23 +553,14 @@ impl RerunSink {
         h: u32,
         r: &FrameResult,
     ) -> Result<()> {
-        let rec = &self.current.rec;
-        rec.log(
+        log_overlay(
+            &self.current.rec,
             path,
-            &rerun::Image::from_rgba32(rgba, [w, h])
-                .with_opacity(self.opts.overlay_opacity)
-                .with_draw_order(10.0),
+            rgba,
+            [w, h],
+            [r.width, r.height],
+            self.opts.overlay_opacity,
         )
-        .map_err(rerun_err)?;
-        rec.log(
-            path,
-            &rerun::Transform3D::from_scale([
-                r.width as f32 / w as f32,
-                r.height as f32 / h as f32,
-                1.0,
-            ]),
-        )
-        .map_err(rerun_err)
     }
 
     /// Logs the run's summary (static), recording problems, and closes every stream. Returns
@@ -616,6 +590,32 @@ impl RerunSink {
         }
         Ok(written)
     }
+}
+
+/// An RGBA overlay of `size` (the model's resolution) scaled onto a `frame` of another size by
+/// its transform.
+fn log_overlay(
+    rec: &RecordingStream,
+    path: &str,
+    rgba: Vec<u8>,
+    size: [u32; 2],
+    frame: [u32; 2],
+    opacity: f32,
+) -> Result<()> {
+    rec.log(
+        path,
+        &rerun::Image::from_rgba32(rgba, size)
+            .with_opacity(opacity)
+            .with_draw_order(10.0),
+    )
+    .map_err(rerun_err)?;
+    let scale = [
+        frame[0] as f32 / size[0] as f32,
+        frame[1] as f32 / size[1] as f32,
+        1.0,
+    ];
+    rec.log(path, &rerun::Transform3D::from_scale(scale))
+        .map_err(rerun_err)
 }
 
 fn to_f32(points: &[[f64; 2]]) -> Vec<[f32; 2]> {
@@ -837,26 +837,16 @@ impl RobustnessRecording {
             .map_err(e)?;
         }
         if let Some(map) = &r.confidence {
-            let p = format!("{path}/confidence");
-            rec.log(
-                p.as_str(),
-                &rerun::Image::from_rgba32(
-                    overlay_rgba(&map.values, map.scale),
-                    [map.width, map.height],
-                )
-                .with_opacity(0.55)
-                .with_draw_order(10.0),
-            )
-            .map_err(e)?;
-            rec.log(
-                p.as_str(),
-                &rerun::Transform3D::from_scale([
-                    r.width as f32 / map.width as f32,
-                    r.height as f32 / map.height as f32,
-                    1.0,
-                ]),
-            )
-            .map_err(e)?;
+            let rgba = overlay_rgba(&map.values, map.scale);
+            let size = [map.width, map.height];
+            log_overlay(
+                rec,
+                &format!("{path}/confidence"),
+                rgba,
+                size,
+                [r.width, r.height],
+                0.55,
+            )?;
         }
         if let Some(pts) = &r.trajectory_px {
             log_path(
