@@ -6,18 +6,12 @@ use std::process::ExitCode;
 
 use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
 
-use super::run_args::{
-    CheckArgs, ModelArgs, config, finish, prepare, run_with_progress, setup, stop_flag,
-};
+use super::run_args::{RunArgs, config, finish, prepare, run_with_progress, setup, stop_flag};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    select: super::select::Selection,
-    #[command(flatten)]
-    models: ModelArgs,
-    #[command(flatten)]
-    checks: CheckArgs,
+    run: RunArgs,
     /// Write the report (per frame, per clip, run) as JSON (the same as --report).
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
@@ -30,7 +24,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let cfg = config(&args.select, &args.models, &args.checks)?;
+    let cfg = config(&args.run)?;
     let prepared = prepare(cfg)?;
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |_| Ok(()))?;
@@ -45,5 +39,5 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.csv {
         super::write_text(path, &frames_csv(&report.frames))?;
     }
-    finish(&report, args.checks.report.as_deref(), &totals)
+    finish(&report, args.run.checks.report.as_deref(), &totals)
 }

@@ -9,18 +9,13 @@ use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink, Split};
 
 use super::UsageError;
 use super::run_args::{
-    CheckArgs, ModelArgs, config, finish, parse_corruption, prepare, run_with_progress, setup,
-    stop_flag,
+    RunArgs, config, finish, parse_corruption, prepare, run_with_progress, setup, stop_flag,
 };
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    select: super::select::Selection,
-    #[command(flatten)]
-    models: ModelArgs,
-    #[command(flatten)]
-    checks: CheckArgs,
+    run: RunArgs,
     /// The Rerun recording to write (default: beside the first recording, `REC.rrd`).
     #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect"])]
     output: Option<PathBuf>,
@@ -85,7 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         (Some(p), _, _) => Destination::File(p.clone()),
         (None, true, _) => Destination::Spawn,
         (None, false, Some(url)) => Destination::Connect(url.clone()),
-        (None, false, None) => Destination::File(default_output(&args.select.recordings[0])),
+        (None, false, None) => Destination::File(default_output(&args.run.select.recordings[0])),
     };
     if args.realtime.is_some() && matches!(destination, Destination::File(_)) {
         eprintln!(
@@ -98,7 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .into());
     }
-    let mut cfg = config(&args.select, &args.models, &args.checks)?;
+    let mut cfg = config(&args.run)?;
     cfg.realtime = args.realtime;
     let mut rr = RerunOptions::new(destination.clone());
     rr.log_every = args.log_every;
@@ -106,7 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     rr.log_inputs = args.log_inputs;
     rr.overlay_opacity = args.opacity;
     rr.split = args.split;
-    rr.recording_name = args.select.recordings[0]
+    rr.recording_name = args.run.select.recordings[0]
         .file_stem()
         .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned());
     cfg.frame.keep_inputs = args.log_inputs;
@@ -145,5 +140,5 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             written.last().expect("not empty").display()
         );
     }
-    finish(&report, args.checks.report.as_deref(), &totals)
+    finish(&report, args.run.checks.report.as_deref(), &totals)
 }

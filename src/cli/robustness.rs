@@ -10,16 +10,12 @@ use esd_replay::output::rerun::{RobustnessRecording, condition_path, encode_jpeg
 use esd_replay::robustness::{ConditionResult, RobustnessOptions, RobustnessTable};
 
 use super::UsageError;
-use super::run_args::{CheckArgs, ModelArgs, config, prepare, stop_flag};
+use super::run_args::{RunArgs, config, prepare, stop_flag};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    select: super::select::Selection,
-    #[command(flatten)]
-    models: ModelArgs,
-    #[command(flatten)]
-    checks: CheckArgs,
+    run: RunArgs,
     /// `all`, or a comma-separated list (gaussian_noise, shot_noise, impulse_noise,
     /// speckle_noise, defocus_blur, motion_blur, zoom_blur, fog, brightness, contrast,
     /// elastic_transform, pixelate, jpeg_compression).
@@ -53,7 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .map_err(|e| UsageError(format!("--severities: {e}")))?,
         seed: args.seed,
     };
-    let mut cfg = config(&args.select, &args.models, &args.checks)?;
+    let mut cfg = config(&args.run)?;
     cfg.frame.keep_rgb = args.rrd.is_some();
     let prepared = prepare(cfg)?;
     let conditions = options.conditions();

@@ -116,12 +116,20 @@ pub fn parse_corruption(s: &str) -> Result<(Corruption, Severity), String> {
     Ok((*c, Severity::new(level).map_err(|e| e.to_string())?))
 }
 
+/// The options of every command that runs the models: which frames, which models, which checks.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub select: super::select::Selection,
+    #[command(flatten)]
+    pub models: ModelArgs,
+    #[command(flatten)]
+    pub checks: CheckArgs,
+}
+
 /// Builds the run configuration.
-pub fn config(
-    select: &super::select::Selection,
-    models: &ModelArgs,
-    checks: &CheckArgs,
-) -> Result<RunConfig, UsageError> {
+pub fn config(args: &RunArgs) -> Result<RunConfig, UsageError> {
+    let (select, models, checks) = (&args.select, &args.models, &args.checks);
     if !(0.0..=1.0).contains(&checks.tip_min_confidence) {
         return Err(UsageError(format!(
             "--tip-min-confidence must be in 0..1, got {}",

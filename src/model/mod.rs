@@ -10,7 +10,7 @@ mod tract;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use card::{ModelCard, TensorSpec};
+use card::{ConfidenceCard, ModelCard, TensorSpec, TrajectoryCard};
 
 /// The engine that runs a model's graph. One instance per worker (engines keep scratch state).
 pub trait Backend: Send {
@@ -196,38 +196,60 @@ impl ModelPaths {
     }
 }
 
-/// Both models of a worker.
+/// Both models of a worker, with their cards by task.
 pub struct ModelPair {
     pub trajectory: Model,
     pub confidence: Model,
+    pub trajectory_card: TrajectoryCard,
+    pub confidence_card: ConfidenceCard,
     /// Warnings from loading (e.g. CUDA unavailable), once per pair.
     pub warnings: Vec<String>,
+}
+
+fn task_name(card: &ModelCard) -> &'static str {
+    match card {
+        ModelCard::Trajectory(_) => "trajectory",
+        ModelCard::Confidence(_) => "confidence",
+    }
 }
 
 impl ModelPair {
     /// Loads both models on `engine`; their cards must be of the right task.
     pub fn load(paths: &ModelPaths, engine: &Engine) -> Result<ModelPair> {
         let mut warnings = Vec::new();
-        let mut load = |path: &Path, task: &str| -> Result<Model> {
+        let mut load = |path: &Path| -> Result<Model> {
             let (model, warning) = Model::load_on(path, engine)?;
             warnings.extend(warning);
-            let got = match model.card {
-                ModelCard::Trajectory(_) => "trajectory",
-                ModelCard::Confidence(_) => "confidence",
-            };
-            if got != task {
-                return Err(Error::Model {
-                    path: path.to_path_buf(),
-                    message: format!("this is a {got} model card; a {task} model is needed here"),
-                });
-            }
             Ok(model)
         };
-        let trajectory = load(&paths.trajectory, "trajectory")?;
-        let confidence = load(&paths.confidence, "confidence")?;
+        let wrong_task = |path: &Path, card: &ModelCard, task: &str| Error::Model {
+            path: path.to_path_buf(),
+            message: format!(
+                "this is a {} model card; a {task} model is needed here",
+                task_name(card)
+            ),
+        };
+        let trajectory = load(&paths.trajectory)?;
+        let ModelCard::Trajectory(trajectory_card) = trajectory.card.clone() else {
+            return Err(wrong_task(
+                &paths.trajectory,
+                &trajectory.card,
+                "trajectory",
+            ));
+        };
+        let confidence = load(&paths.confidence)?;
+        let ModelCard::Confidence(confidence_card) = confidence.card.clone() else {
+            return Err(wrong_task(
+                &paths.confidence,
+                &confidence.card,
+                "confidence",
+            ));
+        };
         Ok(ModelPair {
             trajectory,
             confidence,
+            trajectory_card,
+            confidence_card,
             warnings,
         })
     }

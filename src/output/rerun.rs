@@ -231,11 +231,21 @@ pub struct RerunSink {
     current: Stream,
     /// With `--split`: the run's curves and events, beside the segments.
     index: Option<Stream>,
-    segment_key: Option<String>,
+    /// The open segment's key (`--split`): its clip, or its window `000`, `001`, ...
+    segment_key: String,
+    /// Frames logged into the open segment.
+    segment_frames: u64,
     segment_start_ns: Option<u64>,
     written: Vec<PathBuf>,
     logged_frames: u64,
-    last_clip: Option<String>,
+}
+
+/// The key of the segment a run starts in: frames before the first clip, or the first window.
+fn first_segment_key(split: Option<Split>) -> String {
+    match split {
+        Some(Split::Minutes(_)) => format!("{:03}", 0),
+        _ => "start".into(),
+    }
 }
 
 /// `OUT.rrd` + `key` → `OUT-key.rrd`.
@@ -258,6 +268,7 @@ fn segment_path(base: &Path, key: &str) -> PathBuf {
 
 impl RerunSink {
     pub fn open(opts: RerunOptions) -> Result<RerunSink> {
+        let split = opts.split;
         let (current, index) = match (&opts.split, &opts.destination) {
             (None, d) => (Stream::open(&opts, d, &opts.recording_name)?, None),
             (Some(_), Destination::File(path)) => {
@@ -268,7 +279,7 @@ impl RerunSink {
                 )?;
                 let first = Stream::open(
                     &opts,
-                    &Destination::File(segment_path(path, "start")),
+                    &Destination::File(segment_path(path, &first_segment_key(opts.split))),
                     &opts.recording_name,
                 )?;
                 (first, Some(index))
@@ -283,11 +294,11 @@ impl RerunSink {
             opts,
             current,
             index,
-            segment_key: Some("start".into()),
+            segment_key: first_segment_key(split),
+            segment_frames: 0,
             segment_start_ns: None,
             written: Vec::new(),
             logged_frames: 0,
-            last_clip: None,
         })
     }
 
@@ -300,11 +311,13 @@ impl RerunSink {
         else {
             return Ok(());
         };
-        if let Some(c) = &r.record.clip {
-            self.last_clip = Some(c.clone());
-        }
         let key = match split {
-            Split::Clip => self.last_clip.clone().unwrap_or_else(|| "start".into()),
+            // Frames without an annotation stay in the current clip's segment.
+            Split::Clip => r
+                .record
+                .clip
+                .clone()
+                .unwrap_or_else(|| self.segment_key.clone()),
             Split::Minutes(m) => {
                 let start = *self.segment_start_ns.get_or_insert(r.log_time_ns);
                 let window =
@@ -312,24 +325,8 @@ impl RerunSink {
                 format!("{:03}", window)
             }
         };
-        if self.segment_key.as_deref() == Some(key.as_str()) {
+        if self.segment_key == key {
             return Ok(());
-        }
-        if matches!(split, Split::Minutes(_)) && self.segment_key.as_deref() == Some("start") {
-            // The first window replaces the provisional segment (nothing logged in it yet).
-            if self.logged_frames == 0 {
-                let old = std::mem::replace(
-                    &mut self.current,
-                    Stream::open(
-                        &self.opts,
-                        &Destination::File(segment_path(base, &key)),
-                        &self.opts.recording_name,
-                    )?,
-                );
-                drop(old); // uncommitted: its temporary file is removed
-                self.segment_key = Some(key);
-                return Ok(());
-            }
         }
         let next = Stream::open(
             &self.opts,
@@ -337,14 +334,18 @@ impl RerunSink {
             &format!("{} {key}", self.opts.recording_name),
         )?;
         let done = std::mem::replace(&mut self.current, next);
-        self.written.extend(done.finish()?);
-        self.segment_key = Some(key);
+        if self.segment_frames > 0 {
+            self.written.extend(done.finish()?);
+        } // else dropped uncommitted: a segment without frames leaves no file
+        self.segment_key = key;
+        self.segment_frames = 0;
         Ok(())
     }
 
     /// Logs one frame (in frame order).
     pub fn log_frame(&mut self, r: &FrameResult) -> Result<()> {
         self.maybe_split(r)?;
+        self.segment_frames += 1;
         let frame = r.record.frame;
         let log_full = frame.is_multiple_of(u64::from(self.opts.log_every.max(1)));
         for s in std::iter::once(&self.current).chain(self.index.as_ref()) {
@@ -373,18 +374,11 @@ impl RerunSink {
     fn log_views(&self, r: &FrameResult) -> Result<()> {
         let rec = &self.current.rec;
         let e = rerun_err;
-        // The frame: the recorded bytes unless it must be re-encoded.
-        let scale = self.opts.log_scale;
+        // The frame: the recorded bytes, unless the workers kept the decoded frame to be
+        // re-encoded (`--log-scale`, a corruption).
         match (&r.image.payload, &r.rgb) {
-            (ImagePayload::Compressed { data, .. }, _) if scale == 1.0 && r.rgb.is_none() => {
-                rec.log(
-                    entity::IMAGE,
-                    &rerun::EncodedImage::from_file_contents(data.to_vec()).with_draw_order(0.0),
-                )
-                .map_err(e)?;
-            }
             (_, Some(rgb)) => {
-                let (jpeg, w, h) = encode_jpeg(rgb, scale)?;
+                let (jpeg, w, h) = encode_jpeg(rgb, self.opts.log_scale)?;
                 rec.log(
                     entity::IMAGE,
                     &rerun::EncodedImage::from_file_contents(jpeg).with_draw_order(0.0),

@@ -13,7 +13,7 @@ use crate::corrupt::{Corruption, Severity, corrupt};
 use crate::dataset::{GtSource, RenderOn, frame_ground_truth};
 use crate::ground_truth::{ConfidenceMap, GtOptions, validate};
 use crate::metrics::{FrameRecord, confidence_errors, trajectory_metrics};
-use crate::model::card::ModelCard;
+use crate::model::card::TrajectoryCard;
 use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::annotation::{DissectionAnnotation, PointPx};
@@ -83,7 +83,6 @@ impl EventKind {
     pub fn level(self) -> &'static str {
         match self {
             EventKind::Decode | EventKind::Model => "ERROR",
-            EventKind::Annotation | EventKind::Recording => "WARN",
             _ => "WARN",
         }
     }
@@ -240,14 +239,11 @@ impl Processor {
     }
 
     /// The context offsets (seconds before the frame, oldest first) the trajectory model needs.
-    pub fn context_offsets_s(card: &ModelCard) -> Vec<f64> {
-        match card {
-            ModelCard::Trajectory(c) => (1..c.frames)
-                .rev()
-                .map(|k| k as f64 * c.frame_interval_s)
-                .collect(),
-            ModelCard::Confidence(_) => Vec::new(),
-        }
+    pub fn context_offsets_s(card: &TrajectoryCard) -> Vec<f64> {
+        (1..card.frames)
+            .rev()
+            .map(|k| k as f64 * card.frame_interval_s)
+            .collect()
     }
 
     /// Decodes an image and applies the corruption, seeded by the image's own log time (so a
@@ -343,9 +339,7 @@ impl Processor {
         times.decode_ns += elapsed_ns(t);
 
         // The confidence model.
-        let ModelCard::Confidence(ccard) = self.models.confidence.card.clone() else {
-            unreachable!("ModelPair::load checks the tasks")
-        };
+        let ccard = &self.models.confidence_card;
         let t = Instant::now();
         let conf_img = resize_bilinear(&rgb, ccard.width, ccard.height);
         let mut conf_input = vec![0.0f32; 3 * (ccard.width * ccard.height) as usize];
@@ -366,9 +360,7 @@ impl Processor {
         times.confidence_ns += elapsed_ns(t);
 
         // The trajectory model: this frame and its context frames, resized once and shared.
-        let ModelCard::Trajectory(tcard) = self.models.trajectory.card.clone() else {
-            unreachable!("ModelPair::load checks the tasks")
-        };
+        let tcard = &self.models.trajectory_card;
         let t = Instant::now();
         let mut ctx_decode_ns = 0;
         let current = Arc::new(resize_bilinear(&rgb, tcard.width, tcard.height));

@@ -168,9 +168,8 @@ where
                 }
             }
             if failure.is_some() {
-                // Drain so that the workers and the reader can finish.
+                // Drain so that the workers and the reader (which sees `abort`) can finish.
                 pending.clear();
-                let _ = token_tx.try_send(());
             }
         }
         let (read_ns, stopped) = reader.join().expect("the reader thread does not panic");

@@ -88,13 +88,13 @@ impl Prepared {
         let models = ModelPair::load(&config.models, &engine)?;
         let mut notes: Vec<String> = engine.note.iter().cloned().collect();
         notes.extend(models.warnings.iter().cloned());
-        let name = |m: &crate::model::Model| match &m.card {
-            crate::model::card::ModelCard::Trajectory(c) if !c.name.is_empty() => c.name.clone(),
-            crate::model::card::ModelCard::Confidence(c) if !c.name.is_empty() => c.name.clone(),
-            _ => m.path.display().to_string(),
+        // A card's name, else its model's path.
+        let name = |card_name: &str, m: &crate::model::Model| match card_name {
+            "" => m.path.display().to_string(),
+            n => n.to_owned(),
         };
-        let (trajectory_name, confidence_name) =
-            (name(&models.trajectory), name(&models.confidence));
+        let trajectory_name = name(&models.trajectory_card.name, &models.trajectory);
+        let confidence_name = name(&models.confidence_card.name, &models.confidence);
         let mut all = vec![models];
         for _ in 1..config.workers.max(1) {
             all.push(ModelPair::load(&config.models, &engine)?);
@@ -162,7 +162,7 @@ impl Prepared {
                 .map_err(|_| Error::invalid("model lock poisoned"))?,
         );
         let offsets = match models.first() {
-            Some(m) => Processor::context_offsets_s(&m.trajectory.card),
+            Some(m) => Processor::context_offsets_s(&m.trajectory_card),
             None => return Err(Error::invalid("a prepared run runs once")),
         };
         let models = Mutex::new(models);
@@ -176,10 +176,12 @@ impl Prepared {
         on_start(frames.expected_frames());
         let started = Instant::now();
         let make_worker = |_w: usize| -> Result<Processor> {
-            let pair = match models.lock().ok().and_then(|mut m| m.pop()) {
-                Some(m) => m,
-                None => ModelPair::load(&cfg.models, &self.engine)?,
-            };
+            // Prepared::new loaded one pair per worker.
+            let pair = models
+                .lock()
+                .ok()
+                .and_then(|mut m| m.pop())
+                .ok_or_else(|| Error::invalid("more workers than loaded models"))?;
             Ok(Processor::new(
                 pair,
                 Arc::clone(&cache),
