@@ -2,6 +2,7 @@
 //!
 //! The library does the work; the binary (`src/main.rs`, `src/cli/`) only parses and dispatches.
 
+pub mod annotation;
 pub mod corrupt;
 pub mod dataset;
 pub mod error;

@@ -7,10 +7,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use common::{RawOut, bin, demo, run_ok, write_mcap};
-use esd_replay::dataset::{GtSource, RenderOn, frame_ground_truth};
+use esd_replay::annotation::DissectionAnnotation;
 use esd_replay::ground_truth::{GtOptions, confidence_map};
+use esd_replay::ground_truth::{GtSource, RenderOn, frame_ground_truth};
 use esd_replay::metrics::{confidence_errors, resample_by_arc_length, trajectory_metrics};
-use esd_replay::recording::annotation::DissectionAnnotation;
 use esd_replay::recording::assemble::{AssembleOptions, Frame, Frames};
 use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message};
 use esd_replay::recording::profile::{WireEncoding, topics};
@@ -173,14 +173,25 @@ fn export_then_import_keeps_images_maps_annotations_and_metrics() {
 
         // Without the polygons, the recorded (imported) map is the ground truth: the same map up
         // to the 8-bit rounding, so the metrics agree within half a level.
-        let mut no_polygons = b.clone();
-        no_polygons.annotation = None;
-        let (recorded, source) =
-            frame_ground_truth(&no_polygons, 650, 512, &gt, RenderOn::AllCores)
-                .expect("a recorded map");
+        let (recorded, source) = frame_ground_truth(
+            None,
+            b.gt_confidence.as_deref(),
+            650,
+            512,
+            &gt,
+            RenderOn::AllCores,
+        )
+        .expect("a recorded map");
         assert_eq!(source, GtSource::Recorded);
-        let (rendered, source) =
-            frame_ground_truth(b, 650, 512, &gt, RenderOn::ThisThread).unwrap();
+        let (rendered, source) = frame_ground_truth(
+            b.annotation.as_deref(),
+            b.gt_confidence.as_deref(),
+            650,
+            512,
+            &gt,
+            RenderOn::ThisThread,
+        )
+        .unwrap();
         assert_eq!(source, GtSource::Annotation);
         assert!(
             recorded

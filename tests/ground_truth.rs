@@ -1,10 +1,8 @@
 //! Ground-truth confidence maps: the fast generator against the brute-force oracle, the
 //! properties of DESIGN §6, hand-computed values, and bad annotations.
 
-use esd_replay::ground_truth::{
-    self, AnnotationProblem, ConfidenceGenerator, ConfidenceMap, GtOptions, Shape, oracle, validate,
-};
-use esd_replay::recording::annotation::{DissectionAnnotation, PointPx};
+use esd_replay::annotation::{AnnotationProblem, DissectionAnnotation, PointPx, Shape, validate};
+use esd_replay::ground_truth::{self, ConfidenceGenerator, ConfidenceMap, GtOptions, oracle};
 use proptest::prelude::*;
 
 fn ann(

@@ -1,13 +1,13 @@
 //! The paper's metrics on hand-computed cases: trajectory errors, resampling, confidence errors,
 //! aggregates and worst frames.
 
+use esd_replay::annotation::PointPx;
 use esd_replay::ground_truth::ConfidenceMap;
 use esd_replay::metrics::{
     self, ConfidenceErrors, FrameRecord, Metric, MetricsError, Summary, TrajectoryErrors,
     TrajectoryMetrics, confidence_errors, resample_by_arc_length, summarize, trajectory_errors,
     trajectory_metrics, worst_k,
 };
-use esd_replay::recording::annotation::PointPx;
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-9

@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 
 use common::{RawOut, demo, write_mcap};
-use esd_replay::recording::annotation::DissectionAnnotation;
+use esd_replay::annotation::DissectionAnnotation;
 use esd_replay::recording::assemble::{AssembleOptions, Frames, TimeBound};
 use esd_replay::recording::codec::MessageKind;
 use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message};

@@ -31,8 +31,8 @@ fn repeat(demo: &Path, out: &Path, times: u64) {
                     .unwrap()
             });
             let mut data = m.data.clone();
-            if c.schema_name == esd_replay::recording::annotation::SCHEMA_NAME {
-                let mut a: esd_replay::recording::annotation::DissectionAnnotation =
+            if c.schema_name == esd_replay::annotation::SCHEMA_NAME {
+                let mut a: esd_replay::annotation::DissectionAnnotation =
                     serde_json::from_slice(&data).unwrap();
                 a.image_timestamp_ns += k * span;
                 data = esd_replay::recording::codec::json::encode(&Message::Annotation(a)).unwrap();

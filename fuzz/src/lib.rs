@@ -2,7 +2,7 @@
 //! picks the channel it is decoded as, and the checks run on whatever decodes.
 
 use esd_replay::ground_truth::{self, GtOptions};
-use esd_replay::recording::annotation::DissectionAnnotation;
+use esd_replay::annotation::DissectionAnnotation;
 use esd_replay::recording::assemble::image_size;
 use esd_replay::recording::codec::MessageKind;
 use esd_replay::recording::messages::Message;
@@ -51,7 +51,7 @@ pub const MAP_HEIGHT: u32 = 24;
 
 /// What the replay does with an annotation before trusting it: validate it and render its map.
 pub fn check_annotation(ann: &DissectionAnnotation) {
-    let problems = ground_truth::validate(ann);
+    let problems = esd_replay::annotation::validate(ann);
     for p in &problems {
         std::hint::black_box(p.to_string());
     }

@@ -6,16 +6,17 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::error::{Error, Result};
 use crate::ground_truth::GtOptions;
 use crate::metrics::{PAPER_POINTS, resample_by_arc_length};
-use crate::recording::annotation::{DissectionAnnotation, PointPx};
 use crate::recording::assemble::{AssembleOptions, Frame, Frames};
 use crate::recording::messages::ImagePayload;
 use crate::recording::source::problems::ProblemLog;
 use crate::recording::stream::Recording;
 
-use super::{clip_slug, render_parallel};
+use super::clip_slug;
+use crate::ground_truth::render_parallel;
 
 /// What `gt --export` wrote.
 #[derive(Debug, Clone, Serialize)]

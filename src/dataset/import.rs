@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::annotation::DissectionAnnotation;
 use crate::error::{Error, Result};
-use crate::recording::annotation::DissectionAnnotation;
 use crate::recording::messages::{ImageMsg, ImagePayload, Message};
 use crate::recording::profile::{WireEncoding, topics};
 use crate::recording::synth::START_TIME_NS;

@@ -5,26 +5,12 @@
 //! agree to the last bit wherever they consider the same segments; the primitives themselves are
 //! checked against dense sampling in the unit tests below.
 
-use crate::recording::annotation::PointPx;
+use crate::annotation::PointPx;
+pub(crate) use crate::annotation::shape::{cross, dot, edge_crossing_x, inside_even_odd, sub};
 
 /// Distances below this (pixels) count as "on the trajectory" (confidence exactly 1): a pixel
 /// centre that lies on a slanted segment is rarely at distance exactly 0.0 in floating point.
 pub(crate) const ON_TRAJECTORY_PX: f64 = 1e-9;
-
-#[inline]
-pub(crate) fn sub(a: PointPx, b: PointPx) -> PointPx {
-    [a[0] - b[0], a[1] - b[1]]
-}
-
-#[inline]
-pub(crate) fn dot(a: PointPx, b: PointPx) -> f64 {
-    a[0] * b[0] + a[1] * b[1]
-}
-
-#[inline]
-pub(crate) fn cross(a: PointPx, b: PointPx) -> f64 {
-    a[0] * b[1] - a[1] * b[0]
-}
 
 /// A segment `p + t·d`, `t` in [0, 1], with its bounding box.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,33 +60,6 @@ pub(crate) fn nearest_on_segment(a: PointPx, s: &Seg) -> (f64, PointPx) {
 #[inline]
 pub(crate) fn dist2_to_segment(a: PointPx, s: &Seg) -> f64 {
     nearest_on_segment(a, s).0
-}
-
-/// The x where the edge `vi`–`vj` crosses the horizontal line at `y`, if it crosses it under the
-/// half-open rule of the even-odd (PNPOLY) test: exactly one endpoint strictly below `y`.
-#[inline]
-pub(crate) fn edge_crossing_x(vi: PointPx, vj: PointPx, y: f64) -> Option<f64> {
-    if (vi[1] > y) != (vj[1] > y) {
-        Some((vj[0] - vi[0]) * (y - vi[1]) / (vj[1] - vi[1]) + vi[0])
-    } else {
-        None
-    }
-}
-
-/// Even-odd point-in-polygon test (the closing edge joins the last vertex to the first).
-/// A point is inside when an odd number of edge crossings lie strictly to its right.
-pub(crate) fn inside_even_odd(poly: &[PointPx], a: PointPx) -> bool {
-    let mut inside = false;
-    let mut j = poly.len().wrapping_sub(1);
-    for i in 0..poly.len() {
-        if let Some(x) = edge_crossing_x(poly[i], poly[j], a[1])
-            && a[0] < x
-        {
-            inside = !inside;
-        }
-        j = i;
-    }
-    inside
 }
 
 /// A margin point considered for `e*`: its angular key (see [`angle_key`]) and distance from

@@ -1,5 +1,5 @@
 //! Ground-truth confidence maps from expert annotations: the paper's angular-difference algorithm
-//! (DESIGN §6), its 8-bit export, and the checks of an annotation.
+//! (DESIGN §6) and its 8-bit export.
 //!
 //! For a pixel centre `a` inside a safety margin (even-odd rule, union over the margins):
 //! `t` is the nearest point of any trajectory segment, `d_t = |a - t|`, `u = (a - t) / d_t`;
@@ -14,27 +14,28 @@
 //!
 //! Bad annotations never panic and never give NaN: shapes with a non-finite or out-of-range
 //! coordinate, and degenerate polygons, are left out; a one-point trajectory counts as a point;
-//! without a usable trajectory or margin the map is all zero. [`validate`] reports all of it.
+//! without a usable trajectory or margin the map is all zero. [`crate::annotation::validate`]
+//! reports all of it.
 //!
 //! [`ConfidenceGenerator`] prepares an annotation once; its [`ConfidenceGenerator::render_rows`]
 //! takes `&self`, so a caller's pool can split one frame over threads. Inside, the work is
 //! single-threaded.
 
+mod frame;
 mod geometry;
 #[doc(hidden)]
 pub mod oracle;
 mod render;
 mod scene;
-mod validate;
 
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
 
-pub use validate::{AnnotationProblem, Shape, validate};
+pub use frame::{GtSource, RenderOn, frame_ground_truth, render_parallel};
 
+use crate::annotation::DissectionAnnotation;
 use crate::error::{Error, Result};
-use crate::recording::annotation::DissectionAnnotation;
 use scene::Scene;
 
 /// The paper's distance threshold κ: candidates lie within `κ · d_min` of the area point.

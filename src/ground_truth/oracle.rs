@@ -11,7 +11,7 @@ use super::geometry::{
 };
 use super::scene::Scene;
 use super::{ConfidenceMap, GtOptions};
-use crate::recording::annotation::DissectionAnnotation;
+use crate::annotation::DissectionAnnotation;
 
 /// The confidence map of `ann` at `width` x `height`, computed pixel by pixel over all segments.
 pub fn confidence_map(

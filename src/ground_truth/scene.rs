@@ -1,58 +1,9 @@
 //! The sanitised geometry of one annotation at the map's resolution: the trajectory segments, the
 //! margin polygons that take part, and their edges (the boundary B).
 
-use super::geometry::{Seg, cross, dot, sub};
-use crate::recording::annotation::{DissectionAnnotation, PointPx};
-
-/// Coordinates beyond this magnitude (pixels) are treated like non-finite ones: they cannot be a
-/// real annotation and would overflow the squared distances.
-pub(crate) const MAX_COORD: f64 = 1e9;
-
-/// Vertices within this distance (pixels) of one line make a polygon degenerate (about zero area).
-pub(crate) const DEGENERATE_PX: f64 = 1e-6;
-
-pub(crate) fn usable_point(p: &PointPx) -> bool {
-    p.iter().all(|v| v.is_finite() && v.abs() <= MAX_COORD)
-}
-
-/// The polygon without consecutive repeated vertices (the closing repeat included).
-pub(crate) fn dedup_closed(poly: &[PointPx]) -> Vec<PointPx> {
-    let mut out: Vec<PointPx> = Vec::with_capacity(poly.len());
-    for p in poly {
-        if out.last() != Some(p) {
-            out.push(*p);
-        }
-    }
-    while out.len() > 1 && out.first() == out.last() {
-        out.pop();
-    }
-    out
-}
-
-/// Fewer than 3 distinct vertices, or every vertex within [`DEGENERATE_PX`] of one line.
-pub(crate) fn is_degenerate_polygon(poly: &[PointPx]) -> bool {
-    let v = dedup_closed(poly);
-    if v.len() < 3 {
-        return true;
-    }
-    let v0 = v[0];
-    let far = v
-        .iter()
-        .copied()
-        .max_by(|a, b| {
-            let da = dot(sub(*a, v0), sub(*a, v0));
-            let db = dot(sub(*b, v0), sub(*b, v0));
-            da.total_cmp(&db)
-        })
-        .unwrap_or(v0);
-    let axis = sub(far, v0);
-    let len = dot(axis, axis).sqrt();
-    if len.is_nan() || len == 0.0 {
-        return true;
-    }
-    v.iter()
-        .all(|p| (cross(sub(*p, v0), axis) / len).abs() <= DEGENERATE_PX)
-}
+use super::geometry::Seg;
+use crate::annotation::shape::{is_degenerate_polygon, usable_point};
+use crate::annotation::{DissectionAnnotation, PointPx};
 
 /// What the generators read: only usable shapes, already in the target pixel frame.
 #[derive(Debug, Clone)]
@@ -70,7 +21,7 @@ pub(crate) struct Scene {
 impl Scene {
     /// Scales `ann` to `width` x `height` and keeps the shapes that can take part: trajectories
     /// with at least one point, polygons that are not degenerate, none with a non-finite or
-    /// out-of-range coordinate. [`super::validate`] reports everything left out.
+    /// out-of-range coordinate. [`crate::annotation::validate`] reports everything left out.
     pub fn new(ann: &DissectionAnnotation, width: u32, height: u32) -> Scene {
         let ann = ann.scaled_to(width, height);
         let mut traj = Vec::new();

@@ -6,7 +6,7 @@ use geo::{Coord, Euclidean, LineString};
 use serde::{Deserialize, Serialize};
 
 use super::MetricsError;
-use crate::recording::annotation::PointPx;
+use crate::annotation::PointPx;
 
 /// Points the paper's trajectory model predicts (and the ground truth is resampled to).
 pub const PAPER_POINTS: usize = 6;

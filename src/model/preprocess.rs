@@ -5,7 +5,7 @@ use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer
 use image::RgbImage;
 
 use super::card::Normalization;
-use crate::recording::annotation::PointPx;
+use crate::annotation::PointPx;
 
 /// `image` resized to `width` x `height` with a bilinear (triangle) convolution, as PIL's
 /// `Image.resize(..., BILINEAR)` does.

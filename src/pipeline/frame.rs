@@ -9,14 +9,14 @@ use geo::{Contains, Coord, LineString, Point, Polygon};
 use image::RgbImage;
 use serde::Serialize;
 
+use crate::annotation::validate;
+use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::corrupt::{Corruption, Severity, corrupt};
-use crate::dataset::{GtSource, RenderOn, frame_ground_truth};
-use crate::ground_truth::{ConfidenceMap, GtOptions, validate};
+use crate::ground_truth::{ConfidenceMap, GtOptions, GtSource, RenderOn, frame_ground_truth};
 use crate::metrics::{FrameRecord, confidence_errors, trajectory_metrics};
 use crate::model::card::TrajectoryCard;
 use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
-use crate::recording::annotation::{DissectionAnnotation, PointPx};
 use crate::recording::assemble::Frame;
 use crate::recording::messages::{ImageMsg, JointStateMsg};
 
@@ -457,7 +457,8 @@ impl Processor {
             }
         }
         if let Some((map, source)) = frame_ground_truth(
-            &frame,
+            frame.annotation.as_deref(),
+            frame.gt_confidence.as_deref(),
             ccard.width,
             ccard.height,
             &opts.gt,

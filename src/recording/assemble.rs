@@ -5,8 +5,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::io::Cursor;
 use std::sync::Arc;
 
-use crate::ground_truth;
-use crate::recording::annotation::DissectionAnnotation;
+use crate::annotation::DissectionAnnotation;
 use crate::recording::messages::{
     CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg, check_raw_layout,
 };
@@ -400,7 +399,7 @@ impl<'a> Frames<'a> {
                 self.on_image(file, m.log_time_ns, Arc::new(img), width, height);
             }
             (Role::Annotation, Message::Annotation(a)) => {
-                for p in ground_truth::validate(&a) {
+                for p in crate::annotation::validate(&a) {
                     self.problems
                         .report(ProblemKind::BadAnnotation, location(self), p.to_string());
                 }
@@ -635,7 +634,7 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
                 probe
                     .channels()
                     .iter()
-                    .filter(|c| c.schema_name == crate::recording::annotation::SCHEMA_NAME)
+                    .filter(|c| c.schema_name == crate::annotation::SCHEMA_NAME)
                     .map(|c| c.topic.clone())
                     .collect()
             });
@@ -662,7 +661,7 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
             if seen.insert(raw.channel.id) {
                 channels.push(ChannelInfo::of(&raw.channel));
             }
-            if raw.channel.schema_name != crate::recording::annotation::SCHEMA_NAME {
+            if raw.channel.schema_name != crate::annotation::SCHEMA_NAME {
                 continue;
             }
             // Decoding problems are reported by the main pass; here they are only skipped.

@@ -1,6 +1,6 @@
 //! The decoded messages of the recording profile, independent of their wire encoding.
 
-use super::annotation::DissectionAnnotation;
+use crate::annotation::DissectionAnnotation;
 
 /// Pixel layout of an uncompressed image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]

@@ -1,6 +1,6 @@
-//! Recordings: the MCAP profile, message codecs, the recording source and the synthetic writer.
+//! Recordings: the MCAP profile, message codecs, the recording source, frame assembly and the
+//! synthetic writer.
 
-pub mod annotation;
 pub mod assemble;
 pub mod codec;
 pub mod inspect;

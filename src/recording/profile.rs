@@ -96,5 +96,5 @@ pub mod schemas {
     pub const ROS_JOINT_STATE: &str = "sensor_msgs/msg/JointState";
     pub const ROS_POSE_STAMPED: &str = "geometry_msgs/msg/PoseStamped";
     pub const ROS_CAMERA_INFO: &str = "sensor_msgs/msg/CameraInfo";
-    pub const DISSECTION_ANNOTATION: &str = super::super::annotation::SCHEMA_NAME;
+    pub const DISSECTION_ANNOTATION: &str = crate::annotation::SCHEMA_NAME;
 }

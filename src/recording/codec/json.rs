@@ -4,7 +4,7 @@ use base64::engine::general_purpose::STANDARD as BASE64;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use crate::recording::annotation::DissectionAnnotation;
+use crate::annotation::DissectionAnnotation;
 use crate::recording::messages::{
     CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg,
 };

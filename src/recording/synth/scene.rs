@@ -3,7 +3,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::recording::annotation::{DissectionAnnotation, PointPx};
+use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::recording::messages::CameraModelMsg;
 
 use super::field::{Field, Pattern};

@@ -1,4 +1,10 @@
-//! The expert annotation of one frame (`esd.DissectionAnnotation`): trajectories and safety margins.
+//! The expert annotation of one frame (`esd.DissectionAnnotation`): trajectories and safety margins,
+//! their geometry and their checks. It sits below both the recording and the ground truth.
+
+pub mod shape;
+mod validate;
+
+pub use validate::{AnnotationProblem, Shape, validate};
 
 use serde::{Deserialize, Serialize};
 

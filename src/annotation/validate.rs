@@ -1,13 +1,14 @@
 //! Checks of an annotation before its map is trusted: what is wrong with it, shape by shape.
 //!
 //! The generators never fail on a bad annotation; they leave unusable shapes out (see
-//! [`super::confidence_map`]). [`validate`] says what was left out and what looks wrong.
+//! [`crate::ground_truth::confidence_map`]). [`validate`] says what was left out and what looks wrong.
 
 use serde::{Deserialize, Serialize};
 
-use super::geometry::{cross, inside_even_odd, sub};
-use super::scene::{MAX_COORD, dedup_closed, is_degenerate_polygon, usable_point};
-use crate::recording::annotation::{DissectionAnnotation, PointPx};
+use super::shape::{
+    MAX_COORD, cross, dedup_closed, inside_even_odd, is_degenerate_polygon, sub, usable_point,
+};
+use super::{DissectionAnnotation, PointPx};
 
 /// Which list of the annotation a problem is in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
