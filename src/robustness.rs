@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
+use strum::VariantArray as _;
 
 use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
 use serde::Serialize;
@@ -96,7 +97,7 @@ impl RobustnessTable {
         elapsed_s: f64,
     ) -> RobustnessTable {
         let mut by_condition: BTreeMap<(Option<usize>, u8), Vec<FrameRecord>> = BTreeMap::new();
-        let index = |c: Corruption| Corruption::ALL.iter().position(|x| *x == c);
+        let index = |c: Corruption| Corruption::VARIANTS.iter().position(|x| *x == c);
         for r in results {
             let key = match r.condition {
                 None => (None, 0),
@@ -176,8 +177,8 @@ impl RobustnessTable {
         let mut rows: Vec<&CorruptionRow> = self.corruptions.iter().collect();
         rows.sort_by_key(|r| {
             (
-                Group::ALL.iter().position(|g| *g == r.group),
-                Corruption::ALL.iter().position(|c| *c == r.corruption),
+                Group::VARIANTS.iter().position(|g| *g == r.group),
+                Corruption::VARIANTS.iter().position(|c| *c == r.corruption),
             )
         });
         rows

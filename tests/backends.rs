@@ -3,8 +3,12 @@
 //! default models, preprocessing matches PIL/numpy, and bad models are clear errors or events.
 //!
 //! ONNX Runtime is found as `esd-replay` finds it (ORT_DYLIB_PATH, or the `onnxruntime` wheel
-//! in `.venv`, which `tests/python/setup.sh` installs). Without it these tests run the tract
-//! half only, unless `ESD_REPLAY_REQUIRE_ORT=1` (as `.ci/run` sets) makes that a failure.
+//! in `.venv`, which these tests create through `tests/python/setup.sh` before looking, so the
+//! first `cargo test` on a fresh machine tests it too). Without it (the set-up failed, or a
+//! machine with no PyPI) these tests run the tract half only, unless `ESD_REPLAY_REQUIRE_ORT=1`
+//! (as `.ci/run` sets) makes that a failure.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 
@@ -35,8 +39,10 @@ fn pattern() -> image::RgbImage {
     image::open(fixture("pattern.png")).unwrap().to_rgb8()
 }
 
-/// ONNX Runtime, when its library can be found; `None` (and a note) otherwise.
+/// ONNX Runtime, when its library can be found (after the test environment with its wheel is
+/// set up); `None` (and a note) otherwise.
 fn onnxruntime() -> Option<Engine> {
+    common::python();
     match EngineOptions::default()
         .with_backend(BackendKind::Onnxruntime)
         .resolve()
@@ -234,7 +240,11 @@ fn both_engines_give_the_same_numbers_on_the_default_models() {
         eprintln!(
             "{name}: tract vs onnxruntime max abs difference {d:.3e} (outputs up to {range:.1})"
         );
-        assert!(d <= 1e-4 * range.max(1.0), "{name}: engines differ by {d}");
+        // Measured: 3.8e-6 (trajectory, outputs up to 78) and 1.2e-4 (confidence, up to 306),
+        // about 5e-8 and 4e-7 of the range: 1e-5 of the range leaves another CPU or ONNX
+        // Runtime version an order of magnitude, and still catches a wrong input layout, a
+        // missing normalisation or a different opset semantics.
+        assert!(d <= 1e-5 * range.max(1.0), "{name}: engines differ by {d}");
     }
 }
 

@@ -8,6 +8,7 @@ use esd_replay::corrupt::{
 };
 use image::{Rgb, RgbImage};
 use rand::SeedableRng;
+use strum::VariantArray as _;
 
 fn sev(level: u8) -> Severity {
     Severity::new(level).unwrap()
@@ -64,7 +65,7 @@ fn trunc255(v: f64) -> u8 {
 
 #[test]
 fn names_order_and_groups_follow_the_paper() {
-    let names: Vec<&str> = Corruption::ALL.iter().map(|c| c.name()).collect();
+    let names: Vec<&str> = Corruption::VARIANTS.iter().map(|c| c.name()).collect();
     assert_eq!(
         names,
         [
@@ -83,7 +84,7 @@ fn names_order_and_groups_follow_the_paper() {
             "jpeg_compression"
         ]
     );
-    let groups: Vec<Group> = Corruption::ALL.iter().map(|c| c.group()).collect();
+    let groups: Vec<Group> = Corruption::VARIANTS.iter().map(|c| c.group()).collect();
     use Group::*;
     assert_eq!(
         groups,
@@ -92,7 +93,7 @@ fn names_order_and_groups_follow_the_paper() {
             Digital, Digital
         ]
     );
-    for c in Corruption::ALL {
+    for &c in Corruption::VARIANTS {
         assert_eq!(c.name().parse::<Corruption>().unwrap(), c);
         assert_eq!(c.to_string(), c.name());
         assert_eq!(
@@ -105,7 +106,7 @@ fn names_order_and_groups_follow_the_paper() {
 
 #[test]
 fn parse_list_accepts_all_and_names() {
-    assert_eq!(parse_list("all").unwrap(), Corruption::ALL.to_vec());
+    assert_eq!(parse_list("all").unwrap(), Corruption::VARIANTS.to_vec());
     assert_eq!(
         parse_list("fog, gaussian_noise,fog").unwrap(),
         vec![Corruption::Fog, Corruption::GaussianNoise]
@@ -122,7 +123,7 @@ fn parse_list_error_names_the_unknown_one_and_lists_valid_ones() {
     assert!(matches!(&err, CorruptError::UnknownCorruption { name, .. } if name == "smoke"));
     let msg = err.to_string();
     assert!(msg.contains("`smoke`"), "{msg}");
-    for c in Corruption::ALL {
+    for &c in Corruption::VARIANTS {
         assert!(msg.contains(c.name()), "{msg} lacks {}", c.name());
     }
 }
@@ -680,7 +681,7 @@ fn change_by_severity(img: &RgbImage, c: Corruption, seeds: std::ops::Range<u64>
 #[test]
 fn every_corruption_grows_strictly_with_severity() {
     let img = textured(128, 96);
-    for c in Corruption::ALL {
+    for &c in Corruption::VARIANTS {
         if c == Corruption::Fog {
             continue;
         }
@@ -711,7 +712,7 @@ fn fog_grows_strictly_with_severity_on_average() {
 #[test]
 fn seeds_are_reproducible_and_matter_only_for_random_corruptions() {
     let img = textured(96, 64);
-    for c in Corruption::ALL {
+    for &c in Corruption::VARIANTS {
         for s in [sev(1), sev(4)] {
             let a = corrupt(&img, c, s, 1);
             assert_eq!(a, corrupt(&img, c, s, 1), "{c} sev {s}: not reproducible");
@@ -740,7 +741,7 @@ fn degenerate_sizes_do_not_panic() {
     ];
     for (w, h) in sizes {
         let img = RgbImage::from_fn(w, h, |x, y| Rgb([(x * 40) as u8, (y * 5) as u8, 200]));
-        for c in Corruption::ALL {
+        for &c in Corruption::VARIANTS {
             for s in Severity::ALL {
                 let out = corrupt(&img, c, s, 3);
                 assert_eq!(out.dimensions(), (w, h), "{c} sev {s} on {w}x{h}");

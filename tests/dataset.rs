@@ -162,10 +162,22 @@ fn export_then_import_keeps_images_maps_annotations_and_metrics() {
         let pred_map: Vec<f32> = (0..224 * 224)
             .map(|i| ((i % 224) as f32 * 1.1) % 255.0)
             .collect();
-        let c_a =
-            confidence_errors(&pred_map, 224, 224, &confidence_map(ann_a, 224, 224, &gt)).unwrap();
-        let c_b =
-            confidence_errors(&pred_map, 224, 224, &confidence_map(ann_b, 224, 224, &gt)).unwrap();
+        let c_a = confidence_errors(
+            &pred_map,
+            224,
+            224,
+            255.0,
+            &confidence_map(ann_a, 224, 224, &gt),
+        )
+        .unwrap();
+        let c_b = confidence_errors(
+            &pred_map,
+            224,
+            224,
+            255.0,
+            &confidence_map(ann_b, 224, 224, &gt),
+        )
+        .unwrap();
         assert_eq!(
             serde_json::to_value(c_a).unwrap(),
             serde_json::to_value(c_b).unwrap()
@@ -203,8 +215,8 @@ fn export_then_import_keeps_images_maps_annotations_and_metrics() {
         let full: Vec<f32> = (0..650 * 512)
             .map(|i| ((i % 650) as f32 * 0.37) % 255.0)
             .collect();
-        let e_rec = confidence_errors(&full, 650, 512, &recorded).unwrap();
-        let e_ann = confidence_errors(&full, 650, 512, &rendered).unwrap();
+        let e_rec = confidence_errors(&full, 650, 512, 255.0, &recorded).unwrap();
+        let e_ann = confidence_errors(&full, 650, 512, 255.0, &rendered).unwrap();
         assert!(
             (e_rec.mae - e_ann.mae).abs() <= 0.5,
             "{} vs {}",

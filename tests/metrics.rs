@@ -8,6 +8,7 @@ use esd_replay::metrics::{
     TrajectoryMetrics, confidence_errors, resample_by_arc_length, summarize, trajectory_errors,
     trajectory_metrics, worst_k,
 };
+use strum::VariantArray as _;
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-9
@@ -214,31 +215,48 @@ fn mae_and_mse_of_small_maps_use_the_raw_prediction() {
     // clamped to 255: errors 0, 0, -27.5, 45
     let gt = gt_map(2, 2, vec![0.0, 1.0, 0.5, 1.0]);
     let pred = [0.0, 255.0, 100.0, 300.0];
-    let e = confidence_errors(&pred, 2, 2, &gt).unwrap();
+    let e = confidence_errors(&pred, 2, 2, 255.0, &gt).unwrap();
     assert!(close(e.mae, 72.5 / 4.0), "{e:?}");
     assert!(close(e.mse, (27.5 * 27.5 + 45.0 * 45.0) / 4.0), "{e:?}");
 
     // nor is a negative value raised to 0: errors -10, 0, 0, 0
     let pred = [-10.0, 255.0, 127.5, 255.0];
-    let e = confidence_errors(&pred, 2, 2, &gt).unwrap();
+    let e = confidence_errors(&pred, 2, 2, 255.0, &gt).unwrap();
     assert!(close(e.mae, 2.5) && close(e.mse, 25.0), "{e:?}");
+}
+
+/// Defect: MAE/MSE/IoU compared a model's raw output with 255·GT whatever its card's `scale`, so
+/// a model regressing 0..1 was scored as if it predicted almost nothing.
+#[test]
+fn a_model_on_the_unit_scale_is_scored_on_the_0_255_scale() {
+    let gt = gt_map(2, 2, vec![0.0, 1.0, 0.5, 1.0]);
+    let on_255 = [0.0, 255.0, 100.0, 300.0];
+    let on_unit: Vec<f32> = on_255.iter().map(|v| v / 255.0).collect();
+    let a = confidence_errors(&on_255, 2, 2, 255.0, &gt).unwrap();
+    let b = confidence_errors(&on_unit, 2, 2, 1.0, &gt).unwrap();
+    // The same up to the float32 rounding of the 0..1 values.
+    let near = |x: f64, y: f64| (x - y).abs() <= 1e-6 * x.abs();
+    assert!(near(a.mae, b.mae) && near(a.mse, b.mse), "{a:?} vs {b:?}");
+    assert_eq!(a.iou, b.iou);
+    assert!(near(b.mae, 72.5 / 4.0), "{b:?}");
+    assert!(confidence_errors(&on_255, 2, 2, 0.0, &gt).is_err());
 }
 
 #[test]
 fn margin_iou_of_known_maps() {
     // prediction mask (> 127.5): 1 0 1 0; GT mask (> 0.5): 1 1 0 0 -> 1 / 3
     let gt = gt_map(4, 1, vec![1.0, 0.8, 0.5, 0.0]);
-    let e = confidence_errors(&[200.0, 0.0, 200.0, 127.5], 4, 1, &gt).unwrap();
+    let e = confidence_errors(&[200.0, 0.0, 200.0, 127.5], 4, 1, 255.0, &gt).unwrap();
     assert!(close(e.iou, 1.0 / 3.0), "{e:?}");
     // identical masks
-    let e = confidence_errors(&[255.0, 128.0, 0.0, 0.0], 4, 1, &gt).unwrap();
+    let e = confidence_errors(&[255.0, 128.0, 0.0, 0.0], 4, 1, 255.0, &gt).unwrap();
     assert!(close(e.iou, 1.0), "{e:?}");
     // disjoint masks
-    let e = confidence_errors(&[0.0, 0.0, 255.0, 255.0], 4, 1, &gt).unwrap();
+    let e = confidence_errors(&[0.0, 0.0, 255.0, 255.0], 4, 1, 255.0, &gt).unwrap();
     assert!(close(e.iou, 0.0), "{e:?}");
     // both empty: defined as 1
     let empty = gt_map(2, 1, vec![0.0, 0.3]);
-    let e = confidence_errors(&[0.0, 100.0], 2, 1, &empty).unwrap();
+    let e = confidence_errors(&[0.0, 100.0], 2, 1, 255.0, &empty).unwrap();
     assert!(close(e.iou, 1.0), "{e:?}");
 }
 
@@ -246,7 +264,7 @@ fn margin_iou_of_known_maps() {
 fn confidence_errors_check_dimensions() {
     let gt = gt_map(2, 2, vec![0.0; 4]);
     assert_eq!(
-        confidence_errors(&[0.0; 6], 3, 2, &gt),
+        confidence_errors(&[0.0; 6], 3, 2, 255.0, &gt),
         Err(MetricsError::DimensionMismatch {
             pred_width: 3,
             pred_height: 2,
@@ -255,21 +273,21 @@ fn confidence_errors_check_dimensions() {
         })
     );
     assert!(matches!(
-        confidence_errors(&[0.0; 3], 2, 2, &gt),
+        confidence_errors(&[0.0; 3], 2, 2, 255.0, &gt),
         Err(MetricsError::BadLength { len: 3, .. })
     ));
     assert!(matches!(
-        confidence_errors(&[0.0; 4], 2, 2, &gt_map(2, 2, vec![0.0; 3])),
+        confidence_errors(&[0.0; 4], 2, 2, 255.0, &gt_map(2, 2, vec![0.0; 3])),
         Err(MetricsError::BadLength {
             what: "ground truth",
             ..
         })
     ));
     assert!(matches!(
-        confidence_errors(&[], 0, 0, &gt_map(0, 0, vec![])),
+        confidence_errors(&[], 0, 0, 255.0, &gt_map(0, 0, vec![])),
         Err(MetricsError::EmptyFrame { .. })
     ));
-    let e = confidence_errors(&[0.0, f32::NAN, 0.0, 0.0], 2, 2, &gt).unwrap();
+    let e = confidence_errors(&[0.0, f32::NAN, 0.0, 0.0], 2, 2, 255.0, &gt).unwrap();
     assert!(e.mae.is_nan() && e.mse.is_nan() && e.iou.is_nan());
 }
 
@@ -387,7 +405,7 @@ fn per_clip_and_per_run_aggregates() {
 
 #[test]
 fn metric_names_round_trip() {
-    for m in Metric::ALL {
+    for &m in Metric::VARIANTS {
         assert_eq!(m.name().parse::<Metric>(), Ok(m));
         assert_eq!(
             serde_json::to_string(&m).unwrap(),

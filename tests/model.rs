@@ -206,3 +206,72 @@ fn the_mock_is_deterministic_and_its_nan_output_is_an_inference_error() {
         Err(InferenceError::Backend { .. })
     ));
 }
+
+/// Defect: the confidence metrics ignored the card's `scale` — MAE/MSE/IoU compared the raw
+/// output with 255·GT, so a model regressing 0..1 (`scale: 1`) scored as if it predicted almost
+/// nothing. The same weights with and without the x255 (PyTorch-exported) must score the same.
+#[test]
+fn a_model_regressing_0_to_1_is_scored_like_its_0_to_255_twin() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let fixtures = root.join("tests/fixtures/onnx");
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |confidence: &str| -> serde_json::Value {
+        let json = dir.path().join(format!("{confidence}.json"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_esd-replay"))
+            .arg("eval")
+            .arg(root.join("recordings/demo.mcap"))
+            .args(["--end", "6", "--backend", "tract", "--workers", "2"])
+            .arg("--trajectory-model")
+            .arg(fixtures.join("tiny_trajectory.onnx"))
+            .arg("--confidence-model")
+            .arg(fixtures.join(format!("{confidence}.onnx")))
+            .arg("--json")
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap()
+    };
+    let (on_255, on_unit) = (eval("tiny_confidence"), eval("unit_confidence"));
+    let scored = |r: &serde_json::Value| -> Vec<(f64, f64, f64)> {
+        r["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|f| {
+                let c = f.get("confidence")?;
+                Some((c["mae"].as_f64()?, c["mse"].as_f64()?, c["iou"].as_f64()?))
+            })
+            .collect()
+    };
+    let (a, b) = (scored(&on_255), scored(&on_unit));
+    assert!(a.len() >= 5, "annotated frames: {}", a.len());
+    assert_eq!(a.len(), b.len());
+    for ((mae_a, mse_a, iou_a), (mae_b, mse_b, iou_b)) in a.iter().zip(&b) {
+        assert!(
+            (mae_a - mae_b).abs() <= 1e-3 * mae_a.max(1.0),
+            "MAE {mae_a} vs {mae_b}"
+        );
+        assert!(
+            (mse_a - mse_b).abs() <= 1e-3 * mse_a.max(1.0),
+            "MSE {mse_a} vs {mse_b}"
+        );
+        assert_eq!(iou_a, iou_b);
+    }
+    // The tip confidence (0..1) was already scaled by the card: it agrees too.
+    let tips = |r: &serde_json::Value| -> Vec<f64> {
+        r["frames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|f| f["tip_confidence"].as_f64())
+            .collect()
+    };
+    for (x, y) in tips(&on_255).iter().zip(tips(&on_unit)) {
+        assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+    }
+}

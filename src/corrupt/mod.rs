@@ -19,6 +19,7 @@ use std::str::FromStr;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use strum::VariantArray as _;
 
 pub use blur::{
     Kernel, MotionKernel, MotionTap, disk_kernel, motion_kernel, numpy_arange, zoom_factors,
@@ -41,9 +42,23 @@ pub enum CorruptError {
     EmptyList { what: &'static str },
 }
 
-/// One of the 13 corruptions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+/// One of the 13 corruptions, in the paper's column order (`Corruption::VARIANTS`); named by
+/// the protocol's snake_case names (`gaussian_noise`).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    strum::VariantArray,
+    strum::IntoStaticStr,
+    strum::Display,
+)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum Corruption {
     GaussianNoise,
     ShotNoise,
@@ -61,8 +76,21 @@ pub enum Corruption {
 }
 
 /// The paper's column groups.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    strum::VariantArray,
+    strum::IntoStaticStr,
+    strum::Display,
+)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum Group {
     Noise,
     Blur,
@@ -71,60 +99,16 @@ pub enum Group {
 }
 
 impl Group {
-    pub const ALL: [Group; 4] = [Group::Noise, Group::Blur, Group::Weather, Group::Digital];
-
     /// Lower-case name, e.g. `"noise"`.
     pub fn name(self) -> &'static str {
-        match self {
-            Group::Noise => "noise",
-            Group::Blur => "blur",
-            Group::Weather => "weather",
-            Group::Digital => "digital",
-        }
-    }
-}
-
-impl fmt::Display for Group {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        self.into()
     }
 }
 
 impl Corruption {
-    /// In the paper's column order.
-    pub const ALL: [Corruption; 13] = [
-        Corruption::GaussianNoise,
-        Corruption::ShotNoise,
-        Corruption::ImpulseNoise,
-        Corruption::SpeckleNoise,
-        Corruption::DefocusBlur,
-        Corruption::MotionBlur,
-        Corruption::ZoomBlur,
-        Corruption::Fog,
-        Corruption::Brightness,
-        Corruption::Contrast,
-        Corruption::ElasticTransform,
-        Corruption::Pixelate,
-        Corruption::JpegCompression,
-    ];
-
     /// The protocol's snake_case name, e.g. `"gaussian_noise"`.
     pub fn name(self) -> &'static str {
-        match self {
-            Corruption::GaussianNoise => "gaussian_noise",
-            Corruption::ShotNoise => "shot_noise",
-            Corruption::ImpulseNoise => "impulse_noise",
-            Corruption::SpeckleNoise => "speckle_noise",
-            Corruption::DefocusBlur => "defocus_blur",
-            Corruption::MotionBlur => "motion_blur",
-            Corruption::ZoomBlur => "zoom_blur",
-            Corruption::Fog => "fog",
-            Corruption::Brightness => "brightness",
-            Corruption::Contrast => "contrast",
-            Corruption::ElasticTransform => "elastic_transform",
-            Corruption::Pixelate => "pixelate",
-            Corruption::JpegCompression => "jpeg_compression",
-        }
+        self.into()
     }
 
     /// The paper's grouping (speckle noise sits under Blur there).
@@ -154,14 +138,9 @@ impl Corruption {
     }
 }
 
-impl fmt::Display for Corruption {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 fn valid_names() -> String {
-    Corruption::ALL.map(Corruption::name).join(", ")
+    let names: Vec<&str> = Corruption::VARIANTS.iter().map(|c| c.name()).collect();
+    names.join(", ")
 }
 
 impl FromStr for Corruption {
@@ -170,8 +149,9 @@ impl FromStr for Corruption {
     /// Accepts the snake_case names (surrounding whitespace and case ignored).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let key = s.trim().to_ascii_lowercase();
-        Corruption::ALL
-            .into_iter()
+        Corruption::VARIANTS
+            .iter()
+            .copied()
             .find(|c| c.name() == key)
             .ok_or_else(|| CorruptError::UnknownCorruption {
                 name: s.trim().to_string(),
@@ -258,7 +238,7 @@ pub fn parse_list(s: &str) -> Result<Vec<Corruption>, CorruptError> {
     let mut out: Vec<Corruption> = Vec::new();
     for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
         let found: Vec<Corruption> = if item.eq_ignore_ascii_case("all") {
-            Corruption::ALL.to_vec()
+            Corruption::VARIANTS.to_vec()
         } else {
             vec![item.parse()?]
         };

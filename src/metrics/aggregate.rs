@@ -2,8 +2,7 @@
 //! run, and the worst frames by a chosen metric. Non-finite values are skipped and counted.
 
 use std::collections::BTreeMap;
-use std::fmt;
-use std::str::FromStr;
+use strum::VariantArray as _;
 
 use serde::{Deserialize, Serialize};
 
@@ -23,8 +22,25 @@ pub struct FrameRecord {
     pub confidence: Option<ConfidenceErrors>,
 }
 
-/// Every metric a frame can carry.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+/// Every metric a frame can carry (`Metric::VARIANTS`), named as in the reports and on the
+/// command line (`ade_128`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    strum::VariantArray,
+    strum::IntoStaticStr,
+    strum::Display,
+    strum::EnumString,
+)]
+#[strum(serialize_all = "snake_case")]
 pub enum Metric {
     /// ADE in image pixels.
     #[serde(rename = "ade")]
@@ -35,10 +51,13 @@ pub enum Metric {
     Frechet,
     /// ADE in the paper's 128 x 128 frame.
     #[serde(rename = "ade_128")]
+    #[strum(serialize = "ade_128")]
     Ade128,
     #[serde(rename = "fde_128")]
+    #[strum(serialize = "fde_128")]
     Fde128,
     #[serde(rename = "frechet_128")]
+    #[strum(serialize = "frechet_128")]
     Frechet128,
     /// Confidence MAE, 0..255 scale.
     #[serde(rename = "mae")]
@@ -51,31 +70,9 @@ pub enum Metric {
 }
 
 impl Metric {
-    pub const ALL: [Metric; 9] = [
-        Metric::Ade,
-        Metric::Fde,
-        Metric::Frechet,
-        Metric::Ade128,
-        Metric::Fde128,
-        Metric::Frechet128,
-        Metric::Mae,
-        Metric::Mse,
-        Metric::Iou,
-    ];
-
     /// The name used in reports and on the command line (the serde name).
     pub fn name(self) -> &'static str {
-        match self {
-            Metric::Ade => "ade",
-            Metric::Fde => "fde",
-            Metric::Frechet => "frechet",
-            Metric::Ade128 => "ade_128",
-            Metric::Fde128 => "fde_128",
-            Metric::Frechet128 => "frechet_128",
-            Metric::Mae => "mae",
-            Metric::Mse => "mse",
-            Metric::Iou => "iou",
-        }
+        self.into()
     }
 
     /// Whether a larger value is a worse frame (false only for IoU).
@@ -98,26 +95,6 @@ impl Metric {
             Metric::Mse => c.map(|c| c.mse),
             Metric::Iou => c.map(|c| c.iou),
         }
-    }
-}
-
-impl fmt::Display for Metric {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Metric {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Metric::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
-                format!("unknown metric {s:?}; one of {}", names.join(", "))
-            })
     }
 }
 
@@ -182,7 +159,7 @@ pub fn summarize_metrics<'a>(
     records: impl IntoIterator<Item = &'a FrameRecord> + Clone,
 ) -> BTreeMap<Metric, Summary> {
     let mut out = BTreeMap::new();
-    for m in Metric::ALL {
+    for &m in Metric::VARIANTS {
         let values: Vec<f64> = records
             .clone()
             .into_iter()

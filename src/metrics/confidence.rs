@@ -21,9 +21,10 @@ pub struct ConfidenceErrors {
     pub iou: f64,
 }
 
-/// Compares a raw predicted map (`width` x `height`, row-major, on the 0..255 scale and not
-/// clamped: the paper evaluates the raw regression output) with the ground truth at the same
-/// resolution (values in [0, 1], scaled by 255).
+/// Compares a raw predicted map (`width` x `height`, row-major, on the model card's 0..`scale`
+/// range and not clamped: the paper evaluates the raw regression output) with the ground truth at
+/// the same resolution (values in [0, 1]). Both are compared on the 0..255 scale: the prediction
+/// is multiplied by `255 / scale`, the ground truth by 255.
 ///
 /// A non-finite predicted value makes all three metrics NaN (the frame counts as skipped in
 /// the aggregates).
@@ -31,6 +32,7 @@ pub fn confidence_errors(
     pred: &[f32],
     width: u32,
     height: u32,
+    scale: f32,
     gt: &ConfidenceMap,
 ) -> Result<ConfidenceErrors, MetricsError> {
     let expected = width as usize * height as usize;
@@ -63,6 +65,10 @@ pub fn confidence_errors(
     if expected == 0 {
         return Err(MetricsError::EmptyFrame { width, height });
     }
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(MetricsError::BadScale { scale });
+    }
+    let to_255 = 255.0 / f64::from(scale);
     if !pred.iter().all(|v| v.is_finite()) {
         return Ok(ConfidenceErrors {
             mae: f64::NAN,
@@ -74,7 +80,7 @@ pub fn confidence_errors(
     let (mut inter, mut union) = (0usize, 0usize);
     let pred_cut = IOU_THRESHOLD * 255.0;
     for (&p, &g) in pred.iter().zip(&gt.values) {
-        let p = f64::from(p);
+        let p = f64::from(p) * to_255;
         let g = f64::from(g);
         let e = p - 255.0 * g;
         abs += e.abs();

@@ -20,7 +20,7 @@ pub use trajectory::{
 };
 
 /// Why a metric could not be computed.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MetricsError {
     #[error("the prediction has no points")]
     EmptyPrediction,
@@ -31,6 +31,8 @@ pub enum MetricsError {
         predicted: usize,
         ground_truth: usize,
     },
+    #[error("the model's output scale {scale} is not a positive number")]
+    BadScale { scale: f32 },
     #[error("frame {width}x{height} has no pixels")]
     EmptyFrame { width: u32, height: u32 },
     #[error("{what} holds {len} values, {width}x{height} needs {expected}")]

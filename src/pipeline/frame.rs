@@ -9,11 +9,12 @@ use geo::{Contains, Coord, LineString, Point, Polygon};
 use image::RgbImage;
 use serde::Serialize;
 
-use crate::annotation::validate;
 use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::corrupt::{Corruption, Severity, corrupt};
 use crate::ground_truth::{ConfidenceMap, GtOptions, GtSource, RenderOn, frame_ground_truth};
-use crate::metrics::{FrameRecord, confidence_errors, trajectory_metrics};
+use crate::metrics::{
+    ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
+};
 use crate::model::card::TrajectoryCard;
 use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
@@ -150,7 +151,6 @@ pub struct FrameResult {
     /// Metrics (and the frame index and clip) as the reports carry them.
     pub record: FrameRecord,
     pub log_time_ns: u64,
-    pub image_index: u64,
     pub width: u32,
     pub height: u32,
     pub image: Arc<ImageMsg>,
@@ -225,6 +225,51 @@ fn elapsed_ns(t: Instant) -> u64 {
     t.elapsed().as_nanos() as u64
 }
 
+/// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
+struct Decoded {
+    rgb: RgbImage,
+    /// The trajectory model's frames, oldest first, this frame last.
+    trajectory_frames: Vec<Arc<RgbImage>>,
+    /// Context frames that could not be decoded (this frame stands in for them).
+    events: Vec<Event>,
+    decode_ns: u64,
+    resize_ns: u64,
+}
+
+/// Stage 2: the confidence model on the frame.
+struct ConfidenceOut {
+    map: Option<PredictedMap>,
+    input: RgbImage,
+    event: Option<Event>,
+    preprocess_ns: u64,
+    infer_ns: u64,
+}
+
+/// Stage 3: the trajectory model on the frame and its context.
+struct TrajectoryOut {
+    points_px: Option<Vec<PointPx>>,
+    event: Option<Event>,
+    preprocess_ns: u64,
+    infer_ns: u64,
+}
+
+/// Stage 4: the frame's ground truth at the confidence model's resolution.
+struct GroundTruthOut {
+    map: Option<ConfidenceMap>,
+    source: Option<GtSource>,
+    events: Vec<Event>,
+    gt_ns: u64,
+}
+
+/// Stage 5: the metrics against the ground truth and the checks of the frame.
+struct Checks {
+    trajectory: Option<TrajectoryMetrics>,
+    confidence: Option<ConfidenceErrors>,
+    tip_confidence: Option<f64>,
+    events: Vec<Event>,
+    metrics_ns: u64,
+}
+
 impl Processor {
     pub fn new(
         models: ModelPair,
@@ -246,25 +291,6 @@ impl Processor {
             .collect()
     }
 
-    /// Decodes an image and applies the corruption, seeded by the image's own log time (so a
-    /// frame gets the same noise as current frame and as another frame's context).
-    fn decode(
-        image: &ImageMsg,
-        log_time_ns: u64,
-        corruption: Option<(Corruption, Severity, u64)>,
-    ) -> Result<RgbImage, String> {
-        let rgb = image.to_rgb()?;
-        Ok(match corruption {
-            Some((c, s, seed)) => corrupt(
-                &rgb,
-                c,
-                s,
-                seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
-            ),
-            None => rgb,
-        })
-    }
-
     /// Processes one frame with the run's options (and its corruption, if any).
     pub fn process(&mut self, frame: Frame) -> FrameResult {
         let corruption = self.options.corrupt;
@@ -280,9 +306,7 @@ impl Processor {
         corruption: Option<(Corruption, Severity, u64)>,
         share_context: bool,
     ) -> FrameResult {
-        let opts = Arc::clone(&self.options);
-        let mut times = StageTimes::default();
-        let mut events = Vec::new();
+        let (tip_left_px, tip_right_px) = project_tips(&frame);
         let mut result = FrameResult {
             record: FrameRecord {
                 frame: frame.index,
@@ -291,7 +315,6 @@ impl Processor {
                 confidence: None,
             },
             log_time_ns: frame.log_time_ns,
-            image_index: frame.image_index,
             width: frame.width,
             height: frame.height,
             image: Arc::clone(&frame.image),
@@ -304,202 +327,281 @@ impl Processor {
                 .annotation
                 .as_ref()
                 .map(|a| a.scaled_to(frame.width, frame.height)),
-            tip_left_px: None,
-            tip_right_px: None,
+            tip_left_px,
+            tip_right_px,
             tip_confidence: None,
             joints_left: frame.joints_left.clone(),
             joints_right: frame.joints_right.clone(),
             events: Vec::new(),
             inputs: None,
-            times,
+            times: StageTimes::default(),
         };
-        if let Some(camera) = &frame.camera {
-            result.tip_left_px = frame
-                .tip_left
-                .as_ref()
-                .and_then(|t| camera.project_to_image_px(t.position_m));
-            result.tip_right_px = frame
-                .tip_right
-                .as_ref()
-                .and_then(|t| camera.project_to_image_px(t.position_m));
-        }
-
-        let t = Instant::now();
-        let rgb = match Self::decode(&frame.image, frame.log_time_ns, corruption) {
-            Ok(rgb) => rgb,
-            Err(e) => {
-                events.push(Event {
-                    kind: EventKind::Decode,
-                    message: format!("image not decoded: {e}"),
-                });
-                result.events = events;
+        let decoded = match self.decode(&frame, corruption, share_context) {
+            Ok(d) => d,
+            Err((event, decode_ns)) => {
+                result.events.push(event);
+                result.times.decode_ns = decode_ns;
                 return result;
             }
         };
-        times.decode_ns += elapsed_ns(t);
+        let confidence = self.confidence(&decoded.rgb);
+        let trajectory = self.trajectory(&decoded.trajectory_frames, &frame);
+        let gt = self.ground_truth(&frame);
+        let checks = self.check(&result, &confidence, &trajectory, &gt);
 
-        // The confidence model.
-        let ccard = &self.models.confidence_card;
-        let t = Instant::now();
-        let conf_img = resize_bilinear(&rgb, ccard.width, ccard.height);
-        let mut conf_input = vec![0.0f32; 3 * (ccard.width * ccard.height) as usize];
-        normalize_into(&conf_img, &ccard.normalization, &mut conf_input);
-        times.preprocess_ns += elapsed_ns(t);
-        let t = Instant::now();
-        match self.models.confidence.run(&conf_input) {
-            Ok(values) => {
-                result.confidence = Some(PredictedMap {
-                    width: ccard.width,
-                    height: ccard.height,
-                    values,
-                    scale: ccard.scale,
-                })
-            }
-            Err(e) => events.push(model_event("confidence", &e)),
+        result.times = StageTimes {
+            decode_ns: decoded.decode_ns,
+            preprocess_ns: decoded.resize_ns + confidence.preprocess_ns + trajectory.preprocess_ns,
+            trajectory_ns: trajectory.infer_ns,
+            confidence_ns: confidence.infer_ns,
+            gt_ns: gt.gt_ns,
+            metrics_ns: checks.metrics_ns,
+        };
+        result.events.extend(decoded.events);
+        result.events.extend(confidence.event);
+        result.events.extend(trajectory.event);
+        result.events.extend(gt.events);
+        result.events.extend(checks.events);
+        result.record.trajectory = checks.trajectory;
+        result.record.confidence = checks.confidence;
+        result.tip_confidence = checks.tip_confidence;
+        result.trajectory_px = trajectory.points_px;
+        result.confidence = confidence.map;
+        result.gt_map = gt.map;
+        result.gt_source = gt.source;
+        if self.options.keep_inputs {
+            result.inputs = Some(ModelInputs {
+                trajectory: decoded.trajectory_frames,
+                confidence: confidence.input,
+            });
         }
-        times.confidence_ns += elapsed_ns(t);
+        if self.options.keep_rgb {
+            result.rgb = Some(decoded.rgb);
+        }
+        result
+    }
 
-        // The trajectory model: this frame and its context frames, resized once and shared.
-        let tcard = &self.models.trajectory_card;
+    /// Stage 1: decodes the frame and gives the trajectory model its frames (this one and its
+    /// context, resized once and shared between workers through the cache). A frame that does
+    /// not decode fails (its event and the time spent); a context frame that does not decode is
+    /// an event, and this frame stands in for it.
+    fn decode(
+        &self,
+        frame: &Frame,
+        corruption: Option<(Corruption, Severity, u64)>,
+        share_context: bool,
+    ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let mut ctx_decode_ns = 0;
-        let current = Arc::new(resize_bilinear(&rgb, tcard.width, tcard.height));
+        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption).map_err(|e| {
+            let event = Event {
+                kind: EventKind::Decode,
+                message: format!("image not decoded: {e}"),
+            };
+            (event, elapsed_ns(t))
+        })?;
+        let mut decode_ns = elapsed_ns(t);
+        let (w, h) = (
+            self.models.trajectory_card.width,
+            self.models.trajectory_card.height,
+        );
+        let t = Instant::now();
+        let current = Arc::new(resize_bilinear(&rgb, w, h));
+        let mut resize_ns = elapsed_ns(t);
         if share_context {
             self.cache.insert(frame.log_time_ns, Arc::clone(&current));
         }
-        let mut stack: Vec<Arc<RgbImage>> = Vec::with_capacity(tcard.frames);
+        let frames = self.models.trajectory_card.frames;
+        let mut events = Vec::new();
+        let mut stack: Vec<Arc<RgbImage>> = Vec::with_capacity(frames);
         for ctx in frame
             .context
             .iter()
             .rev()
-            .take(tcard.frames.saturating_sub(1))
+            .take(frames.saturating_sub(1))
             .rev()
         {
-            let cached = if share_context {
-                self.cache.get(ctx.log_time_ns)
-            } else {
-                None
-            };
-            let resized = match cached {
-                Some(r) => r,
-                None => {
-                    let d = Instant::now();
-                    let decoded = Self::decode(&ctx.image, ctx.log_time_ns, corruption);
-                    ctx_decode_ns += elapsed_ns(d);
-                    match decoded {
-                        Ok(img) => {
-                            let r = Arc::new(resize_bilinear(&img, tcard.width, tcard.height));
-                            if share_context {
-                                self.cache.insert(ctx.log_time_ns, Arc::clone(&r));
-                            }
-                            r
-                        }
-                        Err(e) => {
-                            events.push(Event {
-                                kind: EventKind::Decode,
-                                message: format!(
-                                    "context frame at {} ns not decoded: {e}",
-                                    ctx.log_time_ns
-                                ),
-                            });
-                            Arc::clone(&current)
-                        }
+            if let Some(cached) = share_context
+                .then(|| self.cache.get(ctx.log_time_ns))
+                .flatten()
+            {
+                stack.push(cached);
+                continue;
+            }
+            let d = Instant::now();
+            let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
+            decode_ns += elapsed_ns(d);
+            match decoded {
+                Ok(img) => {
+                    let r = Instant::now();
+                    let resized = Arc::new(resize_bilinear(&img, w, h));
+                    resize_ns += elapsed_ns(r);
+                    if share_context {
+                        self.cache.insert(ctx.log_time_ns, Arc::clone(&resized));
                     }
+                    stack.push(resized);
                 }
-            };
-            stack.push(resized);
+                Err(e) => {
+                    events.push(Event {
+                        kind: EventKind::Decode,
+                        message: format!(
+                            "context frame at {} ns not decoded: {e}",
+                            ctx.log_time_ns
+                        ),
+                    });
+                    stack.push(Arc::clone(&current));
+                }
+            }
         }
-        while stack.len() + 1 < tcard.frames {
-            stack.insert(
-                0,
-                stack
-                    .first()
-                    .cloned()
-                    .unwrap_or_else(|| Arc::clone(&current)),
-            );
+        // Too few context frames: the earliest one is repeated.
+        while stack.len() + 1 < frames {
+            let earliest = stack.first().unwrap_or(&current).clone();
+            stack.insert(0, earliest);
         }
-        stack.push(Arc::clone(&current));
-        let plane = 3 * (tcard.width * tcard.height) as usize;
-        let mut traj_input = vec![0.0f32; plane * tcard.frames];
-        for (img, chunk) in stack.iter().zip(traj_input.chunks_mut(plane)) {
-            normalize_into(img, &tcard.normalization, chunk);
-        }
-        // Context decodes are decoding, not preprocessing.
-        times.decode_ns += ctx_decode_ns;
-        times.preprocess_ns += elapsed_ns(t).saturating_sub(ctx_decode_ns);
+        stack.push(current);
+        Ok(Decoded {
+            rgb,
+            trajectory_frames: stack,
+            events,
+            decode_ns,
+            resize_ns,
+        })
+    }
+
+    /// Stage 2: the confidence model on the frame.
+    fn confidence(&mut self, rgb: &RgbImage) -> ConfidenceOut {
+        let card = &self.models.confidence_card;
         let t = Instant::now();
-        match self.models.trajectory.run(&traj_input) {
+        let input = resize_bilinear(rgb, card.width, card.height);
+        let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
+        normalize_into(&input, &card.normalization, &mut tensor);
+        let preprocess_ns = elapsed_ns(t);
+        let t = Instant::now();
+        let (map, event) = match self.models.confidence.run(&tensor) {
+            Ok(values) => (
+                Some(PredictedMap {
+                    width: card.width,
+                    height: card.height,
+                    values,
+                    scale: card.scale,
+                }),
+                None,
+            ),
+            Err(e) => (None, Some(model_event("confidence", &e))),
+        };
+        ConfidenceOut {
+            map,
+            input,
+            event,
+            preprocess_ns,
+            infer_ns: elapsed_ns(t),
+        }
+    }
+
+    /// Stage 3: the trajectory model on the stacked frames; the points mapped to image pixels.
+    fn trajectory(&mut self, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
+        let card = &self.models.trajectory_card;
+        let t = Instant::now();
+        let plane = 3 * (card.width * card.height) as usize;
+        let mut tensor = vec![0.0f32; plane * stack.len()];
+        for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
+            normalize_into(img, &card.normalization, chunk);
+        }
+        let preprocess_ns = elapsed_ns(t);
+        let t = Instant::now();
+        let (points_px, event) = match self.models.trajectory.run(&tensor) {
             Ok(values) => {
                 let pts: Vec<PointPx> = values
                     .chunks_exact(2)
                     .map(|p| [f64::from(p[0]), f64::from(p[1])])
                     .collect();
-                result.trajectory_px = Some(to_image_px(
-                    &pts,
-                    tcard.width,
-                    tcard.height,
-                    frame.width,
-                    frame.height,
-                ));
+                let px = to_image_px(&pts, card.width, card.height, frame.width, frame.height);
+                (Some(px), None)
             }
-            Err(e) => events.push(model_event("trajectory", &e)),
+            Err(e) => (None, Some(model_event("trajectory", &e))),
+        };
+        TrajectoryOut {
+            points_px,
+            event,
+            preprocess_ns,
+            infer_ns: elapsed_ns(t),
         }
-        times.trajectory_ns += elapsed_ns(t);
+    }
 
-        // Ground truth at the confidence model's resolution, and the metrics.
+    /// Stage 4: the ground truth at the confidence model's resolution, and the annotation's
+    /// problems (found once, when the frame was assembled) as events.
+    fn ground_truth(&self, frame: &Frame) -> GroundTruthOut {
+        let card = &self.models.confidence_card;
         let t = Instant::now();
-        if let Some(ann) = &frame.annotation {
-            for problem in validate(ann) {
-                events.push(Event {
-                    kind: EventKind::Annotation,
-                    message: problem.to_string(),
-                });
-            }
-        }
-        if let Some((map, source)) = frame_ground_truth(
+        let events = frame
+            .annotation_problems
+            .iter()
+            .map(|p| Event {
+                kind: EventKind::Annotation,
+                message: p.to_string(),
+            })
+            .collect();
+        let found = frame_ground_truth(
             frame.annotation.as_deref(),
             frame.gt_confidence.as_deref(),
-            ccard.width,
-            ccard.height,
-            &opts.gt,
+            card.width,
+            card.height,
+            &self.options.gt,
             RenderOn::ThisThread,
-        ) {
-            result.gt_map = Some(map);
-            result.gt_source = Some(source);
+        );
+        let (map, source) = found.map_or((None, None), |(m, s)| (Some(m), Some(s)));
+        GroundTruthOut {
+            map,
+            source,
+            events,
+            gt_ns: elapsed_ns(t),
         }
-        times.gt_ns += elapsed_ns(t);
+    }
 
+    /// Stage 5: the metrics of both models against the ground truth, the confidence at the
+    /// knife tip, and the events of the thresholds.
+    fn check(
+        &self,
+        frame: &FrameResult,
+        confidence: &ConfidenceOut,
+        trajectory: &TrajectoryOut,
+        gt: &GroundTruthOut,
+    ) -> Checks {
+        let opts = &self.options;
         let t = Instant::now();
-        if let (Some(pred), Some(ann)) = (&result.trajectory_px, &result.annotation)
-            && let Ok(m) = trajectory_metrics(pred, &ann.trajectories, frame.width, frame.height)
-        {
-            if let Some(limit) = opts.fail_ade_px
-                && m.image_px.ade > limit
-            {
-                events.push(Event {
-                    kind: EventKind::AdeOverThreshold,
-                    message: format!("ADE {:.1} px > {limit} px", m.image_px.ade),
-                });
+        let mut events = Vec::new();
+        let trajectory_metrics = match (&trajectory.points_px, &frame.annotation) {
+            (Some(pred), Some(ann)) => {
+                trajectory_metrics(pred, &ann.trajectories, frame.width, frame.height).ok()
             }
-            result.record.trajectory = Some(m);
-        }
-        if let (Some(pred), Some(gt)) = (&result.confidence, &result.gt_map)
-            && let Ok(c) = confidence_errors(&pred.values, pred.width, pred.height, gt)
+            _ => None,
+        };
+        if let (Some(m), Some(limit)) = (&trajectory_metrics, opts.fail_ade_px)
+            && m.image_px.ade > limit
         {
-            if let Some(limit) = opts.fail_mae
-                && c.mae > limit
-            {
-                events.push(Event {
-                    kind: EventKind::MaeOverThreshold,
-                    message: format!("MAE {:.1} > {limit}", c.mae),
-                });
-            }
-            result.record.confidence = Some(c);
+            events.push(Event {
+                kind: EventKind::AdeOverThreshold,
+                message: format!("ADE {:.1} px > {limit} px", m.image_px.ade),
+            });
         }
-        if let Some(tip) = result.tip_right_px {
-            if let Some(pred) = &result.confidence {
-                let conf = sample_map(pred, tip, frame.width, frame.height);
-                if let Some(c) = conf
+        let confidence_metrics = match (&confidence.map, &gt.map) {
+            (Some(pred), Some(gt)) => {
+                confidence_errors(&pred.values, pred.width, pred.height, pred.scale, gt).ok()
+            }
+            _ => None,
+        };
+        if let (Some(c), Some(limit)) = (&confidence_metrics, opts.fail_mae)
+            && c.mae > limit
+        {
+            events.push(Event {
+                kind: EventKind::MaeOverThreshold,
+                message: format!("MAE {:.1} > {limit}", c.mae),
+            });
+        }
+        let mut tip_confidence = None;
+        if let Some(tip) = frame.tip_right_px {
+            if let Some(pred) = &confidence.map {
+                tip_confidence = sample_map(pred, tip, frame.width, frame.height);
+                if let Some(c) = tip_confidence
                     && c < opts.tip_min_confidence
                 {
                     events.push(Event {
@@ -510,9 +612,8 @@ impl Processor {
                         ),
                     });
                 }
-                result.tip_confidence = conf;
             }
-            if let Some(ann) = &result.annotation
+            if let Some(ann) = &frame.annotation
                 && !ann.safety_margins.is_empty()
                 && !inside_any(tip, &ann.safety_margins)
             {
@@ -525,21 +626,45 @@ impl Processor {
                 });
             }
         }
-        times.metrics_ns += elapsed_ns(t);
-
-        if opts.keep_inputs {
-            result.inputs = Some(ModelInputs {
-                trajectory: stack,
-                confidence: conf_img,
-            });
+        Checks {
+            trajectory: trajectory_metrics,
+            confidence: confidence_metrics,
+            tip_confidence,
+            events,
+            metrics_ns: elapsed_ns(t),
         }
-        if opts.keep_rgb {
-            result.rgb = Some(rgb);
-        }
-        result.events = events;
-        result.times = times;
-        result
     }
+}
+
+/// Decodes an image and applies the corruption, seeded by the image's own log time (so a frame
+/// gets the same noise as the current frame and as another frame's context).
+fn decode_image(
+    image: &ImageMsg,
+    log_time_ns: u64,
+    corruption: Option<(Corruption, Severity, u64)>,
+) -> Result<RgbImage, String> {
+    let rgb = image.to_rgb()?;
+    Ok(match corruption {
+        Some((c, s, seed)) => corrupt(
+            &rgb,
+            c,
+            s,
+            seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        ),
+        None => rgb,
+    })
+}
+
+/// The instrument tips projected with the frame's camera model (left = grasper, right = knife).
+fn project_tips(frame: &Frame) -> (Option<PointPx>, Option<PointPx>) {
+    let Some(camera) = &frame.camera else {
+        return (None, None);
+    };
+    let project = |tip: &Option<crate::recording::messages::TipPoseMsg>| {
+        tip.as_ref()
+            .and_then(|t| camera.project_to_image_px(t.position_m))
+    };
+    (project(&frame.tip_left), project(&frame.tip_right))
 }
 
 fn model_event(which: &str, e: &InferenceError) -> Event {

@@ -23,11 +23,6 @@ impl PoolOptions {
             in_flight: 8 * workers,
         }
     }
-
-    pub fn with_in_flight(mut self, frames: usize) -> Self {
-        self.in_flight = frames.max(self.workers);
-        self
-    }
 }
 
 /// What the pool measured.

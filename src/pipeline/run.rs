@@ -11,7 +11,7 @@ use super::frame::{ContextCache, EventKind, FrameOptions, FrameResult, Processor
 use super::pool::{PoolOptions, PoolStats, run_pool};
 use crate::error::{Error, Result};
 use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
-use crate::recording::assemble::{AssembleOptions, Frame, Frames};
+use crate::recording::assemble::{AssembleOptions, Frame, Frames, context_window_ns};
 use crate::recording::source::problems::ProblemLog;
 use crate::recording::stream::Recording;
 
@@ -166,8 +166,7 @@ impl Prepared {
             None => return Err(Error::invalid("a prepared run runs once")),
         };
         let models = Mutex::new(models);
-        let horizon_ns = ((offsets.first().copied().unwrap_or(0.0) + 2.0) * 1e9) as u64;
-        let cache = Arc::new(ContextCache::new(horizon_ns));
+        let cache = Arc::new(ContextCache::new(context_window_ns(&offsets)));
         let options = Arc::new(cfg.frame.clone());
         let mut frames = Frames::new(
             &self.recording,

@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::io::Cursor;
 use std::sync::Arc;
 
-use crate::annotation::DissectionAnnotation;
+use crate::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use crate::recording::messages::{
     CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg, check_raw_layout,
 };
@@ -100,6 +100,16 @@ impl AssembleOptions {
     }
 }
 
+/// How far back context frames are kept (by the assembler, and in the workers' cache of resized
+/// frames): the largest offset and a margin of two seconds, so the frame nearest to `t - offset`
+/// is still there when frames are irregular, and the workers, which finish frames out of order
+/// within the frames in flight, still find it.
+pub fn context_window_ns(context_offsets_s: &[f64]) -> u64 {
+    const MARGIN_S: f64 = 2.0;
+    let largest_s = context_offsets_s.iter().fold(0.0f64, |a, b| a.max(*b));
+    ((largest_s + MARGIN_S) * 1e9) as u64
+}
+
 /// A context frame: an earlier image and its log time.
 #[derive(Debug, Clone)]
 pub struct ContextFrame {
@@ -112,8 +122,6 @@ pub struct ContextFrame {
 pub struct Frame {
     /// Position among the delivered frames.
     pub index: u64,
-    /// Position among all usable images of the image role (before `--every`).
-    pub image_index: u64,
     pub file: usize,
     pub log_time_ns: u64,
     pub image: Arc<ImageMsg>,
@@ -128,6 +136,8 @@ pub struct Frame {
     pub tip_right: Option<TipPoseMsg>,
     pub camera: Option<Arc<CameraModelMsg>>,
     pub annotation: Option<Arc<DissectionAnnotation>>,
+    /// What is wrong with the annotation (checked once, when it was read).
+    pub annotation_problems: Arc<[AnnotationProblem]>,
     /// An imported ground-truth confidence map (mono8) recorded for this image.
     pub gt_confidence: Option<Arc<ImageMsg>>,
 }
@@ -190,7 +200,7 @@ pub struct Frames<'a> {
     annotated: BTreeMap<u64, u64>,
     matched: BTreeSet<u64>,
     /// Annotations read but not yet attached, by image timestamp.
-    arrived: BTreeMap<u64, Arc<DissectionAnnotation>>,
+    arrived: BTreeMap<u64, (Arc<DissectionAnnotation>, Arc<[AnnotationProblem]>)>,
     /// Frames waiting for their annotation to arrive (in order), with its image timestamp.
     waiting: VecDeque<(Frame, Option<u64>)>,
     latest_joints: [Option<Arc<JointStateMsg>>; 2],
@@ -202,7 +212,6 @@ pub struct Frames<'a> {
     pending: Option<Frame>,
     previous_image_ns: Option<u64>,
     ready: VecDeque<Frame>,
-    image_count: u64,
     in_range_seen: u64,
     delivered: u64,
     problems: ProblemLog,
@@ -281,7 +290,6 @@ impl<'a> Frames<'a> {
             pending: None,
             previous_image_ns: None,
             ready: VecDeque::new(),
-            image_count: 0,
             in_range_seen: 0,
             delivered: 0,
             problems,
@@ -399,11 +407,13 @@ impl<'a> Frames<'a> {
                 self.on_image(file, m.log_time_ns, Arc::new(img), width, height);
             }
             (Role::Annotation, Message::Annotation(a)) => {
-                for p in crate::annotation::validate(&a) {
+                let problems = validate(&a);
+                for p in &problems {
                     self.problems
                         .report(ProblemKind::BadAnnotation, location(self), p.to_string());
                 }
-                self.arrived.insert(a.image_timestamp_ns, Arc::new(a));
+                self.arrived
+                    .insert(a.image_timestamp_ns, (Arc::new(a), Arc::from(problems)));
                 self.attach_arrived();
             }
             (role, _) => {
@@ -426,13 +436,7 @@ impl<'a> Frames<'a> {
             log_time_ns: t,
             image: image.clone(),
         });
-        let keep_ns = (self
-            .options
-            .context_offsets_s
-            .iter()
-            .fold(0.0f64, |a, b| a.max(*b))
-            * 1e9) as u64
-            + 1_000_000_000;
+        let keep_ns = context_window_ns(&self.options.context_offsets_s);
         while self
             .history
             .front()
@@ -461,7 +465,6 @@ impl<'a> Frames<'a> {
         }
         self.pending = Some(Frame {
             index: 0,
-            image_index: self.image_count,
             file,
             log_time_ns: t,
             width,
@@ -473,10 +476,10 @@ impl<'a> Frames<'a> {
             tip_right: self.latest_tips[1].clone(),
             camera: self.latest_camera.clone(),
             annotation: None,
+            annotation_problems: Arc::from([]),
             gt_confidence: self.gt_maps.get(&t).cloned(),
             image,
         });
-        self.image_count += 1;
     }
 
     /// Attaches the annotation and queues the frame if it is selected. `next_ns` is the next
@@ -542,9 +545,10 @@ impl<'a> Frames<'a> {
     fn attach_arrived(&mut self) {
         for (frame, key) in self.waiting.iter_mut() {
             if let Some(k) = *key
-                && let Some(a) = self.arrived.remove(&k)
+                && let Some((a, problems)) = self.arrived.remove(&k)
             {
                 frame.annotation = Some(a);
+                frame.annotation_problems = problems;
                 *key = None;
             }
         }

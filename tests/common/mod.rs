@@ -9,7 +9,10 @@ use esd_replay::recording::codec::Unsupported;
 use esd_replay::recording::messages::Message;
 use esd_replay::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
+/// The binary, with the test environment set up first: `--backend auto` then finds the pinned
+/// ONNX Runtime wheel in `.venv` on a fresh machine too, as it will in CI.
 pub fn bin() -> Command {
+    python();
     Command::new(env!("CARGO_BIN_EXE_esd-replay"))
 }
 
