@@ -541,3 +541,143 @@ fn annotations_logged_after_the_selected_window_still_reach_their_frames() {
         .collect();
     assert_eq!(annotated, vec![400], "{p:?}");
 }
+
+/// Rewrites `from` with the official Rust writer into many 4 KiB zstd chunks, each schema and
+/// channel written once (in the chunk of its first message), the summary repeating them or not.
+fn rewrite_with_summary(
+    from: &Path,
+    to: &Path,
+    repeat_schemas: bool,
+    repeat_channels: bool,
+    indexes_and_statistics: bool,
+) {
+    let file = esd_replay::recording::source::McapFile::open(from).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(4096))
+        .repeat_schemas(repeat_schemas)
+        .repeat_channels(repeat_channels)
+        .emit_message_indexes(indexes_and_statistics)
+        .emit_statistics(indexes_and_statistics)
+        .create(std::io::BufWriter::new(std::fs::File::create(to).unwrap()))
+        .unwrap();
+    let mut ids = std::collections::BTreeMap::new();
+    for (i, m) in Source::new(&file, ReadOptions::default()).enumerate() {
+        let c = &m.channel;
+        let id = match ids.get(&c.id) {
+            Some(id) => *id,
+            None => {
+                let schema = w
+                    .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)
+                    .unwrap();
+                let id = w
+                    .add_channel(schema, &c.topic, &c.message_encoding, &Default::default())
+                    .unwrap();
+                *ids.entry(c.id).or_insert(id)
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: i as u32,
+            log_time: m.log_time_ns,
+            publish_time: m.log_time_ns,
+        };
+        w.write_to_known_channel(&header, &m.data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// Bug caught (issue 11, defect 1): a summary without the schemas and channels (the spec makes
+/// repeating them optional) left the indexed reader with no channel before its first chunk: no
+/// role, 0 frames, exit code 0; one repeating channels without their schemas was refused and
+/// read linearly with a problem. The channels are now taken from the chunks before roles are
+/// assigned: the same roles, frames, counts and start time as the original, no problem.
+#[test]
+fn a_summary_without_schemas_or_channels_still_gives_every_role_and_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("original.mcap");
+    common::synth(&original, &["--annotate-every", "0.5"]);
+    let (frames, problems) = frames_of(&[&original], AssembleOptions::default());
+    assert!(problems.is_empty(), "{problems:?}");
+    let recording = Recording::open(&[&original]).unwrap();
+    let roles = Frames::new(&recording, AssembleOptions::default())
+        .roles()
+        .clone();
+    assert_eq!(
+        roles.len(),
+        Role::ALL.len() - 1,
+        "all but a GT map: {roles:?}"
+    );
+    let image_topic = topics::IMAGE_COMPRESSED.to_owned();
+    for (repeat_schemas, repeat_channels, indexed) in [
+        (false, false, true),
+        (false, false, false),
+        (false, true, true),
+        (true, false, false),
+    ] {
+        let case = format!(
+            "schemas {repeat_schemas}, channels {repeat_channels}, message indexes and statistics {indexed}"
+        );
+        let path = dir.path().join("rewritten.mcap");
+        rewrite_with_summary(&original, &path, repeat_schemas, repeat_channels, indexed);
+        let file = esd_replay::recording::source::McapFile::open(&path).unwrap();
+        let source = Source::new(&file, ReadOptions::default());
+        assert_eq!(source.mode(), ReadMode::Indexed, "{case}");
+        assert!(
+            source.problems().is_empty(),
+            "{case}: {:?}",
+            source.problems()
+        );
+        let kinds: Vec<_> = source
+            .channels()
+            .iter()
+            .map(|c| MessageKind::from_schema_name(&c.schema_name))
+            .collect();
+        assert_eq!(
+            kinds.len(),
+            7,
+            "{case}: every channel known before any chunk is read"
+        );
+        assert!(kinds.iter().all(Option::is_some), "{case}: {kinds:?}");
+        assert_eq!(
+            source.start_time_ns(),
+            Some(frames[0].log_time_ns),
+            "{case}"
+        );
+        assert_eq!(
+            source
+                .topic_counts()
+                .and_then(|c| c.get(&image_topic))
+                .copied(),
+            indexed.then_some(12),
+            "{case}"
+        );
+        // Chunks filtered by channel (the image topic only) still deliver every image.
+        let images = Source::new(
+            &file,
+            ReadOptions {
+                topics: Some([image_topic.clone()].into()),
+                ..ReadOptions::default()
+            },
+        )
+        .count();
+        assert_eq!(images, 12, "{case}");
+        let recording = Recording::open(&[&path]).unwrap();
+        let mut assembled = Frames::new(&recording, AssembleOptions::default());
+        assert_eq!(assembled.roles(), &roles, "{case}");
+        assert_eq!(assembled.expected_frames(), indexed.then_some(12), "{case}");
+        let got: Vec<_> = assembled.by_ref().collect();
+        assert!(
+            assembled.problems().is_empty(),
+            "{case}: {:?}",
+            assembled.problems()
+        );
+        assert_eq!(got.len(), frames.len(), "{case}");
+        for (a, b) in got.iter().zip(&frames) {
+            assert_eq!(a.log_time_ns, b.log_time_ns, "{case}");
+            assert_eq!(a.image, b.image, "{case}");
+            assert_eq!(a.annotation, b.annotation, "{case}");
+            assert_eq!(a.joints_right, b.joints_right, "{case}");
+        }
+    }
+}

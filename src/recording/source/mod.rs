@@ -1,8 +1,10 @@
 //! The recording source: memory-mapped MCAP files streamed in log-time order — through the summary's
-//! chunk index when there is one, linearly otherwise — with every problem counted, never fatal.
+//! chunk index when there is one (the schemas and channels the summary lacks taken from the data
+//! section first), linearly otherwise — with every problem counted, never fatal.
 
 pub mod problems;
 mod registry;
+mod summary;
 mod walk;
 
 use std::cmp::Reverse;
@@ -13,6 +15,7 @@ use std::sync::Arc;
 use crate::error::{Error, Result};
 use problems::{Location, ProblemKind, ProblemLog};
 pub use registry::{ChannelInfo, SchemaRegistry, resolve_roles};
+use summary::Summary;
 use walk::{Catalog, Ctx, Step};
 
 /// A memory-mapped MCAP file.
@@ -132,7 +135,7 @@ pub struct Source<'a> {
     expected_messages: Option<u64>,
     /// Messages per topic from the summary's statistics (indexed files).
     topic_counts: Option<BTreeMap<String, u64>>,
-    stats_start_ns: Option<u64>,
+    summary_start_ns: Option<u64>,
     delivered: u64,
 }
 
@@ -147,33 +150,23 @@ impl<'a> Source<'a> {
     /// A source over MCAP bytes in memory; `name` is used in problem reports.
     pub fn from_bytes(bytes: &'a [u8], name: String, options: ReadOptions) -> Source<'a> {
         let mut problems = ProblemLog::default();
-        let summary = match walk::check_summary(bytes)
-            .and_then(|()| mcap::Summary::read(bytes).map_err(|e| e.to_string()))
-        {
-            Ok(s) => s,
-            Err(e) => {
-                problems.report(
-                    ProblemKind::NoSummary,
-                    Location {
-                        file: name.clone(),
-                        ..Location::default()
-                    },
-                    format!("summary unreadable ({e}); reading linearly"),
-                );
-                None
-            }
+        let file_location = || Location {
+            file: name.clone(),
+            ..Location::default()
         };
-        let usable = summary.as_ref().filter(|s| {
-            !s.chunk_indexes.is_empty()
-                && s.chunk_indexes.iter().all(|c| {
-                    c.chunk_start_offset.saturating_add(c.chunk_length) <= bytes.len() as u64
-                })
+        let summary = Summary::read(bytes).unwrap_or_else(|e| {
+            problems.report(
+                ProblemKind::NoSummary,
+                file_location(),
+                format!("summary unreadable ({e}); reading linearly"),
+            );
+            None
         });
         let mut source = Source {
             bytes,
             map: None,
             released_until: 0,
-            name,
+            name: name.clone(),
             options,
             mode: ReadMode::Linear,
             catalog: Catalog::default(),
@@ -187,74 +180,20 @@ impl<'a> Source<'a> {
             last_time_per_channel: HashMap::new(),
             expected_messages: None,
             topic_counts: None,
-            stats_start_ns: None,
+            summary_start_ns: None,
             delivered: 0,
         };
-        match usable {
-            Some(summary) => {
-                source.mode = ReadMode::Indexed;
-                source.catalog = Catalog::from_summary(summary);
-                let wanted_channels: Option<BTreeSet<u16>> =
-                    source.options.topics.as_ref().map(|t| {
-                        summary
-                            .channels
-                            .values()
-                            .filter(|c| t.contains(&c.topic))
-                            .map(|c| c.id)
-                            .collect()
-                    });
-                let mut chunks: Vec<_> = summary
-                    .chunk_indexes
-                    .iter()
-                    .filter(|c| {
-                        source
-                            .options
-                            .start_ns
-                            .is_none_or(|s| c.message_end_time >= s)
-                            && source
-                                .options
-                                .end_ns
-                                .is_none_or(|e| c.message_start_time <= e)
-                            && wanted_channels.as_ref().is_none_or(|w| {
-                                c.message_index_offsets.is_empty()
-                                    || c.message_index_offsets.keys().any(|id| w.contains(id))
-                            })
-                    })
-                    .cloned()
-                    .collect();
-                chunks.sort_by_key(|c| Reverse((c.message_start_time, c.chunk_start_offset)));
-                source.chunks = chunks;
-                let unfiltered = source.options.start_ns.is_none()
-                    && source.options.end_ns.is_none()
-                    && source.options.topics.is_none();
-                source.stats_start_ns = summary.stats.as_ref().map(|s| s.message_start_time);
-                source.topic_counts = summary.stats.as_ref().map(|s| {
-                    let mut counts = BTreeMap::new();
-                    for (id, n) in &s.channel_message_counts {
-                        if let Some(c) = summary.channels.get(id) {
-                            *counts.entry(c.topic.clone()).or_insert(0) += n;
-                        }
-                    }
-                    counts
-                });
-                source.expected_messages = summary
-                    .stats
-                    .as_ref()
-                    .filter(|_| unfiltered)
-                    .map(|s| s.message_count);
+        match summary {
+            Some(summary)
+                if !summary.chunk_indexes.is_empty() && summary.chunks_inside(bytes.len()) =>
+            {
+                source.read_indexed(summary)
             }
-            None => {
-                if summary.as_ref().is_some_and(|s| {
-                    s.chunk_indexes.iter().any(|c| {
-                        c.chunk_start_offset.saturating_add(c.chunk_length) > bytes.len() as u64
-                    })
-                }) {
+            summary => {
+                if summary.is_some_and(|s| !s.chunks_inside(bytes.len())) {
                     source.problems.report(
                         ProblemKind::NoSummary,
-                        Location {
-                            file: source.name.clone(),
-                            ..Location::default()
-                        },
+                        file_location(),
                         "chunk index points past the end of the file; reading linearly",
                     );
                 }
@@ -264,9 +203,8 @@ impl<'a> Source<'a> {
                     source.problems.report(
                         ProblemKind::BadRecord,
                         Location {
-                            file: source.name.clone(),
                             file_offset: Some(0),
-                            ..Location::default()
+                            ..file_location()
                         },
                         "not an MCAP file (no magic bytes)",
                     );
@@ -274,6 +212,56 @@ impl<'a> Source<'a> {
             }
         }
         source
+    }
+
+    /// Sets up reading through the chunk index: the channels (from the summary, completed from
+    /// the data section), the chunks to visit, and what the statistics promise.
+    fn read_indexed(&mut self, mut summary: Summary) {
+        self.mode = ReadMode::Indexed;
+        summary.complete(self.bytes);
+        let catalog = std::mem::take(&mut summary.catalog);
+        let wanted_channels: Option<BTreeSet<u16>> = self.options.topics.as_ref().map(|t| {
+            catalog
+                .channels
+                .values()
+                .filter(|c| t.contains(&c.topic))
+                .map(|c| c.id)
+                .collect()
+        });
+        let options = &self.options;
+        let mut chunks: Vec<_> = summary
+            .chunk_indexes
+            .iter()
+            .filter(|c| {
+                options.start_ns.is_none_or(|s| c.message_end_time >= s)
+                    && options.end_ns.is_none_or(|e| c.message_start_time <= e)
+                    && wanted_channels.as_ref().is_none_or(|w| {
+                        c.message_index_offsets.is_empty()
+                            || c.message_index_offsets.keys().any(|id| w.contains(id))
+                    })
+            })
+            .cloned()
+            .collect();
+        chunks.sort_by_key(|c| Reverse((c.message_start_time, c.chunk_start_offset)));
+        self.chunks = chunks;
+        let unfiltered =
+            options.start_ns.is_none() && options.end_ns.is_none() && options.topics.is_none();
+        self.summary_start_ns = summary.start_time_ns();
+        self.topic_counts = summary.stats.as_ref().map(|s| {
+            let mut counts = BTreeMap::new();
+            for (id, n) in &s.channel_message_counts {
+                if let Some(c) = catalog.channels.get(id) {
+                    *counts.entry(c.topic.clone()).or_insert(0) += n;
+                }
+            }
+            counts
+        });
+        self.expected_messages = summary
+            .stats
+            .as_ref()
+            .filter(|_| unfiltered)
+            .map(|s| s.message_count);
+        self.catalog = catalog;
     }
 
     pub fn mode(&self) -> ReadMode {
@@ -292,17 +280,14 @@ impl<'a> Source<'a> {
         self.topic_counts.as_ref()
     }
 
-    /// The first message's log time according to the summary (indexed files).
+    /// The first message's log time according to the summary (indexed files: its statistics, else
+    /// its chunk index).
     pub fn start_time_ns(&self) -> Option<u64> {
-        self.stats_start_ns
+        self.summary_start_ns
     }
 
     pub fn problems(&self) -> &ProblemLog {
         &self.problems
-    }
-
-    pub fn take_problems(&mut self) -> ProblemLog {
-        std::mem::take(&mut self.problems)
     }
 
     fn push(&mut self, message: RawMessage) {
@@ -355,7 +340,7 @@ impl<'a> Source<'a> {
                         start,
                         true,
                         &mut self.catalog,
-                        &mut loaded,
+                        Some(&mut loaded),
                         &mut ctx,
                     );
                 }
@@ -369,7 +354,7 @@ impl<'a> Source<'a> {
                     bytes,
                     offset,
                     &mut self.catalog,
-                    &mut loaded,
+                    Some(&mut loaded),
                     &mut ctx,
                 ) {
                     Step::Next(next) => Some(next),

@@ -20,14 +20,25 @@ pub struct Catalog {
 }
 
 impl Catalog {
+    /// Adds a schema not seen before, and gives it to the channels already declared with it (a
+    /// summary may repeat the channels and not their schemas).
     pub fn add_schema(&mut self, header: &records::SchemaHeader, data: &[u8]) {
-        self.schemas.entry(header.id).or_insert_with(|| {
-            (
-                header.name.clone(),
-                header.encoding.clone(),
-                Arc::from(data),
-            )
-        });
+        if self.schemas.contains_key(&header.id) {
+            return;
+        }
+        let schema = (
+            header.name.clone(),
+            header.encoding.clone(),
+            Arc::<[u8]>::from(data),
+        );
+        for channel in self.channels.values_mut() {
+            if channel.schema_id == header.id {
+                let mut c = (**channel).clone();
+                (c.schema_name, c.schema_encoding, c.schema_data) = schema.clone();
+                *channel = Arc::new(c);
+            }
+        }
+        self.schemas.insert(header.id, schema);
     }
 
     pub fn add_channel(&mut self, c: &records::Channel) {
@@ -53,28 +64,11 @@ impl Catalog {
         );
     }
 
-    pub fn from_summary(summary: &mcap::Summary) -> Catalog {
-        let mut catalog = Catalog::default();
-        for s in summary.schemas.values() {
-            catalog.add_schema(
-                &records::SchemaHeader {
-                    id: s.id,
-                    name: s.name.clone(),
-                    encoding: s.encoding.clone(),
-                },
-                &s.data,
-            );
-        }
-        for c in summary.channels.values() {
-            catalog.add_channel(&records::Channel {
-                id: c.id,
-                schema_id: c.schema.as_ref().map_or(0, |s| s.id),
-                topic: c.topic.clone(),
-                message_encoding: c.message_encoding.clone(),
-                metadata: c.metadata.clone(),
-            });
-        }
-        catalog
+    /// Whether every channel's schema is known (schema id 0: a channel without one).
+    pub fn schemas_complete(&self) -> bool {
+        self.channels
+            .values()
+            .all(|c| c.schema_id == 0 || self.schemas.contains_key(&c.schema_id))
     }
 }
 
@@ -86,7 +80,7 @@ pub enum Step {
     End,
 }
 
-fn read_u64(b: &[u8], at: usize) -> Option<u64> {
+pub(super) fn read_u64(b: &[u8], at: usize) -> Option<u64> {
     Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
 }
 
@@ -176,51 +170,6 @@ pub fn strings_fit(opcode: u8, body: &[u8]) -> Result<(), u64> {
     Ok(())
 }
 
-/// Checks the summary section's records (as `mcap::Summary::read` finds them: from the footer's
-/// summary start to the end of the file) before that function parses them: their strings, and
-/// that none is of a kind a summary section never holds (mcap's parser panics on some damaged
-/// ones, such as an attachment too short for its CRC; it would decompress a chunk).
-pub fn check_summary(bytes: &[u8]) -> Result<(), String> {
-    // Footer record (opcode, length, 20-byte body) and end magic.
-    let Some(footer_at) = bytes.len().checked_sub(9 + 20 + MAGIC.len()) else {
-        return Ok(());
-    };
-    let summary_start = read_u64(bytes, footer_at + 9).unwrap_or(0);
-    let mut at = usize::try_from(summary_start).unwrap_or(usize::MAX);
-    while at < footer_at {
-        let (Some(&opcode), Some(len)) = (bytes.get(at), read_u64(bytes, at + 1)) else {
-            break;
-        };
-        let Some(body) = usize::try_from(len)
-            .ok()
-            .and_then(|len| bytes.get(at + 9..(at + 9).checked_add(len)?))
-        else {
-            break;
-        };
-        if matches!(
-            opcode,
-            op::HEADER
-                | op::MESSAGE
-                | op::CHUNK
-                | op::MESSAGE_INDEX
-                | op::ATTACHMENT
-                | op::METADATA
-                | op::DATA_END
-        ) {
-            return Err(format!(
-                "record {opcode:#04x} at offset {at} does not belong in the summary section"
-            ));
-        }
-        if let Err(len) = strings_fit(opcode, body) {
-            return Err(format!(
-                "record {opcode:#04x} at offset {at}: a string of {len} bytes runs past its end"
-            ));
-        }
-        at += 9 + body.len();
-    }
-    Ok(())
-}
-
 /// Parses a chunk's header by hand, so that a chunk cut short still yields its leading records.
 fn chunk_header(body: &[u8]) -> Option<(ChunkHeader, usize)> {
     let start = read_u64(body, 0)?;
@@ -263,14 +212,21 @@ impl Ctx<'_> {
     }
 }
 
+/// Where the messages read go: `None` reads only the schemas and channels (the pre-scan of a
+/// summary that lacks them).
+pub type Out<'a> = Option<&'a mut Vec<RawMessage>>;
+
 fn push_message(
     catalog: &Catalog,
     header: &records::MessageHeader,
     data: Cow<'_, [u8]>,
     offset: usize,
-    out: &mut Vec<RawMessage>,
+    out: Out<'_>,
     ctx: &mut Ctx<'_>,
 ) {
+    let Some(out) = out else {
+        return;
+    };
     match catalog.channels.get(&header.channel_id) {
         Some(channel) => out.push(RawMessage {
             channel: channel.clone(),
@@ -301,10 +257,12 @@ struct ChunkRecords<'a> {
     /// The chunk's header and (compressed) data.
     body: &'a [u8],
     fed: usize,
+    /// False: message records are skipped unparsed.
+    messages: bool,
 }
 
 impl<'a> ChunkRecords<'a> {
-    fn new(header: &ChunkHeader, body: &'a [u8]) -> Self {
+    fn new(header: &ChunkHeader, body: &'a [u8], messages: bool) -> Self {
         let header_len = 40 + header.compression.len() as u64;
         let mut prefix = [op::CHUNK; 9];
         prefix[1..].copy_from_slice(
@@ -326,6 +284,7 @@ impl<'a> ChunkRecords<'a> {
             prefix,
             body,
             fed: 0,
+            messages,
         }
     }
 }
@@ -350,7 +309,9 @@ impl Iterator for ChunkRecords<'_> {
                     // A chunk holds schemas, channels and messages: anything else is skipped
                     // unparsed (mcap's parser panics on some damaged records, such as an
                     // attachment too short for its CRC).
-                    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE)
+                        || (opcode == op::MESSAGE && !self.messages)
+                    {
                         continue;
                     }
                     if let Err(len) = strings_fit(opcode, data) {
@@ -371,7 +332,7 @@ pub fn read_chunk(
     offset: usize,
     complete: bool,
     catalog: &mut Catalog,
-    out: &mut Vec<RawMessage>,
+    mut out: Out<'_>,
     ctx: &mut Ctx<'_>,
 ) {
     let Some((header, data_start)) = chunk_header(body) else {
@@ -392,12 +353,17 @@ pub fn read_chunk(
         ctx.report(ProblemKind::BadRecord, offset, format!("chunk: {e}"));
         return;
     }
-    for record in ChunkRecords::new(&header, &body[..data_start.min(body.len()) + data.len()]) {
+    let records = ChunkRecords::new(
+        &header,
+        &body[..data_start.min(body.len()) + data.len()],
+        out.is_some(),
+    );
+    for record in records {
         match record {
             Ok(Record::Schema { header, data }) => catalog.add_schema(&header, &data),
             Ok(Record::Channel(c)) => catalog.add_channel(&c),
             Ok(Record::Message { header, data }) => {
-                push_message(catalog, &header, data, offset, out, ctx)
+                push_message(catalog, &header, data, offset, out.as_deref_mut(), ctx)
             }
             Ok(_) => {}
             Err(mcap::McapError::BadChunkCrc { saved, calculated }) => {
@@ -423,7 +389,7 @@ pub fn read_record(
     bytes: &[u8],
     offset: usize,
     catalog: &mut Catalog,
-    out: &mut Vec<RawMessage>,
+    out: Out<'_>,
     ctx: &mut Ctx<'_>,
 ) -> Step {
     let rest = bytes.len() - offset.min(bytes.len());
@@ -493,6 +459,7 @@ pub fn read_record(
             Step::Next(next)
         }
         op::DATA_END | op::FOOTER => Step::End,
+        op::MESSAGE if out.is_none() => Step::Next(next),
         op::SCHEMA | op::CHANNEL | op::MESSAGE | op::HEADER => {
             if let Err(len) = strings_fit(opcode, body) {
                 ctx.report(
@@ -532,6 +499,25 @@ pub fn read_record(
         // Unknown opcodes are allowed by the spec and skipped; opcode 0 is garbage.
         0 => resync(bytes, offset, ctx, "opcode 0 is not a record"),
         _ => Step::Next(next),
+    }
+}
+
+/// Reads the schema and channel records of the data section in file order (at the top level and
+/// inside chunks, decompressing them; messages are skipped unparsed) until `enough` says the
+/// catalog holds what is needed. Problems are not reported: the reading proper meets the same
+/// records and reports them.
+pub fn read_declarations(bytes: &[u8], catalog: &mut Catalog, enough: impl Fn(&Catalog) -> bool) {
+    let mut unreported = ProblemLog::default();
+    let mut ctx = Ctx {
+        file: "",
+        problems: &mut unreported,
+    };
+    let mut offset = MAGIC.len();
+    while !enough(catalog) {
+        match read_record(bytes, offset, catalog, None, &mut ctx) {
+            Step::Next(next) => offset = next,
+            Step::End => break,
+        }
     }
 }
 
@@ -582,10 +568,11 @@ fn resync(bytes: &[u8], offset: usize, ctx: &mut Ctx<'_>, why: &str) -> Step {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn string(s: &str) -> Vec<u8> {
+    /// A record string: u32 length, then the bytes.
+    pub(in crate::recording::source) fn string(s: &str) -> Vec<u8> {
         let mut b = (s.len() as u32).to_le_bytes().to_vec();
         b.extend(s.as_bytes());
         b
@@ -606,28 +593,5 @@ mod tests {
         assert_eq!(strings_fit(op::CHANNEL, &body), Err(u64::from(u32::MAX)));
         // Cut short, not overlong: left for mcap to report.
         assert_eq!(strings_fit(op::CHANNEL, &body[..6]), Ok(()));
-    }
-
-    #[test]
-    fn a_summary_with_an_attachment_is_refused_before_mcap_parses_it() {
-        // An attachment with no room for its CRC (mcap's parse_record slices past it).
-        let mut body = vec![0; 16];
-        body.extend(string("a"));
-        body.extend(string("b"));
-        body.extend(0u64.to_le_bytes());
-        let mut file = MAGIC.to_vec();
-        file.push(op::ATTACHMENT);
-        file.extend((body.len() as u64).to_le_bytes());
-        file.extend(&body);
-        file.push(op::FOOTER);
-        file.extend(20u64.to_le_bytes());
-        file.extend((MAGIC.len() as u64).to_le_bytes()); // summary start
-        file.extend([0; 12]);
-        file.extend(MAGIC);
-        let err = check_summary(&file).unwrap_err();
-        assert!(
-            err.contains("does not belong in the summary section"),
-            "{err}"
-        );
     }
 }
