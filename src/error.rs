@@ -24,6 +24,12 @@ pub enum Error {
     },
     #[error("encoding {what}: {message}")]
     Encode { what: String, message: String },
+    #[error("encoding a message on {topic}: {source}")]
+    EncodeMessage {
+        topic: String,
+        #[source]
+        source: crate::recording::codec::EncodeError,
+    },
     #[error("image: {0}")]
     Image(#[from] image::ImageError),
     #[error(transparent)]

@@ -35,7 +35,11 @@ fn repeat(demo: &Path, out: &Path, times: u64) {
                 let mut a: esd_replay::annotation::DissectionAnnotation =
                     serde_json::from_slice(&data).unwrap();
                 a.image_timestamp_ns += k * span;
-                data = esd_replay::recording::codec::json::encode(&Message::Annotation(a)).unwrap();
+                data = esd_replay::recording::codec::encode(
+                    &Message::Annotation(a),
+                    esd_replay::recording::profile::WireEncoding::Json,
+                )
+                .unwrap();
             }
             let t = m.log_time_ns + k * span;
             let header = mcap::records::MessageHeader {

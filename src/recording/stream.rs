@@ -152,8 +152,7 @@ impl Iterator for MessageStream<'_> {
                     last_log_time_ns: None,
                     decoder: match decoder {
                         Ok(_) => "ok".into(),
-                        Err(Unsupported::UnknownSchema) => "unknown schema (skipped)".into(),
-                        Err(Unsupported::Invalid(why)) => why.clone(),
+                        Err(why) => why.to_string(),
                     },
                 });
             count.messages += 1;
@@ -185,7 +184,7 @@ impl Iterator for MessageStream<'_> {
                     continue;
                 }
                 Err(Unsupported::Invalid(why)) => {
-                    let detail = why.clone();
+                    let detail = why.to_string();
                     self.problems
                         .report(ProblemKind::InvalidSchema, location(), detail);
                     continue;
@@ -204,7 +203,8 @@ impl Iterator for MessageStream<'_> {
                 Err(e) => {
                     count.decode_errors += 1;
                     let loc = location();
-                    self.problems.report(ProblemKind::DecodeFailed, loc, e);
+                    self.problems
+                        .report(ProblemKind::DecodeFailed, loc, e.to_string());
                 }
             }
         }

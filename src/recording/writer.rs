@@ -73,30 +73,32 @@ impl<W: Write + Seek> RecordingWriter<W> {
                 *entry
             }
             None => {
-                let spec =
-                    codec::channel_spec(kind, self.encoding).map_err(|message| Error::Encode {
-                        what: topic.to_owned(),
-                        message,
-                    })?;
+                let spec = codec::channel_spec(kind, self.encoding).map_err(|source| {
+                    Error::EncodeMessage {
+                        topic: topic.to_owned(),
+                        source,
+                    }
+                })?;
                 let schema_id = self.mcap.add_schema(
-                    &spec.schema_name,
-                    &spec.schema_encoding,
+                    spec.schema_name,
+                    spec.schema_encoding.as_ref(),
                     &spec.schema_data,
                 )?;
                 let id = self.mcap.add_channel(
                     schema_id,
                     topic,
-                    &spec.message_encoding,
+                    spec.message_encoding.as_ref(),
                     &BTreeMap::new(),
                 )?;
                 self.channels.insert(key, (id, 1));
                 (id, 1)
             }
         };
-        let data = codec::encode(message, self.encoding).map_err(|message| Error::Encode {
-            what: topic.to_owned(),
-            message,
-        })?;
+        let data =
+            codec::encode(message, self.encoding).map_err(|source| Error::EncodeMessage {
+                topic: topic.to_owned(),
+                source,
+            })?;
         self.mcap.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id,

@@ -147,10 +147,19 @@ pub fn write_mcap(
         let id = *channels.entry(key).or_insert_with(|| {
             let spec = esd_replay::recording::codec::channel_spec(m.kind, m.encoding).unwrap();
             let schema = w
-                .add_schema(&spec.schema_name, &spec.schema_encoding, &spec.schema_data)
+                .add_schema(
+                    spec.schema_name,
+                    spec.schema_encoding.as_ref(),
+                    &spec.schema_data,
+                )
                 .unwrap();
-            w.add_channel(schema, m.topic, &spec.message_encoding, &BTreeMap::new())
-                .unwrap()
+            w.add_channel(
+                schema,
+                m.topic,
+                spec.message_encoding.as_ref(),
+                &BTreeMap::new(),
+            )
+            .unwrap()
         });
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
