@@ -1,6 +1,7 @@
 //! Recordings written by other writers — the official Python MCAP writers (`mcap_ros2`,
-//! `mcap_protobuf` with foxglove's schemas, the plain `mcap` writer with JSON) — decode to exactly
-//! the values they wrote. The fixtures and their values (`tests/fixtures/expected.json`) are made by
+//! `mcap_protobuf` with foxglove's schemas, the plain `mcap` writer with JSON, and with ROS 1
+//! messages serialised by `rosbags` as `mcap convert` lays out a rosbag) — decode to exactly the
+//! values they wrote. The fixtures and their values (`tests/fixtures/expected.json`) are made by
 //! `tests/python/make_fixtures.py` and committed, so only the regeneration test needs Python.
 
 mod common;
@@ -9,8 +10,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use common::{bin, python, repo_root, run_ok};
-use esd_replay::recording::codec::{MessageKind, Unsupported};
+use esd_replay::recording::codec::{MessageKind, Unsupported, channel_spec};
 use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message, PixelEncoding};
+use esd_replay::recording::profile::WireEncoding;
 use esd_replay::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 use serde_json::Value;
 use sha2::{Digest as _, Sha256};
@@ -323,6 +325,50 @@ fn ros2_mcap_decodes_to_the_values_mcap_ros2_wrote() {
 #[test]
 fn ros2_lz4_mcap_decodes_to_the_same_values() {
     check_fixture("ros2_lz4.mcap");
+}
+
+#[test]
+fn ros1_mcap_decodes_to_the_values_rosbags_wrote() {
+    check_fixture("ros1.mcap");
+}
+
+/// Catches a ROS 1 definition of the writer that differs from what a ROS 1 recorder stores (ROS 2
+/// field names, ROS 2's Quaternion defaults, a missing dependency): `synth --encoding ros1` writes
+/// for each kind the full definition rosbags generates for it, byte for byte.
+#[test]
+fn the_ros1_writer_stores_the_definitions_rosbags_generates() {
+    let path = fixtures_dir().join("ros1.mcap");
+    let summary = mcap::Summary::read(McapFile::open(&path).unwrap().bytes())
+        .expect("summary reads")
+        .expect("a summary");
+    let mut checked = Vec::new();
+    for schema in summary.schemas.values() {
+        let Some(kind) = MessageKind::from_schema_name(&schema.name) else {
+            continue;
+        };
+        let spec = channel_spec(kind, WireEncoding::Ros1).unwrap();
+        assert_eq!(spec.schema_name, schema.name);
+        assert_eq!(spec.schema_encoding.as_ref(), schema.encoding);
+        assert_eq!(
+            String::from_utf8_lossy(&spec.schema_data),
+            String::from_utf8_lossy(&schema.data),
+            "{}",
+            schema.name
+        );
+        checked.push(kind);
+    }
+    checked.sort();
+    checked.dedup();
+    assert_eq!(
+        checked,
+        [
+            MessageKind::CompressedImage,
+            MessageKind::RawImage,
+            MessageKind::JointState,
+            MessageKind::TipPose,
+            MessageKind::CameraModel
+        ]
+    );
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Our MCAP files read back by the official Python reader and decoders (`mcap`, `mcap_ros2`,
-//! `mcap_protobuf`), compared with `inspect --json` and with this crate's own decoding.
+//! `mcap_ros1`, `mcap_protobuf`), compared with `inspect --json` and with this crate's own
+//! decoding; a ROS 1 recording, ours and one written by outside writers, replays like the others.
 
 mod common;
 
@@ -15,16 +16,24 @@ fn read_with_python(path: &Path) -> Value {
 }
 
 fn expected_schemas(encoding: &str) -> BTreeMap<&'static str, &'static str> {
-    let (image, tip, camera) = match encoding {
+    let (image, tip, camera, joints) = match encoding {
         "ros2" => (
             "sensor_msgs/msg/CompressedImage",
             "geometry_msgs/msg/PoseStamped",
             "sensor_msgs/msg/CameraInfo",
+            "sensor_msgs/msg/JointState",
+        ),
+        "ros1" => (
+            "sensor_msgs/CompressedImage",
+            "geometry_msgs/PoseStamped",
+            "sensor_msgs/CameraInfo",
+            "sensor_msgs/JointState",
         ),
         _ => (
             "foxglove.CompressedImage",
             "foxglove.PoseInFrame",
             "foxglove.CameraCalibration",
+            "sensor_msgs/msg/JointState",
         ),
     };
     BTreeMap::from([
@@ -32,8 +41,8 @@ fn expected_schemas(encoding: &str) -> BTreeMap<&'static str, &'static str> {
         ("/robot/left/tip", tip),
         ("/robot/right/tip", tip),
         ("/endoscope/camera_info", camera),
-        ("/robot/left/joint_states", "sensor_msgs/msg/JointState"),
-        ("/robot/right/joint_states", "sensor_msgs/msg/JointState"),
+        ("/robot/left/joint_states", joints),
+        ("/robot/right/joint_states", joints),
         ("/annotations/dissection", "esd.DissectionAnnotation"),
     ])
 }
@@ -69,7 +78,7 @@ fn assert_same(a: &Value, b: &Value, at: &str) {
 fn every_encoding_decodes_with_the_official_readers_to_the_same_content() {
     let dir = tempfile::tempdir().unwrap();
     let mut decoded = BTreeMap::new();
-    for encoding in ["protobuf", "ros2", "json"] {
+    for encoding in ["protobuf", "ros2", "ros1", "json"] {
         let path = dir.path().join(format!("{encoding}.mcap"));
         synth(&path, &["--encoding", encoding]);
         let official = read_with_python(&path);
@@ -77,10 +86,11 @@ fn every_encoding_decodes_with_the_official_readers_to_the_same_content() {
             serde_json::from_slice(&run_ok(bin().arg("inspect").arg("--json").arg(&path)).stdout)
                 .unwrap();
 
-        assert_eq!(
-            official["profile"],
-            if encoding == "ros2" { "ros2" } else { "" }
-        );
+        let profile = match encoding {
+            "ros2" | "ros1" => encoding,
+            _ => "",
+        };
+        assert_eq!(official["profile"], profile);
         let topics = official["topics"].as_object().unwrap();
         let schemas = expected_schemas(encoding);
         assert_eq!(
@@ -161,9 +171,9 @@ fn every_encoding_decodes_with_the_official_readers_to_the_same_content() {
         }
         decoded.insert(encoding, official);
     }
-    // The three encodings carry the same content (images byte for byte: same JPEG digests).
+    // The encodings carry the same content (images byte for byte: same JPEG digests).
     let reference = &decoded["protobuf"]["topics"];
-    for encoding in ["ros2", "json"] {
+    for encoding in ["ros2", "ros1", "json"] {
         for topic in expected_schemas("protobuf").keys() {
             assert_same(
                 &reference[*topic]["messages"],
@@ -172,4 +182,98 @@ fn every_encoding_decodes_with_the_official_readers_to_the_same_content() {
             );
         }
     }
+}
+
+fn inspect_json(path: &Path) -> Value {
+    serde_json::from_slice(&run_ok(bin().arg("inspect").arg("--json").arg(path)).stdout).unwrap()
+}
+
+/// `eval` on a recording: the report's per-frame metrics (frame, log time, trajectory,
+/// confidence and tip metrics).
+fn per_frame_metrics(path: &Path, dir: &Path) -> Vec<Value> {
+    let json = dir.join(format!(
+        "{}.json",
+        path.file_stem().unwrap().to_string_lossy()
+    ));
+    run_ok(bin().arg("eval").arg(path).arg("--json").arg(&json));
+    let report: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    report["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            serde_json::json!([
+                f["frame"],
+                f["log_time_ns"],
+                f["trajectory"],
+                f["confidence"],
+                f["tip_confidence"]
+            ])
+        })
+        .collect()
+}
+
+/// Catches a ROS 1 recording that decodes but does not replay (a channel without its role, a
+/// kind read with another's form): `synth --encoding ros1` finds every role and gives, frame by
+/// frame, the metrics of the protobuf and ros2 recordings of the same seed.
+#[test]
+fn a_ros1_recording_replays_with_every_role_and_the_same_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut metrics = BTreeMap::new();
+    for encoding in ["protobuf", "ros2", "ros1"] {
+        let path = dir.path().join(format!("{encoding}.mcap"));
+        synth(&path, &["--encoding", encoding]);
+        let roles = &inspect_json(&path)["roles"];
+        for role in [
+            "image",
+            "joints_left",
+            "joints_right",
+            "tip_left",
+            "tip_right",
+            "camera_info",
+            "annotation",
+        ] {
+            assert!(roles[role].is_string(), "{encoding}: no {role} in {roles}");
+        }
+        metrics.insert(encoding, per_frame_metrics(&path, dir.path()));
+    }
+    assert_eq!(metrics["ros1"].len(), 12);
+    assert!(
+        metrics["ros1"].iter().any(|m| m[2].is_object()),
+        "annotated frames have trajectory metrics: {:?}",
+        metrics["ros1"]
+    );
+    assert_eq!(metrics["ros1"], metrics["protobuf"]);
+    assert_eq!(metrics["ros1"], metrics["ros2"]);
+}
+
+/// Catches an outside-written ROS 1 recording (rosbags' messages in `mcap convert`'s layout) that
+/// loses a role or a value on the way to the models: it replays with the roles and the per-frame
+/// metrics of the ROS 2 fixture holding the same content.
+#[test]
+fn the_outside_written_ros1_fixture_replays_like_the_ros2_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixtures = common::repo_root().join("tests/fixtures");
+    let (ros1, ros2) = (fixtures.join("ros1.mcap"), fixtures.join("ros2.mcap"));
+    let roles = inspect_json(&ros1)["roles"].clone();
+    assert_eq!(roles, inspect_json(&ros2)["roles"]);
+    for role in [
+        "image",
+        "joints_left",
+        "joints_right",
+        "tip_left",
+        "tip_right",
+        "camera_info",
+        "gt_confidence",
+    ] {
+        assert!(roles[role].is_string(), "no {role} in {roles}");
+    }
+    let metrics = per_frame_metrics(&ros1, dir.path());
+    assert_eq!(metrics.len(), 4);
+    // The tip confidence needs the image, the right tip pose and the camera model.
+    assert!(
+        metrics.iter().all(|m| m[4].is_number() || m[0] == 0),
+        "every frame after the first has a tip confidence: {metrics:?}"
+    );
+    assert_eq!(metrics, per_frame_metrics(&ros2, dir.path()));
 }

@@ -17,10 +17,12 @@ pub const KINDS: [MessageKind; 6] = [
     MessageKind::Annotation,
 ];
 
-pub const ENCODINGS: [WireEncoding; 3] = [
+/// New encodings go last: the selectors of the committed seeds stay valid.
+pub const ENCODINGS: [WireEncoding; 4] = [
     WireEncoding::Protobuf,
     WireEncoding::Ros2,
     WireEncoding::Json,
+    WireEncoding::Ros1,
 ];
 
 /// The number of (kind, encoding) channels a `decoders` input can pick.

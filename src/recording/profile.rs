@@ -10,6 +10,8 @@ pub enum WireEncoding {
     Protobuf,
     /// ROS 2 CDR with `ros2msg` schema text, per the rosbag2 MCAP profile (annotations as JSON).
     Ros2,
+    /// ROS 1 with `ros1msg` definitions, as `mcap convert` writes a rosbag (annotations as JSON).
+    Ros1,
     /// JSON with `jsonschema` schemas.
     Json,
 }
@@ -96,5 +98,10 @@ pub mod schemas {
     pub const ROS_JOINT_STATE: &str = "sensor_msgs/msg/JointState";
     pub const ROS_POSE_STAMPED: &str = "geometry_msgs/msg/PoseStamped";
     pub const ROS_CAMERA_INFO: &str = "sensor_msgs/msg/CameraInfo";
+    pub const ROS1_COMPRESSED_IMAGE: &str = "sensor_msgs/CompressedImage";
+    pub const ROS1_IMAGE: &str = "sensor_msgs/Image";
+    pub const ROS1_JOINT_STATE: &str = "sensor_msgs/JointState";
+    pub const ROS1_POSE_STAMPED: &str = "geometry_msgs/PoseStamped";
+    pub const ROS1_CAMERA_INFO: &str = "sensor_msgs/CameraInfo";
     pub const DISSECTION_ANNOTATION: &str = crate::annotation::SCHEMA_NAME;
 }

@@ -48,6 +48,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
     pub fn new(sink: W, options: &WriterOptions) -> Result<Self> {
         let profile = match options.encoding {
             WireEncoding::Ros2 => "ros2",
+            WireEncoding::Ros1 => "ros1",
             WireEncoding::Protobuf | WireEncoding::Json => "",
         };
         let mcap = mcap::WriteOptions::new()

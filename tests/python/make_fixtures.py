@@ -10,6 +10,11 @@ packages of tests/python/requirements.txt. Files written:
                                     concatenates them), zstd chunks
   ros2_lz4.mcap                     the same messages, lz4 chunks
   foxglove_protobuf.mcap            mcap_protobuf.writer.Writer + foxglove_schemas_protobuf, zstd chunks
+  ros1.mcap                         the same content as ROS 1, laid out as `mcap convert` turns a rosbag
+                                    into MCAP: messages serialised by rosbags (ROS1_NOETIC typestore),
+                                    `ros1msg` schemas holding rosbags' full definitions, one schema per
+                                    topic, `ros1` channels with the connection header as metadata;
+                                    mcap.writer.Writer, zstd chunks
   json.mcap                         mcap.writer.Writer, jsonschema schemas, json messages, zstd chunks
   json_unchunked.mcap               the same messages, no chunks (so no message indexes)
   expected.json                     per file and topic, the values written, in log-time order
@@ -34,6 +39,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.writer import Writer as ProtobufWriter
 from mcap_ros2.writer import Writer as Ros2Writer
+from rosbags.typesys import Stores, get_typestore
 
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
@@ -611,6 +617,131 @@ def write_ros2(path, compression, layout):
 
 
 # ---------------------------------------------------------------------------------------------
+# ros1: rosbags serialises, the plain mcap writer lays the file out as `mcap convert` does
+# ---------------------------------------------------------------------------------------------
+
+ROS1 = get_typestore(Stores.ROS1_NOETIC)
+
+
+def ros1_name(typename):
+    """rosbags' `sensor_msgs/msg/Image` as ROS 1 (and a bag's connection header) names it."""
+    return typename.replace("/msg/", "/")
+
+
+def ros1_header(seq, stamp, frame_id):
+    Header, Time = ROS1.types["std_msgs/msg/Header"], ROS1.types["builtin_interfaces/msg/Time"]
+    return Header(seq=seq, stamp=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+                  frame_id=frame_id)
+
+
+def write_ros1(path, compression, layout):
+    """What `mcap convert` writes for a rosbag: profile `ros1`; per connection (topic, md5sum) a
+    schema named by the ROS 1 type, encoding `ros1msg`, data the connection's full message
+    definition; channels with message encoding `ros1` and the rest of the connection header
+    (topic, md5sum, callerid, latching) as metadata; one sequence counter over all messages."""
+    exp = Expected("ros1", layout)
+    with open(path, "wb") as f:
+        w = McapWriter(f, compression=compression)
+        w.start(profile="ros1", library="tests/python/make_fixtures.py")
+        channels = {}
+        seq = [0]
+
+        def channel(topic, typename, callerid):
+            if topic not in channels:
+                msgdef, md5sum = ROS1.generate_msgdef(typename, ros_version=1)
+                sid = w.register_schema(name=ros1_name(typename), encoding="ros1msg", data=msgdef.encode())
+                metadata = {"topic": topic, "md5sum": md5sum, "callerid": callerid, "latching": "0"}
+                channels[topic] = w.register_channel(topic=topic, message_encoding="ros1", schema_id=sid,
+                                                     metadata=metadata)
+            return channels[topic]
+
+        def write(topic, typename, message, lt, callerid):
+            w.add_message(channel_id=channel(topic, typename, callerid), log_time=lt, publish_time=lt,
+                          sequence=seq[0], data=bytes(ROS1.serialize_ros1(message, typename)))
+            seq[0] += 1
+
+        T = ROS1.types
+        u8 = lambda data: np.frombuffer(bytes(data), dtype=np.uint8)
+        f64 = lambda values: np.array(values, dtype=np.float64)
+        raw_encodings = ["rgb8", "bgr8", "mono8", "8UC3"]
+        for frame in range(FRAMES):
+            def put(topic, typename, kind, message, expected, slot):
+                lt = log_time(frame, slot)
+                write(topic, typename, message, lt, "/esd_recorder")
+                exp.add(topic, ros1_name(typename), "ros1", kind, expected(lt))
+
+            lt = log_time(frame, 0)
+            stamp = lt - CAPTURE_LAG
+            data = jpeg(frame)
+            put(TOPIC_COMPRESSED, "sensor_msgs/msg/CompressedImage", "CompressedImage",
+                T["sensor_msgs/msg/CompressedImage"](
+                    header=ros1_header(frame, stamp, CAMERA_FRAME), format="jpeg", data=u8(data)),
+                lambda lt: exp_compressed(lt, stamp, CAMERA_FRAME, "jpeg", data, (WIDTH, HEIGHT)), 0)
+
+            def image_msg(seq_no, stamp, image):
+                w_, h_, enc, step, pixels = image
+                return T["sensor_msgs/msg/Image"](
+                    header=ros1_header(seq_no, stamp, CAMERA_FRAME), height=h_, width=w_, encoding=enc,
+                    is_bigendian=0, step=step, data=u8(pixels))
+
+            lt = log_time(frame, 1)
+            stamp = lt - CAPTURE_LAG
+            image = raw(frame, raw_encodings[frame])
+            put(TOPIC_RAW, "sensor_msgs/msg/Image", "RawImage", image_msg(frame, stamp, image),
+                lambda lt: exp_raw(lt, stamp, CAMERA_FRAME, image), 1)
+
+            if frame < 3:  # a mono8 confidence map with padded rows
+                lt = log_time(frame, 2)
+                stamp = lt - CAPTURE_LAG
+                conf = raw(frame, "mono8", pad=4)
+                put(TOPIC_CONFIDENCE, "sensor_msgs/msg/Image", "RawImage", image_msg(frame, stamp, conf),
+                    lambda lt: exp_raw(lt, stamp, CAMERA_FRAME, conf), 2)
+
+            for arm, topic, slot in [("left", TOPIC_JOINTS_LEFT, 3), ("right", TOPIC_JOINTS_RIGHT, 4)]:
+                lt = log_time(frame, slot)
+                stamp = lt - CAPTURE_LAG
+                name, pos, vel, eff = joints(arm, frame)
+                put(topic, "sensor_msgs/msg/JointState", "JointState",
+                    T["sensor_msgs/msg/JointState"](header=ros1_header(frame, stamp, ""), name=name,
+                                                    position=f64(pos), velocity=f64(vel), effort=f64(eff)),
+                    lambda lt: exp_joints(lt, stamp, "", name, pos, vel, eff), slot)
+
+            for arm, topic, slot in [("left", TOPIC_TIP_LEFT, 5), ("right", TOPIC_TIP_RIGHT, 6)]:
+                lt = log_time(frame, slot)
+                stamp = lt - CAPTURE_LAG
+                p, q = tip(arm, frame)
+                pose = T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2]),
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
+                put(topic, "geometry_msgs/msg/PoseStamped", "TipPose",
+                    T["geometry_msgs/msg/PoseStamped"](header=ros1_header(frame, stamp, CAMERA_FRAME), pose=pose),
+                    lambda lt: exp_tip(lt, stamp, CAMERA_FRAME, p, q), slot)
+
+            if frame < 3:
+                lt = log_time(frame, 7)
+                stamp = lt - CAPTURE_LAG
+                cam = camera(frame)
+                roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                            do_rectify=False)
+                put(TOPIC_CAMERA, "sensor_msgs/msg/CameraInfo", "CameraModel",
+                    T["sensor_msgs/msg/CameraInfo"](
+                        header=ros1_header(frame, stamp, CAMERA_FRAME), height=cam["height"], width=cam["width"],
+                        distortion_model=cam["distortion_model"], D=f64(cam["D"]), K=f64(cam["K"]),
+                        R=f64(cam["R"]), P=f64(cam["P"]), binning_x=1, binning_y=1, roi=roi),
+                    lambda lt: exp_camera(lt, stamp, CAMERA_FRAME, cam), 7)
+
+            if frame % 2 == 0:  # outside the profile: listed and skipped
+                lt = log_time(frame, 8)
+                write("/rosout", "rosgraph_msgs/msg/Log", T["rosgraph_msgs/msg/Log"](
+                    header=ros1_header(frame, lt, ""), level=2, name="/endoscope_driver",
+                    msg=f"frame {frame} captured", file="driver.cpp", function="capture", line=120 + frame,
+                    topics=[TOPIC_COMPRESSED]), lt, "/endoscope_driver")
+                exp.skip("/rosout", "rosgraph_msgs/Log")
+        w.finish()
+    return exp.done()
+
+
+# ---------------------------------------------------------------------------------------------
 # foxglove protobuf: mcap_protobuf writer + foxglove_schemas_protobuf
 # ---------------------------------------------------------------------------------------------
 
@@ -852,6 +983,7 @@ def main(out_dir):
     files = {
         "ros2.mcap": lambda p: write_ros2(p, CompressionType.ZSTD, zstd),
         "ros2_lz4.mcap": lambda p: write_ros2(p, CompressionType.LZ4, {"compression": "lz4", "chunked": True}),
+        "ros1.mcap": lambda p: write_ros1(p, CompressionType.ZSTD, zstd),
         "foxglove_protobuf.mcap": lambda p: write_protobuf(p, CompressionType.ZSTD, zstd),
         "json.mcap": lambda p: write_json(p, zstd, compression=CompressionType.ZSTD),
         "json_unchunked.mcap": lambda p: write_json(

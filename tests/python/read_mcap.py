@@ -14,6 +14,7 @@ import sys
 
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+from mcap_ros1.decoder import DecoderFactory as Ros1DecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 
@@ -64,6 +65,28 @@ def from_ros2(schema, m):
     raise ValueError(f"unexpected ros2 schema {schema}")
 
 
+def from_ros1(schema, m):
+    """ROS 1 messages as genpy decodes them: `secs`/`nsecs` stamps, `D K R P` matrices."""
+    stamp = stamp_ns(m.header.stamp.secs, m.header.stamp.nsecs)
+    if schema == "sensor_msgs/CompressedImage":
+        return {"stamp_ns": stamp, "frame_id": m.header.frame_id, "format": m.format, **image_digest(m.data)}
+    if schema == "sensor_msgs/Image":
+        return {"stamp_ns": stamp, "frame_id": m.header.frame_id, "width": m.width, "height": m.height,
+                "encoding": m.encoding, "step": m.step, **image_digest(m.data)}
+    if schema == "sensor_msgs/JointState":
+        return {"stamp_ns": stamp, "frame_id": m.header.frame_id, "name": list(m.name),
+                "position": list(m.position), "velocity": list(m.velocity), "effort": list(m.effort)}
+    if schema == "geometry_msgs/PoseStamped":
+        p, q = m.pose.position, m.pose.orientation
+        return {"stamp_ns": stamp, "frame_id": m.header.frame_id,
+                "position": [p.x, p.y, p.z], "orientation": [q.x, q.y, q.z, q.w]}
+    if schema == "sensor_msgs/CameraInfo":
+        return {"stamp_ns": stamp, "frame_id": m.header.frame_id, "width": m.width, "height": m.height,
+                "distortion_model": m.distortion_model,
+                "D": list(m.D), "K": list(m.K), "R": list(m.R), "P": list(m.P)}
+    raise ValueError(f"unexpected ros1 schema {schema}")
+
+
 def from_json(schema, d):
     if schema == "esd.DissectionAnnotation":
         return d
@@ -88,7 +111,7 @@ def from_json(schema, d):
 
 def main(path):
     topics = {}
-    factories = [ProtobufDecoderFactory(), Ros2DecoderFactory()]
+    factories = [ProtobufDecoderFactory(), Ros2DecoderFactory(), Ros1DecoderFactory()]
     decoders = {}
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -110,7 +133,7 @@ def main(path):
                     if decoder is None:
                         raise ValueError("no official decoder for this channel")
                     decoded = decoder(message.data)
-                    convert = from_protobuf if channel.message_encoding == "protobuf" else from_ros2
+                    convert = {"protobuf": from_protobuf, "cdr": from_ros2, "ros1": from_ros1}[channel.message_encoding]
                     value = convert(schema.name, decoded)
                 value["log_time_ns"] = message.log_time
                 entry["messages"].append(value)

@@ -28,6 +28,7 @@ fn name(encoding: WireEncoding) -> &'static str {
         WireEncoding::Protobuf => "protobuf",
         WireEncoding::Ros2 => "ros2",
         WireEncoding::Json => "json",
+        WireEncoding::Ros1 => "ros1",
     }
 }
 
@@ -118,7 +119,7 @@ fn main() -> Res<()> {
                 &format!("seed-plain-{e}-cut.mcap"),
                 &plain[..plain.len() * 3 / 5],
             )?,
-            WireEncoding::Protobuf => {}
+            WireEncoding::Protobuf | WireEncoding::Ros1 => {}
         }
     }
 

@@ -10,7 +10,8 @@ use super::wire::MessageForm;
 use super::wire::cdr::{self, CdrForm, Field};
 use super::wire::json::{self as wj, JsonForm, Time};
 use super::wire::protobuf::{self as pb, ProtobufForm};
-use super::wire::ros::{Ros2Header, RosHeader, ros2_definition};
+use super::wire::ros::{Ros2Header, RosHeader, ros1_definition, ros2_definition};
+use super::wire::ros1::{Ros1Form, Ros1Header};
 use super::{DecodeError, EncodeError, MessageKind};
 
 fn camera_model(message: &Message) -> Option<&CameraModelMsg> {
@@ -22,6 +23,8 @@ fn camera_model(message: &Message) -> Option<&CameraModelMsg> {
 
 // ---------------------------------------------------------------------------------------------
 // ROS: sensor_msgs/CameraInfo
+
+const ROI_MSG: &str = "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
 
 #[derive(Debug, Default, Serialize, Deserialize)]
 struct RegionOfInterest {
@@ -96,9 +99,17 @@ impl CdrForm for RosCameraInfo<Ros2Header> {
     fn definition() -> String {
         ros2_definition(
             "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n",
-            &[
-                "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n",
-            ],
+            &[ROI_MSG],
+        )
+    }
+}
+
+/// ROS 1 names the matrices `D K R P`; the layout is ROS 2's.
+impl Ros1Form for RosCameraInfo<Ros1Header> {
+    fn definition() -> String {
+        ros1_definition(
+            "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] D\nfloat64[9] K\nfloat64[9] R\nfloat64[12] P\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n",
+            &[ROI_MSG],
         )
     }
 }

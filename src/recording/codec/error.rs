@@ -12,6 +12,9 @@ pub enum DecodeError {
     Protobuf(#[from] prost::DecodeError),
     #[error("CDR: {0}")]
     Cdr(#[from] cdr::Error),
+    /// Anything but a length past the end (that is `LengthPastEnd`).
+    #[error("ROS 1: {0}")]
+    Ros1(super::wire::ros1::Error),
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
     /// A `string` or array whose length prefix (at `offset` in the message) declares more bytes or
@@ -103,6 +106,8 @@ pub enum EncodeError {
     },
     #[error("CDR: {0}")]
     Cdr(#[from] cdr::Error),
+    #[error("ROS 1: {0}")]
+    Ros1(#[from] super::wire::ros1::Error),
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

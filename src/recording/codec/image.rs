@@ -1,5 +1,5 @@
 //! Endoscope images, compressed and raw: `foxglove.CompressedImage` / `foxglove.RawImage`
-//! (protobuf, JSON) and `sensor_msgs/CompressedImage` / `sensor_msgs/Image` (ROS).
+//! (protobuf, JSON) and `sensor_msgs/CompressedImage` / `sensor_msgs/Image` (ROS 2 CDR, ROS 1).
 
 use prost_reflect::{DynamicMessage, Value};
 use serde::{Deserialize, Serialize};
@@ -11,7 +11,8 @@ use super::wire::MessageForm;
 use super::wire::cdr::{self, CdrForm, Field};
 use super::wire::json::{self as wj, JsonForm, Time, base64_bytes};
 use super::wire::protobuf::{self as pb, ProtobufForm};
-use super::wire::ros::{Ros2Header, RosHeader, ros2_definition};
+use super::wire::ros::{Ros2Header, RosHeader, ros1_definition, ros2_definition};
+use super::wire::ros1::{Ros1Form, Ros1Header};
 use super::{DecodeError, EncodeError, MessageKind};
 
 /// The parts of a compressed image message.
@@ -65,7 +66,10 @@ fn raw(message: &Message) -> Option<(&ImageMsg, Raw<'_>)> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// ROS: sensor_msgs/CompressedImage, sensor_msgs/Image
+// ROS: sensor_msgs/CompressedImage, sensor_msgs/Image (the same text in ROS 1 and ROS 2)
+
+const COMPRESSED_IMAGE_MSG: &str = "std_msgs/Header header\nstring format\nuint8[] data\n";
+const IMAGE_MSG: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n";
 
 #[derive(Debug, Serialize, Deserialize)]
 pub struct RosCompressedImage<H> {
@@ -110,7 +114,13 @@ impl CdrForm for RosCompressedImage<Ros2Header> {
     ];
 
     fn definition() -> String {
-        ros2_definition("std_msgs/Header header\nstring format\nuint8[] data\n", &[])
+        ros2_definition(COMPRESSED_IMAGE_MSG, &[])
+    }
+}
+
+impl Ros1Form for RosCompressedImage<Ros1Header> {
+    fn definition() -> String {
+        ros1_definition(COMPRESSED_IMAGE_MSG, &[])
     }
 }
 
@@ -177,10 +187,13 @@ impl CdrForm for RosImage<Ros2Header> {
     ];
 
     fn definition() -> String {
-        ros2_definition(
-            "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n",
-            &[],
-        )
+        ros2_definition(IMAGE_MSG, &[])
+    }
+}
+
+impl Ros1Form for RosImage<Ros1Header> {
+    fn definition() -> String {
+        ros1_definition(IMAGE_MSG, &[])
     }
 }
 

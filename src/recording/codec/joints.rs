@@ -9,7 +9,8 @@ use crate::recording::messages::{JointStateMsg, Message};
 use super::wire::MessageForm;
 use super::wire::cdr::{self, CdrForm, Field};
 use super::wire::json::{self as wj, JsonForm, RosJsonHeader};
-use super::wire::ros::{Ros2Header, RosHeader, ros2_definition};
+use super::wire::ros::{Ros2Header, RosHeader, ros1_definition, ros2_definition};
+use super::wire::ros1::{Ros1Form, Ros1Header};
 use super::{DecodeError, MessageKind};
 
 fn joint_state(message: &Message) -> Option<&JointStateMsg> {
@@ -20,6 +21,9 @@ fn joint_state(message: &Message) -> Option<&JointStateMsg> {
 }
 
 /// The binary wires always carry every field; JSON may leave out the arrays.
+/// The same text in ROS 1 and ROS 2.
+const JOINT_STATE_MSG: &str = "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n";
+
 #[derive(Debug, Serialize, Deserialize)]
 pub struct RosJointState<H> {
     header: H,
@@ -68,10 +72,13 @@ impl CdrForm for RosJointState<Ros2Header> {
     ];
 
     fn definition() -> String {
-        ros2_definition(
-            "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",
-            &[],
-        )
+        ros2_definition(JOINT_STATE_MSG, &[])
+    }
+}
+
+impl Ros1Form for RosJointState<Ros1Header> {
+    fn definition() -> String {
+        ros1_definition(JOINT_STATE_MSG, &[])
     }
 }
 

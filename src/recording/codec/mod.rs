@@ -64,6 +64,7 @@ impl MessageKind {
 pub enum MessageEncoding {
     Protobuf,
     Cdr,
+    Ros1,
     Json,
 }
 
@@ -77,6 +78,8 @@ pub enum SchemaEncoding {
     Protobuf,
     /// ROS 2 `.msg` text with its dependencies, as rosbag2 concatenates them.
     Ros2Msg,
+    /// ROS 1 `.msg` text with its dependencies (a rosbag connection's `message_definition`).
+    Ros1Msg,
     /// A JSON Schema.
     JsonSchema,
 }

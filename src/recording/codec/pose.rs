@@ -11,7 +11,8 @@ use super::wire::MessageForm;
 use super::wire::cdr::{self, CdrForm, Field};
 use super::wire::json::{self as wj, JsonForm, Time};
 use super::wire::protobuf::{self as pb, ProtobufForm};
-use super::wire::ros::{Ros2Header, RosHeader, ros2_definition};
+use super::wire::ros::{Ros2Header, RosHeader, ros1_definition, ros2_definition};
+use super::wire::ros1::{Ros1Form, Ros1Header};
 use super::{DecodeError, EncodeError, MessageKind};
 
 fn tip_pose(message: &Message) -> Option<&TipPoseMsg> {
@@ -69,7 +70,12 @@ impl Pose {
 }
 
 // ---------------------------------------------------------------------------------------------
-// ROS: geometry_msgs/PoseStamped
+// ROS: geometry_msgs/PoseStamped (ROS 2's Quaternion gives defaults, ROS 1's does not)
+
+const POSE_STAMPED_MSG: &str = "std_msgs/Header header\ngeometry_msgs/Pose pose\n";
+const POSE_MSG: &str =
+    "MSG: geometry_msgs/Pose\ngeometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n";
+const POINT_MSG: &str = "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n";
 
 #[derive(Debug, Serialize, Deserialize)]
 pub struct RosPoseStamped<H> {
@@ -99,11 +105,24 @@ impl CdrForm for RosPoseStamped<Ros2Header> {
 
     fn definition() -> String {
         ros2_definition(
-            "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+            POSE_STAMPED_MSG,
             &[
-                "MSG: geometry_msgs/Pose\ngeometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
-                "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n",
+                POSE_MSG,
+                POINT_MSG,
                 "MSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+            ],
+        )
+    }
+}
+
+impl Ros1Form for RosPoseStamped<Ros1Header> {
+    fn definition() -> String {
+        ros1_definition(
+            POSE_STAMPED_MSG,
+            &[
+                POSE_MSG,
+                POINT_MSG,
+                "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
             ],
         )
     }

@@ -10,11 +10,12 @@ use crate::recording::profile::{WireEncoding, schemas};
 
 use super::wire::json::RosJsonHeader;
 use super::wire::ros::Ros2Header;
-use super::wire::{cdr, json, protobuf};
+use super::wire::ros1::Ros1Header;
+use super::wire::{cdr, json, protobuf, ros1};
 use super::{DecodeError, EncodeError, MessageEncoding, MessageKind, SchemaEncoding};
 use super::{camera, image, joints, pose};
 use crate::annotation::DissectionAnnotation;
-use WireEncoding::{Json, Protobuf, Ros2};
+use WireEncoding::{Json, Protobuf, Ros1, Ros2};
 
 pub(super) type DecodeFn = fn(&[u8]) -> Result<Message, DecodeError>;
 pub(super) type EncodeFn = fn(&Message) -> Result<Vec<u8>, EncodeError>;
@@ -89,6 +90,24 @@ const fn cdr<T: cdr::CdrForm>(
     }
 }
 
+const fn ros1<T: ros1::Ros1Form>(
+    schema_name: &'static str,
+    written_by: &'static [WireEncoding],
+) -> Form {
+    Form {
+        schema_name,
+        message_encoding: MessageEncoding::Ros1,
+        schema_encoding: SchemaEncoding::Ros1Msg,
+        kind: T::KIND,
+        codec: Codec::Bytes {
+            decode: ros1::decode::<T>,
+            encode: ros1::encode::<T>,
+        },
+        schema: SchemaSource::Text(T::definition),
+        written_by,
+    }
+}
+
 const fn json<T: json::JsonForm>(
     schema_name: &'static str,
     written_by: &'static [WireEncoding],
@@ -113,17 +132,21 @@ pub(super) static FORMS: &[Form] = &[
     protobuf::<image::FoxgloveCompressedImage>(schemas::FOXGLOVE_COMPRESSED_IMAGE, &[Protobuf]),
     json::<image::JsonCompressedImage>(schemas::FOXGLOVE_COMPRESSED_IMAGE, &[Json]),
     cdr::<image::RosCompressedImage<Ros2Header>>(schemas::ROS_COMPRESSED_IMAGE, &[Ros2]),
+    ros1::<image::RosCompressedImage<Ros1Header>>(schemas::ROS1_COMPRESSED_IMAGE, &[Ros1]),
     // Endoscope images, raw.
     protobuf::<image::FoxgloveRawImage>(schemas::FOXGLOVE_RAW_IMAGE, &[Protobuf]),
     json::<image::JsonRawImage>(schemas::FOXGLOVE_RAW_IMAGE, &[Json]),
     cdr::<image::RosImage<Ros2Header>>(schemas::ROS_IMAGE, &[Ros2]),
+    ros1::<image::RosImage<Ros1Header>>(schemas::ROS1_IMAGE, &[Ros1]),
     // Arm joints (no foxglove schema: JSON in ROS's shape in protobuf recordings).
     json::<joints::RosJointState<RosJsonHeader>>(schemas::ROS_JOINT_STATE, &[Protobuf, Json]),
     cdr::<joints::RosJointState<Ros2Header>>(schemas::ROS_JOINT_STATE, &[Ros2]),
+    ros1::<joints::RosJointState<Ros1Header>>(schemas::ROS1_JOINT_STATE, &[Ros1]),
     // Instrument tips.
     protobuf::<pose::FoxglovePoseInFrame>(schemas::FOXGLOVE_POSE_IN_FRAME, &[Protobuf]),
     json::<pose::JsonPoseInFrame>(schemas::FOXGLOVE_POSE_IN_FRAME, &[Json]),
     cdr::<pose::RosPoseStamped<Ros2Header>>(schemas::ROS_POSE_STAMPED, &[Ros2]),
+    ros1::<pose::RosPoseStamped<Ros1Header>>(schemas::ROS1_POSE_STAMPED, &[Ros1]),
     // Camera models.
     protobuf::<camera::FoxgloveCameraCalibration>(
         schemas::FOXGLOVE_CAMERA_CALIBRATION,
@@ -131,8 +154,12 @@ pub(super) static FORMS: &[Form] = &[
     ),
     json::<camera::JsonCameraCalibration>(schemas::FOXGLOVE_CAMERA_CALIBRATION, &[Json]),
     cdr::<camera::RosCameraInfo<Ros2Header>>(schemas::ROS_CAMERA_INFO, &[Ros2]),
+    ros1::<camera::RosCameraInfo<Ros1Header>>(schemas::ROS1_CAMERA_INFO, &[Ros1]),
     // Expert annotations: JSON in every recording.
-    json::<DissectionAnnotation>(schemas::DISSECTION_ANNOTATION, &[Protobuf, Ros2, Json]),
+    json::<DissectionAnnotation>(
+        schemas::DISSECTION_ANNOTATION,
+        &[Protobuf, Ros2, Ros1, Json],
+    ),
 ];
 
 /// The form a channel of `schema_name` in `encoding` is read with.

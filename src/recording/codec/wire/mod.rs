@@ -1,15 +1,17 @@
-//! Wire machinery shared by the message kinds: protobuf reflection, CDR, JSON, ROS definitions.
+//! Wire machinery shared by the message kinds: protobuf reflection, CDR, ROS 1, JSON, ROS
+//! definitions.
 
 pub mod cdr;
 pub mod json;
 pub mod protobuf;
 pub mod ros;
+pub mod ros1;
 
 use crate::recording::messages::Message;
 
 use super::{DecodeError, MessageKind};
 
-/// A serde struct that is one wire form of a message kind (CDR, JSON).
+/// A serde struct that is one wire form of a message kind (CDR, ROS 1, JSON).
 pub trait MessageForm: Sized {
     const KIND: MessageKind;
 

@@ -61,6 +61,18 @@ fn concatenate(body: &str, deps: &[&str]) -> String {
     text
 }
 
+const ROS1_HEADER_MSG: &str = "MSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
+
+/// A `ros1msg` definition of a type with a header: its text, then `std_msgs/Header` and `extra`,
+/// as rosbag stores a connection's full definition.
+pub fn ros1_definition(body: &str, extra: &[&str]) -> String {
+    let deps: Vec<&str> = [ROS1_HEADER_MSG]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect();
+    concatenate(body, &deps)
+}
+
 /// A `ros2msg` definition of a type with a header: its text, then the header's dependencies and
 /// `extra` (each `MSG: pkg/Type` and its text), as rosbag2 writes them.
 pub fn ros2_definition(body: &str, extra: &[&str]) -> String {
