@@ -74,7 +74,6 @@ fn problems_text(p: &esd_replay::recording::source::problems::ProblemLog) -> Str
 #[derive(Debug, PartialEq)]
 struct FrameView {
     index: u64,
-    image_index: u64,
     log_time_ns: u64,
     size_px: (u32, u32),
     image: Arc<ImageMsg>,
@@ -90,7 +89,6 @@ impl FrameView {
     fn of(f: Frame) -> FrameView {
         FrameView {
             index: f.index,
-            image_index: f.image_index,
             log_time_ns: f.log_time_ns,
             size_px: (f.width, f.height),
             image: f.image,
