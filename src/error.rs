@@ -15,12 +15,17 @@ pub enum Error {
     InvalidArgument(String),
     #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
-    #[error("{schema} ({encoding}) on {topic}: {message}")]
-    Decode {
-        topic: String,
-        schema: String,
-        encoding: String,
-        message: String,
+    /// A run that can yield no frame: no channel plays the image role, or the selection holds
+    /// no image. Never an empty recording that says nothing.
+    #[error(
+        "{reason}; channels seen: {}; roles missed: {}",
+        list_or_none(.channels_seen),
+        list_or_none(.roles_missed)
+    )]
+    NoFrames {
+        reason: String,
+        channels_seen: Vec<String>,
+        roles_missed: Vec<String>,
     },
     #[error("encoding {what}: {message}")]
     Encode { what: String, message: String },
@@ -50,6 +55,14 @@ impl Error {
 
     pub fn invalid(message: impl Into<String>) -> Self {
         Error::InvalidArgument(message.into())
+    }
+}
+
+fn list_or_none(items: &[String]) -> String {
+    if items.is_empty() {
+        "none".into()
+    } else {
+        items.join(", ")
     }
 }
 

@@ -194,7 +194,8 @@ pub struct Frames<'a> {
     roles: BTreeMap<Role, String>,
     role_of_topic: HashMap<String, Role>,
     options: AssembleOptions,
-    start_ns: u64,
+    /// Every channel of the recordings, as `topic (schema, message encoding)`.
+    channels_seen: Vec<String>,
     range: (u64, u64),
     /// Annotated image timestamp → the log time its annotation arrives at (from the first pass).
     annotated: BTreeMap<u64, u64>,
@@ -253,7 +254,11 @@ impl<'a> Frames<'a> {
             .mul_add(1e9, 0.5e9) as u64;
         // Annotations of the selected frames may be logged before or after their images: read
         // far enough to meet them.
-        let annotation_times = pre.annotated.range(range.0..=range.1).map(|(_, log)| *log);
+        // (An empty range, start after end, selects nothing: `range_is_empty`.)
+        let annotation_times = pre
+            .annotated
+            .range(range.0..=range.1.max(range.0))
+            .map(|(_, log)| *log);
         let (first_annotation, last_annotation) =
             annotation_times.fold((u64::MAX, 0), |(lo, hi), t| (lo.min(t), hi.max(t)));
         let read = ReadOptions {
@@ -276,7 +281,11 @@ impl<'a> Frames<'a> {
             roles,
             role_of_topic,
             options,
-            start_ns: pre.start_ns,
+            channels_seen: pre
+                .channels
+                .iter()
+                .map(|c| format!("{} ({}, {})", c.topic, c.schema, c.message_encoding))
+                .collect(),
             range,
             annotated: pre.annotated,
             matched: BTreeSet::new(),
@@ -302,18 +311,24 @@ impl<'a> Frames<'a> {
         &self.roles
     }
 
-    /// Log time of the recording's first message.
-    pub fn start_ns(&self) -> u64 {
-        self.start_ns
+    /// Every channel of the recordings, as `topic (schema, message encoding)`: what a user needs
+    /// to pick `--topic` overrides when a role is missed.
+    pub fn channels_seen(&self) -> &[String] {
+        &self.channels_seen
     }
 
-    /// Annotations in the recording (whether or not their frames are selected).
     /// How many frames the recordings' summaries promise (indexed files, no time range); the
     /// frames delivered may be fewer (damage) — an estimate for progress.
     pub fn expected_frames(&self) -> Option<u64> {
         self.expected_frames
     }
 
+    /// Whether the time range selects nothing (its start resolves after its end).
+    pub fn range_is_empty(&self) -> bool {
+        self.range.0 > self.range.1
+    }
+
+    /// Annotations in the recording (whether or not their frames are selected).
     pub fn annotation_count(&self) -> usize {
         self.annotated.len()
     }
