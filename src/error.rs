@@ -5,11 +5,11 @@ use std::path::PathBuf;
 /// Every failure the library reports, with the data a user needs to act on it.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("{path}: {source}")]
+    /// (The cause is part of the message, not a separate source: one line, said once.)
+    #[error("{}: {cause}", .path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
@@ -37,10 +37,15 @@ pub enum Error {
     },
     #[error("image: {0}")]
     Image(#[from] image::ImageError),
+    #[error("image: {0}")]
+    Pixel(#[from] crate::recording::messages::PixelError),
     #[error(transparent)]
     Corrupt(#[from] crate::corrupt::CorruptError),
-    #[error("model {path}: {message}")]
-    Model { path: PathBuf, message: String },
+    #[error("model {}: {problem}", .path.display())]
+    Model {
+        path: PathBuf,
+        problem: crate::model::ModelError,
+    },
     #[error("Rerun: {0}")]
     Rerun(String),
 }
@@ -49,7 +54,14 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause: source,
+        }
+    }
+
+    pub fn model(path: impl Into<PathBuf>, problem: crate::model::ModelError) -> Self {
+        Error::Model {
+            path: path.into(),
+            problem,
         }
     }
 

@@ -299,6 +299,11 @@ fn a_nan_output_is_an_inference_error_on_every_engine() {
 fn onnxruntime_without_a_library_is_a_clear_error() {
     // A library path that is no ONNX Runtime (tested in-process only when ORT was not loaded
     // yet by another test in this binary: the process keeps the first library).
+    use esd_replay::model::ModelError;
     let err = esd_replay::model::onnxruntime::library_version(&fixture("pattern.png")).unwrap_err();
-    assert!(err.contains("cannot load"), "{err}");
+    assert!(
+        matches!(&err, ModelError::LibraryLoad { path, .. } if path.ends_with("pattern.png")),
+        "{err}"
+    );
+    assert!(err.to_string().contains("cannot load"), "{err}");
 }

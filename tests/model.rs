@@ -113,7 +113,7 @@ fn graph_checks_name_rank_size_and_dtype() {
         ),
     ] {
         let err = c.check_graph(&input, &output).unwrap_err();
-        assert!(err.contains(needle), "{err}");
+        assert!(err.to_string().contains(needle), "{err}");
     }
 }
 

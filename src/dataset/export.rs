@@ -143,7 +143,7 @@ fn image_file(frame: &Frame) -> Result<(&'static str, Vec<u8>)> {
             Ok((ext, data.clone()))
         }
         ImagePayload::Raw { .. } => {
-            let rgb = frame.image.to_rgb().map_err(Error::InvalidArgument)?;
+            let rgb = frame.image.to_rgb()?;
             let mut png = Vec::new();
             rgb.write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png)?;
             Ok(("png", png))

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::error::{CardValueError, GraphMismatch, ModelError};
 use crate::error::{Error, Result};
 
 /// Scale, then per-channel mean and standard deviation (RGB order): `((x · scale) − mean) / std`.
@@ -65,40 +66,39 @@ impl ModelCard {
     /// Reads `path` (a `.json` card) and checks its values.
     pub fn load(path: &Path) -> Result<ModelCard> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let card: ModelCard = serde_json::from_slice(&bytes).map_err(|e| Error::Model {
-            path: path.to_path_buf(),
-            message: format!("invalid model card: {e}"),
-        })?;
-        card.check().map_err(|message| Error::Model {
-            path: path.to_path_buf(),
-            message,
-        })?;
+        let card: ModelCard = serde_json::from_slice(&bytes)
+            .map_err(|e| Error::model(path, ModelError::CardSyntax(e.to_string())))?;
+        card.check()
+            .map_err(|e| Error::model(path, ModelError::CardValue(e)))?;
         Ok(card)
     }
 
-    fn check(&self) -> std::result::Result<(), String> {
+    fn check(&self) -> std::result::Result<(), CardValueError> {
         let (h, w, norm) = match self {
             ModelCard::Trajectory(c) => {
                 if c.frames == 0 || c.points == 0 {
-                    return Err("frames and points must be at least 1".into());
+                    return Err(CardValueError::NoFramesOrPoints);
                 }
                 if !(c.frame_interval_s.is_finite() && c.frame_interval_s > 0.0) {
-                    return Err("frame_interval_s must be positive".into());
+                    return Err(CardValueError::FrameInterval(c.frame_interval_s));
                 }
                 (c.height, c.width, &c.normalization)
             }
             ModelCard::Confidence(c) => {
                 if !(c.scale.is_finite() && c.scale > 0.0) {
-                    return Err("scale must be positive".into());
+                    return Err(CardValueError::Scale(c.scale));
                 }
                 (c.height, c.width, &c.normalization)
             }
         };
         if h == 0 || w == 0 {
-            return Err(format!("input size {w}x{h} has no pixels"));
+            return Err(CardValueError::NoPixels {
+                width: w,
+                height: h,
+            });
         }
         if !(norm.scale.is_finite() && norm.std.iter().all(|s| s.is_finite() && *s > 0.0)) {
-            return Err("normalization needs a finite scale and positive std".into());
+            return Err(CardValueError::Normalization);
         }
         Ok(())
     }
@@ -143,16 +143,20 @@ impl ModelCard {
         &self,
         input: &TensorSpec,
         output: &TensorSpec,
-    ) -> std::result::Result<(), String> {
-        let check = |what: &str, name: &str, want: &[usize], got: &TensorSpec| {
+    ) -> std::result::Result<(), ModelError> {
+        let check = |what: &'static str, name: &str, want: &[usize], got: &TensorSpec| {
+            let mismatch = |problem| ModelError::CardMismatch {
+                what,
+                name: name.to_owned(),
+                problem,
+            };
             if got.name != name {
-                return Err(format!(
-                    "{what} is named {:?} in the graph, {name:?} in the card",
-                    got.name
-                ));
+                return Err(mismatch(GraphMismatch::Name {
+                    graph: got.name.clone(),
+                }));
             }
             if !got.is_f32 {
-                return Err(format!("{what} {name:?} is not float32"));
+                return Err(mismatch(GraphMismatch::NotFloat32));
             }
             let fits = got.shape.len() == want.len()
                 && got
@@ -166,10 +170,10 @@ impl ModelCard {
                     .iter()
                     .map(|d| d.map_or("?".into(), |d| d.to_string()))
                     .collect();
-                return Err(format!(
-                    "{what} {name:?} is [{}] in the graph, the card needs {want:?}",
-                    shape.join(", ")
-                ));
+                return Err(mismatch(GraphMismatch::Shape {
+                    graph: shape.join(", "),
+                    card: want.to_vec(),
+                }));
             }
             Ok(())
         };

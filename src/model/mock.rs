@@ -1,7 +1,7 @@
 //! A deterministic stand-in for a model, so the pipeline is testable without any ONNX engine.
 
-use super::Backend;
 use super::card::ModelCard;
+use super::{Backend, InferenceError};
 
 /// Computes outputs from the input alone: trajectory points along a line set by the mean of each
 /// frame's planes; confidence `clamp(128 + 40·x, 0, 255)` of the first plane's value `x`.
@@ -38,18 +38,17 @@ impl Backend for MockBackend {
         "mock"
     }
 
-    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, String> {
+    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, InferenceError> {
         if self.delay_ms > 0 {
             let ms = rand::random_range(0..=self.delay_ms);
             std::thread::sleep(std::time::Duration::from_millis(ms));
         }
         let [_, c, h, w] = self.card.input_shape();
         if input.len() != c * h * w {
-            return Err(format!(
-                "input has {} values, expected {}",
-                input.len(),
-                c * h * w
-            ));
+            return Err(InferenceError::Backend {
+                backend: "mock",
+                message: format!("input has {} values, expected {}", input.len(), c * h * w),
+            });
         }
         let mut out: Vec<f32> = match &self.card {
             ModelCard::Trajectory(card) => {

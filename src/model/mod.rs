@@ -2,6 +2,7 @@
 //! Runtime loaded at run time, the embedded tract backend, and a deterministic mock for tests).
 
 pub mod card;
+mod error;
 pub mod mock;
 pub mod onnxruntime;
 pub mod preprocess;
@@ -11,12 +12,13 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use card::{ConfidenceCard, ModelCard, TensorSpec, TrajectoryCard};
+pub use error::{CardValueError, GraphMismatch, ModelError};
 
 /// The engine that runs a model's graph. One instance per worker (engines keep scratch state).
 pub trait Backend: Send {
     fn name(&self) -> &'static str;
     /// Runs the graph on one input of the card's input shape; returns the output values.
-    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, String>;
+    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, InferenceError>;
 }
 
 /// Which engine runs the models (`auto`: ONNX Runtime when its library is found, else tract).
@@ -103,11 +105,11 @@ impl EngineOptions {
             BackendKind::Mock => (BackendKind::Mock, None, None),
             BackendKind::Onnxruntime => match ort(self.ort_lib.as_deref()) {
                 Ok(lib) => (BackendKind::Onnxruntime, Some(lib), None),
-                Err(message) => {
-                    return Err(Error::Model {
-                        path: self.ort_lib.clone().unwrap_or_default(),
-                        message,
-                    });
+                Err(problem) => {
+                    return Err(Error::model(
+                        self.ort_lib.clone().unwrap_or_default(),
+                        problem,
+                    ));
                 }
             },
             BackendKind::Auto => match ort(self.ort_lib.as_deref()) {
@@ -222,12 +224,14 @@ impl ModelPair {
             warnings.extend(warning);
             Ok(model)
         };
-        let wrong_task = |path: &Path, card: &ModelCard, task: &str| Error::Model {
-            path: path.to_path_buf(),
-            message: format!(
-                "this is a {} model card; a {task} model is needed here",
-                task_name(card)
-            ),
+        let wrong_task = |path: &Path, card: &ModelCard, wanted: &'static str| {
+            Error::model(
+                path,
+                ModelError::WrongTask {
+                    found: task_name(card),
+                    wanted,
+                },
+            )
         };
         let trajectory = load(&paths.trajectory)?;
         let ModelCard::Trajectory(trajectory_card) = trajectory.card.clone() else {
@@ -288,15 +292,9 @@ impl Model {
         let card = ModelCard::load(card_path)?;
         let onnx = ModelCard::onnx_path(card_path);
         if !onnx.is_file() {
-            return Err(Error::Model {
-                path: onnx,
-                message: "model file not found (it belongs beside its card)".into(),
-            });
+            return Err(Error::model(onnx, ModelError::FileNotFound));
         }
-        let model_err = |message| Error::Model {
-            path: onnx.clone(),
-            message,
-        };
+        let model_err = |problem| Error::model(&onnx, problem);
         let mut warning = None;
         let (backend, input, output): (Box<dyn Backend>, TensorSpec, TensorSpec) = match engine.kind
         {
@@ -335,10 +333,7 @@ impl Model {
             }
         };
         card.check_graph(&input, &output)
-            .map_err(|message| Error::Model {
-                path: card_path.to_path_buf(),
-                message: format!("card does not match the graph: {message}"),
-            })?;
+            .map_err(|problem| Error::model(card_path, problem))?;
         Ok((
             Model {
                 card,
@@ -364,13 +359,7 @@ impl Model {
 
     /// Runs the model; the output must have the card's size and be finite.
     pub fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, InferenceError> {
-        let out = self
-            .backend
-            .run(input)
-            .map_err(|message| InferenceError::Backend {
-                backend: self.backend.name(),
-                message,
-            })?;
+        let out = self.backend.run(input)?;
         let want: usize = self.card.output_shape().iter().product();
         if out.len() != want {
             return Err(InferenceError::WrongLength {

@@ -10,7 +10,8 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{TensorElementType, TensorRef, ValueType};
 
 use super::card::{ModelCard, TensorSpec};
-use super::{Backend, Device};
+use super::error::ModelError;
+use super::{Backend, Device, InferenceError};
 
 /// The oldest ONNX Runtime this build works with (1.22 aborts inside the library with ort rc.15).
 pub const MIN_VERSION: (u32, u32) = (1, 23);
@@ -25,7 +26,7 @@ pub struct Library {
 }
 
 /// Candidates in order: `--ort-lib`, `ORT_DYLIB_PATH`, an installed `onnxruntime` Python package.
-pub fn find_library(explicit: Option<&Path>) -> Result<(PathBuf, &'static str), String> {
+pub fn find_library(explicit: Option<&Path>) -> Result<(PathBuf, &'static str), ModelError> {
     if let Some(p) = explicit {
         return Ok((p.to_path_buf(), "--ort-lib"));
     }
@@ -37,10 +38,7 @@ pub fn find_library(explicit: Option<&Path>) -> Result<(PathBuf, &'static str), 
             return Ok((lib, "python package"));
         }
     }
-    Err(
-        "no ONNX Runtime library: pass --ort-lib, set ORT_DYLIB_PATH, or `pip install onnxruntime`"
-            .into(),
-    )
+    Err(ModelError::LibraryNotFound)
 }
 
 /// The newest `libonnxruntime.so.*` (or `.dylib`) in `dir`.
@@ -100,19 +98,24 @@ fn python_package_dirs() -> Vec<PathBuf> {
 
 /// Reads the library's version without initialising it (so an unsupported one is refused
 /// before `ort` touches it).
-pub fn library_version(path: &Path) -> Result<String, String> {
+pub fn library_version(path: &Path) -> Result<String, ModelError> {
     // SAFETY: loading ONNX Runtime runs its (side-effect free) static initialisers; the symbol
     // is the documented C entry point with this signature.
     unsafe {
-        let lib = libloading::Library::new(path)
-            .map_err(|e| format!("cannot load {}: {e}", path.display()))?;
+        let lib = libloading::Library::new(path).map_err(|e| ModelError::LibraryLoad {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         let get_base: libloading::Symbol<unsafe extern "C" fn() -> *const ort::sys::OrtApiBase> =
-            lib.get(b"OrtGetApiBase").map_err(|_| {
-                format!("{} is not ONNX Runtime (no OrtGetApiBase)", path.display())
-            })?;
+            lib.get(b"OrtGetApiBase")
+                .map_err(|_| ModelError::NotOnnxRuntime {
+                    path: path.to_path_buf(),
+                })?;
         let base = get_base();
         if base.is_null() {
-            return Err(format!("{}: OrtGetApiBase returned null", path.display()));
+            return Err(ModelError::NullApiBase {
+                path: path.to_path_buf(),
+            });
         }
         let version = CStr::from_ptr(((*base).GetVersionString)())
             .to_string_lossy()
@@ -129,31 +132,33 @@ pub fn parse_version(version: &str) -> Option<(u32, u32)> {
     Some((parts.next()?.parse().ok()?, parts.next()?.parse().ok()?))
 }
 
-static ENVIRONMENT: OnceLock<Result<(Library, ort::environment::Environment), String>> =
+static ENVIRONMENT: OnceLock<Result<(Library, ort::environment::Environment), ModelError>> =
     OnceLock::new();
 
 /// Loads and initialises ONNX Runtime once per process (later calls get the same library).
-pub fn init(explicit: Option<&Path>) -> Result<Library, String> {
+pub fn init(explicit: Option<&Path>) -> Result<Library, ModelError> {
     let result = ENVIRONMENT.get_or_init(|| {
         let (path, found_by) = find_library(explicit)?;
         let version = library_version(&path)?;
         match parse_version(&version) {
             Some(v) if v >= MIN_VERSION => {}
             _ => {
-                return Err(format!(
-                    "ONNX Runtime {version} at {} is too old: {}.{} or newer is needed \
-                     (`pip install -U onnxruntime`, or --backend tract)",
-                    path.display(),
-                    MIN_VERSION.0,
-                    MIN_VERSION.1
-                ));
+                return Err(ModelError::LibraryTooOld {
+                    path,
+                    version,
+                    min: MIN_VERSION,
+                });
             }
         }
+        let start_err = |message: String| ModelError::LibraryStart {
+            version: version.clone(),
+            message,
+        };
         let env = ort::init_from(&path)
-            .map_err(|e| e.to_string())?
+            .map_err(|e| start_err(e.to_string()))?
             .with_name("esd-replay")
             .build()
-            .map_err(|e| format!("cannot start ONNX Runtime {version}: {e}"))?;
+            .map_err(|e| start_err(e.to_string()))?;
         Ok((
             Library {
                 path,
@@ -169,11 +174,27 @@ pub fn init(explicit: Option<&Path>) -> Result<Library, String> {
         .map_err(Clone::clone)
 }
 
-fn environment() -> Result<&'static ort::environment::Environment, String> {
+fn environment() -> Result<&'static ort::environment::Environment, ModelError> {
     match ENVIRONMENT.get() {
         Some(Ok((_, env))) => Ok(env),
         Some(Err(e)) => Err(e.clone()),
-        None => Err("ONNX Runtime is not initialised".into()),
+        None => Err(ModelError::NotInitialised),
+    }
+}
+
+/// An ONNX Runtime failure at `stage` of loading a graph.
+fn graph_err<E: std::fmt::Display>(stage: &'static str) -> impl Fn(E) -> ModelError {
+    move |e| ModelError::Graph {
+        backend: "ONNX Runtime",
+        stage,
+        message: e.to_string(),
+    }
+}
+
+fn run_err(e: ort::Error) -> InferenceError {
+    InferenceError::Backend {
+        backend: "onnxruntime",
+        message: e.to_string(),
     }
 }
 
@@ -206,32 +227,29 @@ impl OrtBackend {
         card: &ModelCard,
         intra_threads: usize,
         device: Device,
-    ) -> Result<(OrtBackend, TensorSpec, TensorSpec, Option<String>), String> {
+    ) -> Result<(OrtBackend, TensorSpec, TensorSpec, Option<String>), ModelError> {
         let env = environment()?;
-        let err = |e: ort::Error| e.to_string();
+        let configure = "configure a session for";
         let mut builder = Session::builder(env)
-            .map_err(err)?
+            .map_err(graph_err(configure))?
             .with_optimization_level(GraphOptimizationLevel::Level3)
-            .map_err(|e| e.to_string())?
+            .map_err(graph_err(configure))?
             .with_intra_threads(intra_threads.max(1))
-            .map_err(|e| e.to_string())?
+            .map_err(graph_err(configure))?
             .with_inter_threads(1)
-            .map_err(|e| e.to_string())?;
+            .map_err(graph_err(configure))?;
         let mut warning = None;
         if device == Device::Cuda
             && let Err(why) = register_cuda(&mut builder)
         {
-            warning = Some(format!("CUDA is not available ({why}); running on the CPU"));
+            warning = Some(format!("{why}; running on the CPU"));
         }
-        let session = builder
-            .commit_from_file(path)
-            .map_err(|e| format!("ONNX Runtime cannot load the graph: {e}"))?;
+        let session = builder.commit_from_file(path).map_err(graph_err("load"))?;
         if session.inputs().len() != 1 || session.outputs().len() != 1 {
-            return Err(format!(
-                "the graph has {} inputs and {} outputs; one of each is needed",
-                session.inputs().len(),
-                session.outputs().len()
-            ));
+            return Err(ModelError::GraphArity {
+                inputs: session.inputs().len(),
+                outputs: session.outputs().len(),
+            });
         }
         let input = spec(session.inputs()[0].name(), session.inputs()[0].dtype());
         let output = spec(session.outputs()[0].name(), session.outputs()[0].dtype());
@@ -246,20 +264,27 @@ impl OrtBackend {
 
 /// Registers the CUDA execution provider on `builder`, or says why it cannot.
 #[cfg(feature = "cuda")]
-fn register_cuda(builder: &mut ort::session::builder::SessionBuilder) -> Result<(), String> {
+fn register_cuda(builder: &mut ort::session::builder::SessionBuilder) -> Result<(), ModelError> {
     use ort::ep::ExecutionProvider;
+    let unavailable = |why: String| ModelError::CudaUnavailable(why);
     let ep = ort::ep::CUDA::default();
     match ort::ep::CUDA::is_available() {
         Ok(true) => {}
-        Ok(false) => return Err("this ONNX Runtime has no CUDA execution provider".into()),
-        Err(e) => return Err(e.to_string()),
+        Ok(false) => {
+            return Err(unavailable(
+                "this ONNX Runtime has no CUDA execution provider".into(),
+            ));
+        }
+        Err(e) => return Err(unavailable(e.to_string())),
     }
-    ep.register(builder).map_err(|e| e.to_string())
+    ep.register(builder).map_err(|e| unavailable(e.to_string()))
 }
 
 #[cfg(not(feature = "cuda"))]
-fn register_cuda(_builder: &mut ort::session::builder::SessionBuilder) -> Result<(), String> {
-    Err("esd-replay was built without the `cuda` feature".into())
+fn register_cuda(_builder: &mut ort::session::builder::SessionBuilder) -> Result<(), ModelError> {
+    Err(ModelError::CudaUnavailable(
+        "esd-replay was built without the `cuda` feature".into(),
+    ))
 }
 
 impl Backend for OrtBackend {
@@ -267,15 +292,13 @@ impl Backend for OrtBackend {
         "onnxruntime"
     }
 
-    fn run(&mut self, input: &[f32]) -> Result<Vec<f32>, String> {
-        let tensor = TensorRef::from_array_view((self.shape, input)).map_err(|e| e.to_string())?;
+    fn run(&mut self, input: &[f32]) -> Result<Vec<f32>, InferenceError> {
+        let tensor = TensorRef::from_array_view((self.shape, input)).map_err(run_err)?;
         let outputs = self
             .session
             .run(ort::inputs![self.input_name.as_str() => tensor])
-            .map_err(|e| e.to_string())?;
-        let (_, values) = outputs[0]
-            .try_extract_tensor::<f32>()
-            .map_err(|e| e.to_string())?;
+            .map_err(run_err)?;
+        let (_, values) = outputs[0].try_extract_tensor::<f32>().map_err(run_err)?;
         Ok(values.to_vec())
     }
 }

@@ -5,8 +5,25 @@ use std::path::Path;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::DimLike;
 
-use super::Backend;
 use super::card::{ModelCard, TensorSpec};
+use super::error::ModelError;
+use super::{Backend, InferenceError};
+
+/// A tract failure at `stage` of loading.
+fn graph_err<E: std::fmt::Display>(stage: &'static str) -> impl Fn(E) -> ModelError {
+    move |e| ModelError::Graph {
+        backend: "tract",
+        stage,
+        message: e.to_string(),
+    }
+}
+
+fn run_err(e: impl std::fmt::Display) -> InferenceError {
+    InferenceError::Backend {
+        backend: "tract",
+        message: e.to_string(),
+    }
+}
 
 pub struct TractBackend {
     /// One state kept across runs (spawning a state per run grows the heap by ~17 KB a run).
@@ -18,8 +35,8 @@ fn spec(
     model: &TypedModel,
     outlet: OutletId,
     name: String,
-) -> std::result::Result<TensorSpec, String> {
-    let fact = model.outlet_fact(outlet).map_err(|e| e.to_string())?;
+) -> std::result::Result<TensorSpec, ModelError> {
+    let fact = model.outlet_fact(outlet).map_err(graph_err("type"))?;
     Ok(TensorSpec {
         name,
         shape: fact.shape.iter().map(|d| d.to_usize().ok()).collect(),
@@ -32,31 +49,28 @@ impl TractBackend {
     pub fn load(
         path: &Path,
         card: &ModelCard,
-    ) -> std::result::Result<(TractBackend, TensorSpec, TensorSpec), String> {
+    ) -> std::result::Result<(TractBackend, TensorSpec, TensorSpec), ModelError> {
         let shape = card.input_shape();
         let mut model = tract_onnx::onnx()
             .model_for_path(path)
-            .map_err(|e| format!("cannot read the ONNX graph: {e}"))?;
+            .map_err(graph_err("read"))?;
         if model.inputs.len() != 1 || model.outputs.len() != 1 {
-            return Err(format!(
-                "the graph has {} inputs and {} outputs; one of each is needed",
-                model.inputs.len(),
-                model.outputs.len()
-            ));
+            return Err(ModelError::GraphArity {
+                inputs: model.inputs.len(),
+                outputs: model.outputs.len(),
+            });
         }
         // A graph with fixed sizes is checked as declared; symbolic sizes are pinned to the card's.
-        let declared = model.input_fact(0).map_err(|e| e.to_string())?.clone();
+        let declared = model.input_fact(0).map_err(graph_err("read"))?.clone();
         let declared_shape = declared.shape.as_concrete_finite().ok().flatten();
         if declared_shape.is_none() {
             model
                 .set_input_fact(0, f32::fact(shape).into())
-                .map_err(|e| e.to_string())?;
+                .map_err(graph_err("type"))?;
         }
-        let typed = model
-            .into_typed()
-            .map_err(|e| format!("cannot type the ONNX graph: {e}"))?;
-        let input_outlet = typed.input_outlets().map_err(|e| e.to_string())?[0];
-        let output_outlet = typed.output_outlets().map_err(|e| e.to_string())?[0];
+        let typed = model.into_typed().map_err(graph_err("type"))?;
+        let input_outlet = typed.input_outlets().map_err(graph_err("type"))?[0];
+        let output_outlet = typed.output_outlets().map_err(graph_err("type"))?[0];
         let input_name = typed.node(input_outlet.node).name.clone();
         let output_name = typed
             .outlet_label(output_outlet)
@@ -70,10 +84,8 @@ impl TractBackend {
         let plan = typed
             .into_optimized()
             .and_then(|m| m.into_runnable())
-            .map_err(|e| format!("cannot optimise the ONNX graph: {e}"))?;
-        let state = plan
-            .spawn()
-            .map_err(|e| format!("cannot start the ONNX graph: {e}"))?;
+            .map_err(graph_err("optimise"))?;
+        let state = plan.spawn().map_err(graph_err("start"))?;
         Ok((TractBackend { state, shape }, input, output))
     }
 }
@@ -83,16 +95,14 @@ impl Backend for TractBackend {
         "tract"
     }
 
-    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, String> {
-        let array = tract_ndarray::Array4::from_shape_vec(self.shape, input.to_vec())
-            .map_err(|e| e.to_string())?;
+    fn run(&mut self, input: &[f32]) -> std::result::Result<Vec<f32>, InferenceError> {
+        let array =
+            tract_ndarray::Array4::from_shape_vec(self.shape, input.to_vec()).map_err(run_err)?;
         let outputs = self
             .state
             .run(tvec!(Tensor::from(array).into()))
-            .map_err(|e| e.to_string())?;
-        let view = outputs[0]
-            .to_plain_array_view::<f32>()
-            .map_err(|e| e.to_string())?;
+            .map_err(run_err)?;
+        let view = outputs[0].to_plain_array_view::<f32>().map_err(run_err)?;
         Ok(view.iter().copied().collect())
     }
 }

@@ -19,7 +19,7 @@ use crate::model::card::TrajectoryCard;
 use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::assemble::Frame;
-use crate::recording::messages::{ImageMsg, JointStateMsg};
+use crate::recording::messages::{ImageMsg, JointStateMsg, PixelError};
 
 /// What a frame's processing checks and keeps.
 #[derive(Debug, Clone)]
@@ -642,7 +642,7 @@ fn decode_image(
     image: &ImageMsg,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
-) -> Result<RgbImage, String> {
+) -> Result<RgbImage, PixelError> {
     let rgb = image.to_rgb()?;
     Ok(match corruption {
         Some((c, s, seed)) => corrupt(

@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use crate::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use crate::recording::messages::{
-    CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg, check_raw_layout,
+    CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, PixelError, TipPoseMsg,
+    check_raw_layout,
 };
 use crate::recording::profile::Role;
 use crate::recording::source::problems::{Location, ProblemKind, ProblemLog};
@@ -143,21 +144,28 @@ pub struct Frame {
 }
 
 /// The size of an image, or why it cannot be used.
-pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), String> {
+pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), PixelError> {
     let (w, h) = match &image.payload {
         ImagePayload::Compressed { format, data } => {
+            let compressed = |e: std::io::Error| PixelError::Compressed {
+                format: format.clone(),
+                message: e.to_string(),
+            };
             let reader = image::ImageReader::new(Cursor::new(data))
                 .with_guessed_format()
-                .map_err(|e| e.to_string())?;
+                .map_err(compressed)?;
             if reader.format().is_none() {
-                return Err(format!(
-                    "{format:?} data of {} bytes is no known image",
-                    data.len()
-                ));
+                return Err(PixelError::UnknownFormat {
+                    format: format.clone(),
+                    len: data.len(),
+                });
             }
             reader
                 .into_dimensions()
-                .map_err(|e| format!("{format}: {e}"))?
+                .map_err(|e| PixelError::Compressed {
+                    format: format.clone(),
+                    message: e.to_string(),
+                })?
         }
         ImagePayload::Raw {
             width,
@@ -171,7 +179,10 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), String> {
         }
     };
     if w == 0 || h == 0 {
-        return Err(format!("zero-sized image ({w}x{h})"));
+        return Err(PixelError::ZeroSized {
+            width: w,
+            height: h,
+        });
     }
     Ok((w, h))
 }
@@ -415,7 +426,8 @@ impl<'a> Frames<'a> {
                 let (width, height) = match image_size(&img) {
                     Ok(size) => size,
                     Err(why) => {
-                        self.problems.report(ProblemKind::BadImage, location, why);
+                        self.problems
+                            .report(ProblemKind::BadImage, location, why.to_string());
                         return;
                     }
                 };

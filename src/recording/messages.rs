@@ -60,6 +60,29 @@ pub enum ImagePayload {
     },
 }
 
+/// Why an image message gives no pixels.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PixelError {
+    #[error("unsupported pixel encoding {0:?}")]
+    UnsupportedEncoding(String),
+    #[error("zero-sized image ({width}x{height})")]
+    ZeroSized { width: u32, height: u32 },
+    #[error("step {step} is shorter than a row of {row} bytes")]
+    ShortStep { step: u32, row: u64 },
+    #[error("{width}x{height} {encoding} needs {need} bytes, the message has {len}")]
+    Truncated {
+        width: u32,
+        height: u32,
+        encoding: String,
+        need: u64,
+        len: usize,
+    },
+    #[error("{format:?} data of {len} bytes is no known image")]
+    UnknownFormat { format: String, len: usize },
+    #[error("{format} image: {message}")]
+    Compressed { format: String, message: String },
+}
+
 /// Checks that raw rows of `width` x `height` pixels in `encoding`, `step` bytes apart, fit in
 /// `len` bytes; returns the pixel encoding.
 pub fn check_raw_layout(
@@ -68,21 +91,25 @@ pub fn check_raw_layout(
     encoding: &str,
     step: u32,
     len: usize,
-) -> Result<PixelEncoding, String> {
+) -> Result<PixelEncoding, PixelError> {
     let enc = PixelEncoding::parse(encoding)
-        .ok_or_else(|| format!("unsupported pixel encoding {encoding:?}"))?;
+        .ok_or_else(|| PixelError::UnsupportedEncoding(encoding.to_owned()))?;
     if width == 0 || height == 0 {
-        return Err(format!("zero-sized image ({width}x{height})"));
+        return Err(PixelError::ZeroSized { width, height });
     }
     let row = u64::from(width) * u64::from(enc.bytes_per_pixel());
     if u64::from(step) < row {
-        return Err(format!("step {step} is shorter than a row of {row} bytes"));
+        return Err(PixelError::ShortStep { step, row });
     }
     let need = u64::from(step) * u64::from(height - 1) + row;
     if (len as u64) < need {
-        return Err(format!(
-            "{width}x{height} {encoding} needs {need} bytes, the message has {len}"
-        ));
+        return Err(PixelError::Truncated {
+            width,
+            height,
+            encoding: encoding.to_owned(),
+            need,
+            len,
+        });
     }
     Ok(enc)
 }
@@ -97,11 +124,14 @@ pub struct ImageMsg {
 
 impl ImageMsg {
     /// The pixels as RGB: compressed data decoded, raw rows converted (BGR/BGRA/mono to RGB).
-    pub fn to_rgb(&self) -> Result<image::RgbImage, String> {
+    pub fn to_rgb(&self) -> Result<image::RgbImage, PixelError> {
         match &self.payload {
             ImagePayload::Compressed { format, data } => image::load_from_memory(data)
                 .map(|i| i.to_rgb8())
-                .map_err(|e| format!("{format} image: {e}")),
+                .map_err(|e| PixelError::Compressed {
+                    format: format.clone(),
+                    message: e.to_string(),
+                }),
             ImagePayload::Raw {
                 width,
                 height,
