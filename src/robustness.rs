@@ -1,28 +1,65 @@
 //! The robustness protocol (the paper's Table I): every annotated frame under each corruption at
-//! each severity, both models, metrics against the ground truth; aggregated per corruption and
-//! severity, and the pure serialisers of the table (terminal, markdown, JSON, CSV).
+//! each severity, both models, metrics against the ground truth — the loop over the run's frames,
+//! the per-frame records of every condition (metrics only, no images), their aggregation per
+//! corruption and severity, and the pure serialisers of the table (terminal, markdown, JSON, CSV).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
 
 use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
 use serde::Serialize;
 
 use crate::corrupt::{Corruption, Group, Severity};
+use crate::error::{Error, Result};
 use crate::metrics::{FrameRecord, Metric, Summary, summarize_metrics};
-use crate::pipeline::FrameResult;
+use crate::output::rerun::Jpeg;
+use crate::pipeline::{FrameResult, Prepared, RunConfig, RunOutcome};
 
-/// Which corruptions, severities and seed.
+/// One condition a frame is run under: `None` for the clean frame.
+pub type Condition = Option<(Corruption, Severity)>;
+
+/// Which corruptions, severities and seed; whether the workers keep each condition's frame.
 #[derive(Debug, Clone)]
 pub struct RobustnessOptions {
     pub corruptions: Vec<Corruption>,
     pub severities: Vec<Severity>,
     pub seed: u64,
+    /// Keep each condition's (corrupted) frame as a JPEG at this scale, encoded in the workers
+    /// (for the robustness recording).
+    pub keep_frames: Option<f32>,
 }
 
 impl RobustnessOptions {
+    pub fn new(corruptions: Vec<Corruption>, severities: Vec<Severity>) -> RobustnessOptions {
+        RobustnessOptions {
+            corruptions,
+            severities,
+            seed: 0,
+            keep_frames: None,
+        }
+    }
+
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    /// Keep each condition's frame as a JPEG at `scale` (see [`ConditionFrame::jpeg`]).
+    pub fn with_keep_frames(mut self, scale: Option<f32>) -> Self {
+        self.keep_frames = scale;
+        self
+    }
+
+    /// What the run must keep of each frame for this protocol (the decoded frame, to re-encode
+    /// it): call before preparing the run.
+    pub fn configure(&self, config: &mut RunConfig) {
+        config.frame.keep_rgb |= self.keep_frames.is_some();
+    }
+
     /// Every condition one frame is run under: clean first, then each corruption at each severity.
-    pub fn conditions(&self) -> Vec<Option<(Corruption, Severity)>> {
+    pub fn conditions(&self) -> Vec<Condition> {
         let mut out = vec![None];
         for c in &self.corruptions {
             out.extend(self.severities.iter().map(|s| Some((*c, *s))));
@@ -31,12 +68,92 @@ impl RobustnessOptions {
     }
 }
 
-/// One frame under one condition.
+/// One frame under one condition, as the workers hand it to the caller.
 #[derive(Debug, Clone)]
-pub struct ConditionResult {
-    /// `None`: the clean frame.
-    pub condition: Option<(Corruption, Severity)>,
+pub struct ConditionFrame {
+    pub condition: Condition,
     pub result: FrameResult,
+    /// The (corrupted) frame, with [`RobustnessOptions::keep_frames`].
+    pub jpeg: Option<Jpeg>,
+}
+
+/// What the protocol did.
+#[derive(Debug, Clone)]
+pub struct RobustnessRun {
+    pub table: RobustnessTable,
+    /// Frame runs (a frame under one condition) that could not be processed.
+    pub failed: u64,
+    pub outcome: RunOutcome,
+}
+
+/// Runs every annotated frame of `prepared` under every condition in the worker pool;
+/// `on_frame` gets each frame's conditions, in frame order. Only the per-frame metrics are kept.
+pub fn run(
+    prepared: &Prepared,
+    options: &RobustnessOptions,
+    stop: &AtomicBool,
+    mut on_frame: impl FnMut(Vec<ConditionFrame>) -> Result<()>,
+) -> Result<RobustnessRun> {
+    if options.keep_frames.is_some() && !prepared.config.frame.keep_rgb {
+        return Err(Error::invalid(
+            "robustness: keeping the frames needs RobustnessOptions::configure before the run is prepared",
+        ));
+    }
+    let conditions = options.conditions();
+    let started = Instant::now();
+    let mut records = ConditionRecords::default();
+    let mut failed = 0u64;
+    let outcome = prepared.run_frames(
+        stop,
+        |_| {},
+        |f| f.annotation.is_some() || f.gt_confidence.is_some(),
+        |p, frame| {
+            conditions
+                .iter()
+                .map(|c| {
+                    let mut result =
+                        p.process_with(frame.clone(), c.map(|(c, s)| (c, s, options.seed)), false);
+                    let rgb = result.rgb.take();
+                    let jpeg = options
+                        .keep_frames
+                        .zip(rgb)
+                        .and_then(|(scale, rgb)| Jpeg::encode(&rgb, scale).ok());
+                    ConditionFrame {
+                        condition: *c,
+                        result,
+                        jpeg,
+                    }
+                })
+                .collect::<Vec<_>>()
+        },
+        |frames: Vec<ConditionFrame>| {
+            for f in &frames {
+                failed += u64::from(f.result.failed());
+                records.push(f.condition, f.result.record.clone());
+            }
+            on_frame(frames)
+        },
+    )?;
+    let table = RobustnessTable::build(records, options, started.elapsed().as_secs_f64());
+    Ok(RobustnessRun {
+        table,
+        failed,
+        outcome,
+    })
+}
+
+/// The records of every frame under each condition, in frame order.
+#[derive(Debug, Clone, Default)]
+pub struct ConditionRecords(HashMap<Condition, Vec<FrameRecord>>);
+
+impl ConditionRecords {
+    pub fn push(&mut self, condition: Condition, record: FrameRecord) {
+        self.0.entry(condition).or_default().push(record);
+    }
+
+    fn take(&mut self, condition: Condition) -> Vec<FrameRecord> {
+        self.0.remove(&condition).unwrap_or_default()
+    }
 }
 
 /// The metrics of one corruption at one severity (or of the clean frames).
@@ -49,6 +166,9 @@ pub struct Cell {
     pub severity: u8,
     pub frames: usize,
     pub metrics: BTreeMap<Metric, Summary>,
+    /// Every frame's metrics under this condition, in frame order (reports of several
+    /// recordings merge exactly from these).
+    pub per_frame: Vec<FrameRecord>,
 }
 
 /// One corruption: its severities and their mean (the paper's number).
@@ -89,35 +209,23 @@ fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
 }
 
 impl RobustnessTable {
-    /// Aggregates the per-frame results of every condition.
+    /// Aggregates the per-frame records of every condition.
     pub fn build(
-        results: &[ConditionResult],
+        mut records: ConditionRecords,
         options: &RobustnessOptions,
         elapsed_s: f64,
     ) -> RobustnessTable {
-        let mut by_condition: BTreeMap<(Option<usize>, u8), Vec<FrameRecord>> = BTreeMap::new();
-        let index = |c: Corruption| Corruption::ALL.iter().position(|x| *x == c);
-        for r in results {
-            let key = match r.condition {
-                None => (None, 0),
-                Some((c, s)) => (index(c), s.get()),
-            };
-            by_condition
-                .entry(key)
-                .or_default()
-                .push(r.result.record.clone());
-        }
-        let cell = |corruption: Option<Corruption>, severity: u8| {
-            let key = (corruption.and_then(index), severity);
-            let records = by_condition.get(&key).map_or(&[][..], |v| v.as_slice());
+        let mut cell = |condition: Condition| {
+            let per_frame = records.take(condition);
             Cell {
-                corruption,
-                severity,
-                frames: records.len(),
-                metrics: summarize_metrics(records),
+                corruption: condition.map(|(c, _)| c),
+                severity: condition.map_or(0, |(_, s)| s.get()),
+                frames: per_frame.len(),
+                metrics: summarize_metrics(&per_frame),
+                per_frame,
             }
         };
-        let clean = cell(None, 0);
+        let clean = cell(None);
         let corruptions: Vec<CorruptionRow> = options
             .corruptions
             .iter()
@@ -125,7 +233,7 @@ impl RobustnessTable {
                 let per_severity: Vec<Cell> = options
                     .severities
                     .iter()
-                    .map(|s| cell(Some(*c), s.get()))
+                    .map(|s| cell(Some((*c, *s))))
                     .collect();
                 let mean_over_severities = TABLE_METRICS
                     .iter()

@@ -1,7 +1,9 @@
 //! The replay end to end: `.rrd` files read back by the official rerun-sdk (`rerun rrd verify`,
-//! every entity of DESIGN §8, rows per timeline, metric columns = the report), results that do
-//! not depend on the number of workers, in-order logging of out-of-order results, a clean stop
-//! on SIGINT, `eval` and `robustness` on the same pipeline.
+//! every entity of DESIGN §8, rows per timeline, metric columns = the report, decoded image
+//! sizes, transforms, blueprint views), results that do not depend on the number of workers,
+//! in-order logging of out-of-order results, a clean stop on SIGINT, the output options
+//! (`--split`, `--log-scale`, `--corrupt`, `--log-inputs`, `--realtime`), `eval` and
+//! `robustness` (its table, per-frame records and `--rrd`) on the same pipeline.
 
 mod common;
 
@@ -35,6 +37,48 @@ fn check_rrd(rrd: &Path, report: &Path) -> Value {
         String::from_utf8_lossy(&out.stdout)
     );
     serde_json::from_slice(&out.stdout).expect("check_rrd prints JSON")
+}
+
+/// `check_rrd.py` on one recording against a report, with extra options (`--index`).
+fn check_rrd_with(rrd: &Path, report: &Path, extra: &[&str]) -> Value {
+    let out = Command::new(python())
+        .arg(repo_root().join("tests/python/check_rrd.py"))
+        .args([rrd, report])
+        .args(extra)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "check_rrd.py {extra:?} failed on {}:\n{}\n{}",
+        rrd.display(),
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    serde_json::from_slice(&out.stdout).expect("check_rrd prints JSON")
+}
+
+/// What a recording holds, read by the official rerun-sdk (`rrd_contents.py`): rows per entity
+/// and archetype, image sizes, transform scales, TextLog levels, blueprint views; `pixels`:
+/// the entities whose decoded images' mean and spread to report.
+fn rrd_contents(rrd: &Path, pixels: &[&str]) -> Value {
+    let mut args: Vec<&std::ffi::OsStr> = vec![rrd.as_os_str()];
+    for p in pixels {
+        args.extend([std::ffi::OsStr::new("--pixels"), std::ffi::OsStr::new(p)]);
+    }
+    serde_json::from_str(&common::python_script("rrd_contents.py", &args))
+        .expect("rrd_contents prints JSON")
+}
+
+/// The frames of an entity's rows of one archetype (empty when it has none).
+fn rows(contents: &Value, entity: &str, archetype: &str) -> Vec<u64> {
+    contents["rows"][entity][archetype]
+        .as_array()
+        .map_or_else(Vec::new, |a| a.iter().map(|v| v.as_u64().unwrap()).collect())
+}
+
+/// The frames of the report, with their index.
+fn report_frames(report: &Value) -> &Vec<Value> {
+    report["frames"].as_array().unwrap()
 }
 
 fn replay(args: &[&str], rrd: &Path, report: &Path) -> std::process::Output {
@@ -93,6 +137,38 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
     assert_eq!(with_metrics, 30);
     let findings = check_rrd(&rrd, &report);
     eprintln!("{findings}");
+    // The one "log or clear" rule (the bug: a ground truth left showing on the frames after its
+    // annotated frame, or cleared again on every frame): each ground-truth entity is logged on
+    // the annotated frames and cleared once, on the first frame after each of them.
+    let contents = rrd_contents(&rrd, &[]);
+    let annotated: Vec<u64> = report_frames(&r)
+        .iter()
+        .filter(|f| f.get("confidence").is_some())
+        .map(|f| f["frame"].as_u64().unwrap())
+        .collect();
+    let cleared: Vec<u64> = annotated
+        .iter()
+        .map(|f| f + 1)
+        .filter(|f| !annotated.contains(f) && *f < 300)
+        .collect();
+    for (entity, archetype) in [
+        ("endoscope/confidence/ground_truth", "Image"),
+        ("endoscope/safety_margin", "LineStrips2D"),
+        ("endoscope/trajectory/ground_truth", "LineStrips2D"),
+    ] {
+        assert_eq!(rows(&contents, entity, archetype), annotated, "{entity}");
+        assert_eq!(rows(&contents, entity, "Clear"), cleared, "{entity}");
+    }
+    // Levels by type (the bug: levels from strings): no frame failed, so every event is a warning.
+    let events: u64 = r["events"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert!(events > 0, "the demo has events to log");
+    assert_eq!(contents["levels"]["events"]["WARN"].as_u64(), Some(events));
+    assert!(contents["levels"]["events"].get("ERROR").is_none());
     // No temporary file is left beside the output.
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -316,6 +392,13 @@ fn a_nan_model_makes_failed_frames_events_and_a_non_zero_exit() {
             .unwrap()
             .contains("NaN")
     );
+    // A model failure fails the frame: its event is an error in the log (the bug: a level
+    // mapped from strings).
+    let contents = rrd_contents(&rrd, &[]);
+    assert_eq!(
+        contents["levels"]["events"]["ERROR"].as_u64(),
+        Some(r["events"]["model"].as_u64().unwrap())
+    );
     // The trajectory model still ran: its curves exist, and the recording is valid.
     assert!(
         r["frames"]
@@ -329,44 +412,271 @@ fn a_nan_model_makes_failed_frames_events_and_a_non_zero_exit() {
 
 #[test]
 fn split_by_clip_writes_one_recording_per_clip_and_an_index() {
+    // The bugs: any file set passed (a split writing everything into one file, or a segment
+    // into the wrong file); the index or a segment not holding what it should.
     let dir = tempfile::tempdir().unwrap();
     let (rrd, report) = (dir.path().join("run.rrd"), dir.path().join("run.json"));
-    replay(
-        &["--split", "clip", "--log-every", "2", "--log-scale", "0.5"],
-        &rrd,
-        &report,
-    );
+    replay(&["--split", "clip", "--log-every", "2"], &rrd, &report);
+    let r = read_json(&report);
+    assert_eq!(r["logged_frames"], 150);
+    // Which frames each segment holds: a clip's segment starts at its first annotated frame and
+    // keeps the frames until the next clip's; frames before any clip go to `start`.
+    let mut segments: Vec<(String, Vec<Value>)> = Vec::new();
+    for f in report_frames(&r) {
+        let key = f["clip"].as_str().map(str::to_owned);
+        match (key, segments.last_mut()) {
+            (Some(k), Some((last, _))) if *last == k => {}
+            (None, Some(_)) => {}
+            (Some(k), _) => segments.push((k, Vec::new())),
+            (None, None) => segments.push(("start".into(), Vec::new())),
+        }
+        segments.last_mut().unwrap().1.push(f.clone());
+    }
+    assert!(segments.len() >= 3, "{segments:?}");
+    let slug = |k: &str| k.replace('/', "-");
+    let mut want: Vec<String> = segments
+        .iter()
+        .map(|(k, _)| format!("run-{}.rrd", slug(k)))
+        .chain(["run.rrd".to_string(), "run.json".to_string()])
+        .collect();
+    want.sort();
     let mut names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    let clips: Vec<&String> = names.iter().filter(|n| n.starts_with("run-")).collect();
-    assert!(clips.len() >= 3, "{names:?}");
-    // The index holds the run's curves: it checks against the whole report's metrics.
-    let r = read_json(&report);
-    assert_eq!(r["logged_frames"], 150);
-    let verify = python().parent().unwrap().join("rerun");
-    for name in &names {
-        if name.ends_with(".rrd") {
-            let st = Command::new(&verify)
-                .args(["rrd", "verify"])
-                .arg(dir.path().join(name))
-                .output()
-                .unwrap();
-            assert!(
-                st.status.success(),
-                "{name}: {}",
-                String::from_utf8_lossy(&st.stderr)
-            );
+    assert_eq!(names, want);
+    // The index: the whole run's curves and events, no views.
+    check_rrd_with(&rrd, &report, &["--index"]);
+    // Each segment: its frames only (images of its logged frames, its curves), checked against
+    // the report cut to those frames.
+    for (key, frames) in &segments {
+        let segment = dir.path().join(format!("run-{}.rrd", slug(key)));
+        let part = dir.path().join(format!("{}.part.json", slug(key)));
+        let logged = frames
+            .iter()
+            .filter(|f| f["frame"].as_u64().unwrap() % 2 == 0)
+            .count();
+        let mut cut = r.clone();
+        cut["frames"] = Value::Array(frames.clone());
+        cut["logged_frames"] = logged.into();
+        std::fs::write(&part, serde_json::to_vec(&cut).unwrap()).unwrap();
+        check_rrd(&segment, &part);
+    }
+}
+
+#[test]
+fn log_scale_shrinks_the_logged_frames_and_scales_them_back() {
+    // The bug: `--log-scale` ignored (the recorded frames logged at full size), or the frames
+    // shrunk without the transform that draws them over the full-size overlays.
+    let dir = tempfile::tempdir().unwrap();
+    let mut sizes = Vec::new();
+    for scale in ["1", "0.5"] {
+        let (rrd, report) = (
+            dir.path().join(format!("s{scale}.rrd")),
+            dir.path().join(format!("s{scale}.json")),
+        );
+        replay(&["--end", "1", "--log-scale", scale], &rrd, &report);
+        check_rrd(&rrd, &report);
+        sizes.push(rrd_contents(&rrd, &[]));
+    }
+    let (full, half) = (&sizes[0], &sizes[1]);
+    let frames = full["image_sizes"]["endoscope/image"].as_object().unwrap();
+    assert!(frames.len() >= 10);
+    // At scale 1 the recorded bytes pass through: no transform on the frame.
+    assert!(full["scales"].get("endoscope/image").is_none());
+    for (frame, size) in frames {
+        let (w, h) = (size[0].as_f64().unwrap(), size[1].as_f64().unwrap());
+        let small = &half["image_sizes"]["endoscope/image"][frame];
+        assert_eq!(
+            small,
+            &serde_json::json!([(w * 0.5).round(), (h * 0.5).round()]),
+            "frame {frame}"
+        );
+        let (sw, sh) = (small[0].as_f64().unwrap(), small[1].as_f64().unwrap());
+        let scale = &half["scales"]["endoscope/image"][frame];
+        let want = [w / sw, h / sh, 1.0];
+        for (k, v) in want.iter().enumerate() {
+            assert!((scale[k].as_f64().unwrap() - v).abs() < 1e-6, "frame {frame}: {scale}");
         }
     }
 }
 
 #[test]
-fn robustness_prints_table_one_for_a_subset() {
+fn corrupt_applies_the_corruption_to_what_the_models_see_and_what_is_logged() {
+    // The bug: `--corrupt` parsed but not applied (clean metrics, clean frames logged).
     let dir = tempfile::tempdir().unwrap();
-    let (json, md) = (dir.path().join("rob.json"), dir.path().join("rob.md"));
+    let mut runs = Vec::new();
+    for (name, extra) in [("clean", vec![]), ("fog", vec!["--corrupt", "fog:5"])] {
+        let (rrd, report) = (
+            dir.path().join(format!("{name}.rrd")),
+            dir.path().join(format!("{name}.json")),
+        );
+        let mut args = vec!["--end", "2"];
+        args.extend(extra);
+        replay(&args, &rrd, &report);
+        check_rrd(&rrd, &report);
+        runs.push((read_json(&report), rrd_contents(&rrd, &["endoscope/image"])));
+    }
+    let ((clean, clean_rrd), (fog, fog_rrd)) = (&runs[0], &runs[1]);
+    let maes = |r: &Value| -> Vec<(u64, f64)> {
+        report_frames(r)
+            .iter()
+            .filter_map(|f| Some((f["frame"].as_u64()?, f["confidence"]["mae"].as_f64()?)))
+            .collect()
+    };
+    let (a, b) = (maes(clean), maes(fog));
+    assert!(a.len() >= 2, "{a:?}");
+    assert_eq!(
+        a.iter().map(|x| x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| x.0).collect::<Vec<_>>()
+    );
+    for ((frame, m0), (_, m1)) in a.iter().zip(&b) {
+        assert!((m0 - m1).abs() > 1e-6, "frame {frame}: MAE {m0} clean, {m1} in fog");
+    }
+    // The logged frames are the corrupted ones: fog lifts and flattens the image.
+    let px = |c: &Value| c["pixels"]["endoscope/image"].as_object().unwrap().clone();
+    let (p0, p1) = (px(clean_rrd), px(fog_rrd));
+    assert_eq!(
+        p0.keys().collect::<Vec<_>>(),
+        p1.keys().collect::<Vec<_>>()
+    );
+    for (frame, s0) in &p0 {
+        let s1 = &p1[frame];
+        let d_mean = (s0[0].as_f64().unwrap() - s1[0].as_f64().unwrap()).abs();
+        let d_std = (s0[1].as_f64().unwrap() - s1[1].as_f64().unwrap()).abs();
+        assert!(
+            d_mean + d_std > FOG_PIXEL_SHIFT,
+            "frame {frame}: clean {s0}, fog {s1}"
+        );
+    }
+}
+
+/// The least change of (mean + spread) of the pixel values that fog at severity 5 makes to a
+/// demo frame (a re-encoded but clean frame changes them by well under 1).
+const FOG_PIXEL_SHIFT: f64 = 10.0;
+
+#[test]
+fn log_inputs_names_the_input_views_from_the_trajectory_card() {
+    // The bug: the blueprint's input views hard-coded `t-2..t` whatever the model's frame count.
+    // A 4-frame trajectory model (the mock backend runs any card) at 48x40.
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().join("models");
+    std::fs::create_dir(&models).unwrap();
+    let src = repo_root().join("models");
+    for f in ["confidence.json", "confidence.onnx", "trajectory.onnx"] {
+        std::fs::copy(src.join(f), models.join(f)).unwrap();
+    }
+    let mut card = read_json(&src.join("trajectory.json"));
+    card["frames"] = 4.into();
+    card["width"] = 48.into();
+    card["height"] = 40.into();
+    std::fs::write(
+        models.join("trajectory.json"),
+        serde_json::to_vec(&card).unwrap(),
+    )
+    .unwrap();
+    let confidence = read_json(&src.join("confidence.json"));
+    let (rrd, report) = (dir.path().join("in.rrd"), dir.path().join("in.json"));
+    replay(
+        &[
+            "--end",
+            "1",
+            "--backend",
+            "mock",
+            "--log-inputs",
+            "--models",
+            models.to_str().unwrap(),
+        ],
+        &rrd,
+        &report,
+    );
+    check_rrd(&rrd, &report);
+    let c = rrd_contents(&rrd, &[]);
+    let frames: Vec<u64> = report_frames(&read_json(&report))
+        .iter()
+        .map(|f| f["frame"].as_u64().unwrap())
+        .collect();
+    let inputs = [
+        ("inputs/trajectory/t-3", [48, 40]),
+        ("inputs/trajectory/t-2", [48, 40]),
+        ("inputs/trajectory/t-1", [48, 40]),
+        ("inputs/trajectory/t", [48, 40]),
+        (
+            "inputs/confidence",
+            [
+                confidence["width"].as_u64().unwrap(),
+                confidence["height"].as_u64().unwrap(),
+            ],
+        ),
+    ];
+    for (entity, size) in inputs {
+        assert_eq!(rows(&c, entity, "Image"), frames, "{entity}");
+        for (frame, got) in c["image_sizes"][entity].as_object().unwrap() {
+            assert_eq!(got, &serde_json::json!(size), "{entity} at frame {frame}");
+        }
+    }
+    let logged: Vec<&str> = c["rows"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .filter(|e| e.starts_with("inputs/"))
+        .collect();
+    assert_eq!(logged.len(), inputs.len(), "{logged:?}");
+    // The blueprint shows exactly those entities beside the endoscope view.
+    let origins: Vec<&str> = c["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v[1].as_str())
+        .filter(|o| o.starts_with("inputs/"))
+        .collect();
+    let mut want: Vec<&str> = inputs.iter().map(|(e, _)| *e).collect();
+    let mut got = origins.clone();
+    want.sort();
+    got.sort();
+    assert_eq!(got, want);
+}
+
+#[test]
+fn realtime_paces_the_run_to_the_recorded_time() {
+    // The bug: `--realtime` not pacing (the run as fast as it can). A lower bound only: the run
+    // takes at least the recorded time over the speed, however fast the machine.
+    let dir = tempfile::tempdir().unwrap();
+    let (rrd, report) = (dir.path().join("rt.rrd"), dir.path().join("rt.json"));
+    let speed = 2.0;
+    let started = Instant::now();
+    replay(
+        &[
+            "--end",
+            "6",
+            "--backend",
+            "mock",
+            "--realtime",
+            &speed.to_string(),
+        ],
+        &rrd,
+        &report,
+    );
+    let wall_s = started.elapsed().as_secs_f64();
+    let r = read_json(&report);
+    let times: Vec<u64> = report_frames(&r)
+        .iter()
+        .map(|f| f["log_time_ns"].as_u64().unwrap())
+        .collect();
+    let recorded_s = (times.last().unwrap() - times.first().unwrap()) as f64 / 1e9;
+    assert!(recorded_s > 5.0, "{recorded_s} s recorded");
+    assert!(
+        wall_s >= recorded_s / speed,
+        "{wall_s:.2} s for {recorded_s:.2} s of recording at speed {speed}"
+    );
+    check_rrd(&rrd, &report);
+}
+
+/// A robustness run on the demo's first annotated frames: its JSON table (and stdout).
+fn robustness(dir: &Path, extra: &[&str]) -> (Value, String) {
+    let json = dir.join("rob.json");
     let out = run_ok(
         bin()
             .arg("robustness")
@@ -381,17 +691,42 @@ fn robustness_prints_table_one_for_a_subset() {
                 "--json",
             ])
             .arg(&json)
-            .arg("--markdown")
-            .arg(&md),
+            .args(extra),
     );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    (read_json(&json), String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// A cell's per-frame MAE, frame -> value.
+fn per_frame_mae(cell: &Value) -> Vec<(u64, f64)> {
+    cell["per_frame"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            (
+                f["frame"].as_u64().unwrap(),
+                f["confidence"]["mae"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn robustness_prints_table_one_for_a_subset() {
+    // The bug: the table passed with no corruption applied (every condition the clean frames)
+    // or every severity the same. Per frame, from the JSON's records: each corrupted condition
+    // differs from the clean frames, and severity 5 from severity 1, on the same frames.
+    let dir = tempfile::tempdir().unwrap();
+    let md = dir.path().join("rob.md");
+    let (t, stdout) = robustness(dir.path(), &["--markdown", md.to_str().unwrap()]);
     assert!(
         stdout.contains("fog") && stdout.contains("contrast") && stdout.contains("clean"),
         "{stdout}"
     );
-    let t = read_json(&json);
     let frames = t["frames"].as_u64().unwrap();
     assert!(frames >= 6);
+    let clean = per_frame_mae(&t["clean"]);
+    assert_eq!(clean.len() as u64, frames);
     let rows = t["corruptions"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
     for row in rows {
@@ -405,12 +740,81 @@ fn robustness_prints_table_one_for_a_subset() {
         assert!(mae.iter().all(|v| v.is_finite()));
         assert!((mean - (mae[0] + mae[1]) / 2.0).abs() < 1e-9);
         assert!(cells.iter().all(|c| c["frames"].as_u64() == Some(frames)));
+        let (s1, s5) = (per_frame_mae(&cells[0]), per_frame_mae(&cells[1]));
+        // The cell's mean is the mean of its frames.
+        let s1_mean = s1.iter().map(|x| x.1).sum::<f64>() / s1.len() as f64;
+        assert!((s1_mean - mae[0]).abs() < 1e-9);
+        for (((f0, c), (f1, a)), (f5, b)) in clean.iter().zip(&s1).zip(&s5) {
+            assert!(f0 == f1 && f1 == f5, "not the same frames: {f0} {f1} {f5}");
+            let name = &row["corruption"];
+            assert!((a - c).abs() > 1e-6, "{name} 1 = clean on frame {f0}: {a}");
+            assert!((b - c).abs() > 1e-6, "{name} 5 = clean on frame {f0}: {b}");
+            assert!((b - a).abs() > 1e-6, "{name} 5 = {name} 1 on frame {f0}: {a}");
+        }
     }
-    let clean = t["clean"]["metrics"]["mae"]["mean"].as_f64().unwrap();
-    assert!(clean.is_finite());
+    assert!(t["clean"]["metrics"]["mae"]["mean"].as_f64().unwrap().is_finite());
     assert!(
         std::fs::read_to_string(&md)
             .unwrap()
             .contains("| metric | clean |")
     );
+}
+
+#[test]
+fn robustness_rrd_holds_every_condition_on_every_annotated_frame() {
+    // The bug: `--rrd` written but a condition missing, or frames missing under a condition.
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("rob.rrd");
+    let (t, _) = robustness(dir.path(), &["--rrd", rrd.to_str().unwrap()]);
+    let c = rrd_contents(&rrd, &["robustness/clean/image", "robustness/fog/s5/image"]);
+    let frames: Vec<u64> = per_frame_mae(&t["clean"]).iter().map(|x| x.0).collect();
+    let mut conditions = vec!["robustness/clean".to_string()];
+    for name in ["fog", "contrast"] {
+        conditions.extend(["1", "5"].map(|s| format!("robustness/{name}/s{s}")));
+    }
+    for cond in &conditions {
+        for (entity, archetype) in [
+            ("image", "EncodedImage"),
+            ("confidence", "Image"),
+            ("trajectory/predicted", "LineStrips2D"),
+            ("trajectory/ground_truth", "LineStrips2D"),
+            ("mae", "Scalars"),
+        ] {
+            let path = format!("{cond}/{entity}");
+            assert_eq!(rows(&c, &path, archetype), frames, "{path}");
+        }
+        // The frames at half size, drawn at full size.
+        for (frame, scale) in c["scales"][format!("{cond}/image")].as_object().unwrap() {
+            assert!(
+                (scale[0].as_f64().unwrap() - 2.0).abs() < 0.01,
+                "{cond} frame {frame}: {scale}"
+            );
+        }
+    }
+    // The corrupted frames are logged, not the clean ones.
+    let px = &c["pixels"];
+    for f in &frames {
+        let (a, b) = (
+            &px["robustness/clean/image"][f.to_string()],
+            &px["robustness/fog/s5/image"][f.to_string()],
+        );
+        let shift = (a[0].as_f64().unwrap() - b[0].as_f64().unwrap()).abs()
+            + (a[1].as_f64().unwrap() - b[1].as_f64().unwrap()).abs();
+        assert!(shift > FOG_PIXEL_SHIFT, "frame {f}: clean {a}, fog {b}");
+    }
+    // One view per condition; the MAE of each corruption by severity.
+    let origins: Vec<&str> = c["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v[1].as_str())
+        .collect();
+    for cond in &conditions {
+        assert!(origins.contains(&cond.as_str()), "{cond}: {origins:?}");
+    }
+    let by_severity = |name: &str| -> usize {
+        let path = format!("robustness/mae/{name}");
+        c["rows"][&path]["Scalars"].as_array().map_or(0, Vec::len)
+    };
+    assert_eq!((by_severity("fog"), by_severity("contrast")), (2, 2));
 }

@@ -95,23 +95,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut cfg = config(&args.run)?;
     cfg.realtime = args.realtime;
-    let mut rr = RerunOptions::new(destination.clone());
-    rr.log_every = args.log_every;
-    rr.log_scale = args.log_scale;
-    rr.log_inputs = args.log_inputs;
-    rr.overlay_opacity = args.opacity;
-    rr.split = args.split;
-    rr.recording_name = args.run.select.recordings[0]
-        .file_stem()
-        .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned());
     cfg.frame.keep_inputs = args.log_inputs;
     cfg.frame.corrupt = args.corrupt.map(|(c, s)| (c, s, args.seed));
+    let stem = args.run.select.recordings[0]
+        .file_stem()
+        .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned());
+    let recording_name = match args.corrupt {
+        Some((c, s)) => format!("{stem} ({} {})", c.name(), s.get()),
+        None => stem,
+    };
+    let mut rr = RerunOptions::new(destination.clone())
+        .with_recording_name(recording_name)
+        .with_log_every(args.log_every)
+        .with_log_scale(args.log_scale)
+        .with_overlay_opacity(args.opacity)
+        .with_split(args.split);
     cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some();
-    if let Some((c, s)) = args.corrupt {
-        rr.recording_name = format!("{} ({} {})", rr.recording_name, c.name(), s.get());
-    }
 
     let prepared = prepare(cfg)?;
+    if args.log_inputs {
+        rr = rr.with_log_inputs(prepared.trajectory_card.frames);
+    }
     let mut sink = RerunSink::open(rr)?;
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "replay", &stop, |r| sink.log_frame(r))?;

@@ -245,15 +245,18 @@ pub fn finish(
             ""
         }
     );
-    if totals.failed > 0 {
-        eprintln!(
-            "error: {} frames could not be processed (see the events)",
-            totals.failed
-        );
-        return Ok(ExitCode::from(1));
+    Ok(exit_code(totals.failed, "frames", report.interrupted))
+}
+
+/// The exit code of a run: 1 when some of its `what` could not be processed (said on stderr),
+/// else 130 when it was interrupted, else 0.
+pub fn exit_code(failed: u64, what: &str, interrupted: bool) -> ExitCode {
+    if failed > 0 {
+        eprintln!("error: {failed} {what} could not be processed (see the events)");
+        return ExitCode::from(1);
     }
-    if report.interrupted {
-        return Ok(ExitCode::from(130));
+    if interrupted {
+        return ExitCode::from(130);
     }
-    Ok(ExitCode::SUCCESS)
+    ExitCode::SUCCESS
 }

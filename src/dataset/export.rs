@@ -15,8 +15,8 @@ use crate::recording::messages::ImagePayload;
 use crate::recording::source::problems::ProblemLog;
 use crate::recording::stream::Recording;
 
-use super::clip_slug;
 use crate::ground_truth::render_parallel;
+use crate::output::file_name;
 
 /// What `gt --export` wrote.
 #[derive(Debug, Clone, Serialize)]
@@ -209,7 +209,7 @@ pub fn export_mmseg(
         k += 1;
         let split = if is_val { "validation" } else { "training" };
         let name = match &ann.clip {
-            Some(c) => format!("{}_{}", clip_slug(c), ann.image_timestamp_ns),
+            Some(c) => format!("{}_{}", file_name::slug(c), ann.image_timestamp_ns),
             None => ann.image_timestamp_ns.to_string(),
         };
         let (ext, bytes) = image_file(&frame)?;

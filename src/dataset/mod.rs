@@ -6,16 +6,3 @@ mod import;
 
 pub use export::{ExportOptions, ExportSummary, GtExportSummary, SplitBy, export_gt, export_mmseg};
 pub use import::{ImportOptions, ImportSummary, import_etsm};
-
-/// A file-system-safe name for a clip id (`video_050744/clip_0012` → `video_050744-clip_0012`).
-pub fn clip_slug(clip: &str) -> String {
-    clip.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
-                c
-            } else {
-                '-'
-            }
-        })
-        .collect()
-}

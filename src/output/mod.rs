@@ -1,7 +1,9 @@
-//! Outputs: files written atomically, Rerun recordings (layout, blueprint, destinations), and the
-//! report serialisers.
+//! Outputs: files written atomically and named safely, Rerun recordings (layout, blueprints,
+//! entity loggers, destinations, the replay sink, the robustness recording), and the report
+//! serialisers.
 
 pub mod atomic;
 pub mod colormap;
+pub mod file_name;
 pub mod report;
 pub mod rerun;

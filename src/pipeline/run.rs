@@ -59,6 +59,8 @@ pub struct Prepared {
     pub notes: Vec<String>,
     pub trajectory_name: String,
     pub confidence_name: String,
+    /// The trajectory model's card (its input frames name the `--log-inputs` entities).
+    pub trajectory_card: crate::model::card::TrajectoryCard,
 }
 
 /// What a run did.
@@ -95,11 +97,13 @@ impl Prepared {
         };
         let trajectory_name = name(&models.trajectory_card.name, &models.trajectory);
         let confidence_name = name(&models.confidence_card.name, &models.confidence);
+        let trajectory_card = models.trajectory_card.clone();
         let mut all = vec![models];
         for _ in 1..config.workers.max(1) {
             all.push(ModelPair::load(&config.models, &engine)?);
         }
         Ok(Prepared {
+            trajectory_card,
             trajectory_name,
             confidence_name,
             config,

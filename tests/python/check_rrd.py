@@ -1,6 +1,6 @@
 """Checks an .rrd written by esd-replay against its `--report` JSON, with the official rerun-sdk.
 
-    python tests/python/check_rrd.py OUT.rrd REPORT.json [--allow-missing ENTITY ...]
+    python tests/python/check_rrd.py OUT.rrd REPORT.json [--allow-missing ENTITY ...] [--index]
 
 Checks (DESIGN §8, §11):
 * `rerun rrd verify OUT.rrd` passes (the `rerun` CLI of the same environment);
@@ -11,6 +11,9 @@ Checks (DESIGN §8, §11):
   `log_every`), and its `capture_time` is the frame's `log_time_ns` where the report gives it;
 * each metric entity's (frame -> value) series equals the one of the report's `frames` (the same
   frame indices, values within 1e-9 relative, no NaN logged, one row per frame).
+
+With `--index` (the index `OUT.rrd` of `--split`): the run's curves, events and summary only —
+the metric series as above, and no view (`endoscope/...`, `kinematics/...`, `inputs/...`) at all.
 
 Prints one JSON object of findings on stdout. Exit 0 when every check passes, 1 with the failures
 on stderr otherwise (2 for bad usage or unreadable input).
@@ -41,6 +44,7 @@ TRAJECTORY_GT = "endoscope/trajectory/ground_truth"
 CONFIDENCE_GT = "endoscope/confidence/ground_truth"
 MARGIN = "endoscope/safety_margin"
 KINEMATICS_PREFIXES = ["kinematics/left/", "kinematics/right/"]
+VIEW_PREFIXES = ("endoscope/", "kinematics/", "inputs/")
 
 # metric entity -> path of keys into one element of the report's `frames`
 METRICS = {
@@ -149,6 +153,8 @@ def main():
     ap.add_argument("report", type=Path)
     ap.add_argument("--allow-missing", action="append", default=[], metavar="ENTITY",
                     help="an entity (or prefix ending in /) that may be absent, e.g. endoscope/tip/left")
+    ap.add_argument("--index", action="store_true",
+                    help="the index of a --split run: curves, events and summary, no views")
     args = ap.parse_args()
 
     import rerun as rr
@@ -202,12 +208,12 @@ def main():
     annotated_traj = any(dig(f, ("trajectory",)) is not None for f in frames)
     annotated_conf = any(dig(f, ("confidence",)) is not None for f in frames)
     has_events = any(f.get("events") for f in frames)
-    required = list(ALWAYS)
-    if annotated_traj:
+    required = ["summary"] if args.index else list(ALWAYS)
+    if annotated_traj and not args.index:
         required.append(TRAJECTORY_GT)
-    if annotated_conf:
+    if annotated_conf and not args.index:
         required.append(CONFIDENCE_GT)
-    if annotated_traj or annotated_conf:
+    if (annotated_traj or annotated_conf) and not args.index:
         required.append(MARGIN)
     if has_events:
         required.append("events")
@@ -219,7 +225,11 @@ def main():
 
     present = set(entities)
     missing = [e for e in required if e not in present and not allowed(e)]
-    for prefix in KINEMATICS_PREFIXES:
+    if args.index:
+        views = [e for e in entities if e.startswith(VIEW_PREFIXES)]
+        if views:
+            failures.append(f"the index holds views: {views[:8]}")
+    for prefix in [] if args.index else KINEMATICS_PREFIXES:
         joints = [e for e in entities if e.startswith(prefix)]
         findings.setdefault("kinematics", {})[prefix.rstrip("/")] = len(joints)
         if not joints and not allowed(prefix):
@@ -238,7 +248,7 @@ def main():
     image_times = raw_rows(chunks, IMAGE, "capture_time", IMAGE_ARCHETYPES)
     findings["image_rows"] = {"expected": want_rows, "rows": len(image_frames),
                               "distinct_frames": len({f for f in image_frames if f is not None})}
-    if IMAGE in present:
+    if IMAGE in present and not args.index:
         if len(image_frames) != want_rows:
             failures.append(f"{IMAGE}: {len(image_frames)} rows, expected {want_rows} (one per logged frame)")
         if any(f is None for f in image_frames):

@@ -1,0 +1,81 @@
+//! The layouts the recordings open on: the replay's (endoscope view with overlays, kinematics,
+//! the model inputs when logged, error curves, events and summary) and the robustness
+//! recording's (one tab per corruption, one view per severity).
+
+use rerun::blueprint::{
+    Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextDocumentView, TextLogView,
+    TimeSeriesView, Vertical,
+};
+
+use super::layout;
+use crate::corrupt::{Corruption, Severity};
+
+/// The replay's layout: the endoscope view with its overlays and the kinematics on the left (and,
+/// with `inputs_frames` = the trajectory card's frame count, the model inputs); the error curves
+/// and the event log (with the summary) on the right.
+pub fn replay(inputs_frames: Option<usize>) -> Blueprint {
+    let endoscope = Spatial2DView::new("Endoscope").with_origin(layout::ENDOSCOPE);
+    let kinematics = TimeSeriesView::new("Kinematics").with_origin(layout::KINEMATICS);
+    let trajectory =
+        TimeSeriesView::new("Trajectory error (px)").with_origin(layout::METRICS_TRAJECTORY);
+    let mae = TimeSeriesView::new("Confidence MAE")
+        .with_contents([format!("/{}", layout::MAE), format!("/{}", layout::MSE)]);
+    let unit = TimeSeriesView::new("IoU, knife-tip confidence (0..1)").with_contents([
+        format!("/{}", layout::IOU),
+        format!("/{}", layout::TIP_CONFIDENCE),
+    ]);
+    let log = Tabs::new([
+        TextLogView::new("Events")
+            .with_origin(layout::EVENTS)
+            .into(),
+        TextDocumentView::new("Summary")
+            .with_origin(layout::SUMMARY)
+            .into(),
+    ]);
+    let left = match inputs_frames {
+        Some(frames) => {
+            let inputs = Horizontal::new(
+                layout::trajectory_inputs(frames)
+                    .into_iter()
+                    .chain([layout::INPUT_CONFIDENCE.to_string()])
+                    .map(|origin| input_view(&origin)),
+            );
+            Vertical::new([endoscope.into(), inputs.into(), kinematics.into()])
+                .with_row_shares([3.0, 1.0, 1.0])
+        }
+        None => Vertical::new([endoscope.into(), kinematics.into()]).with_row_shares([3.0, 1.0]),
+    };
+    let right = Vertical::new([trajectory.into(), mae.into(), unit.into(), log.into()])
+        .with_row_shares([1.0, 1.0, 1.0, 1.2]);
+    Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
+        .with_auto_views(false)
+}
+
+/// A model input's view, named by its path below `inputs/`.
+fn input_view(origin: &str) -> ContainerLike {
+    let name = origin
+        .strip_prefix(layout::INPUTS)
+        .map_or(origin, |s| s.trim_start_matches('/'));
+    Spatial2DView::new(name).with_origin(origin).into()
+}
+
+/// The robustness recording's layout: the clean frames beside the MAE-by-severity curves, then
+/// one tab per corruption with one view per severity.
+pub fn robustness(corruptions: &[Corruption], severities: &[Severity]) -> Blueprint {
+    let curves = TimeSeriesView::new("MAE by severity").with_origin(layout::ROBUSTNESS_MAE);
+    let clean = Horizontal::new([
+        Spatial2DView::new("clean")
+            .with_origin(layout::condition(None))
+            .into(),
+        curves.into(),
+    ]);
+    let tabs = std::iter::once(clean.into()).chain(corruptions.iter().map(|c| {
+        Grid::new(severities.iter().map(|s| {
+            Spatial2DView::new(format!("{} {}", c.name(), s.get()))
+                .with_origin(layout::condition(Some((*c, *s))))
+                .into()
+        }))
+        .into()
+    }));
+    Blueprint::new(Tabs::new(tabs)).with_auto_views(false)
+}

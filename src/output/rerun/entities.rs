@@ -1,0 +1,447 @@
+//! One small logger per entity kind (the frame, an overlay, trajectories, the safety margin, a
+//! tip, joints, the error curves, events, the model inputs), the one "log or clear" rule, and the
+//! frame views the replay and the robustness recording share.
+
+use std::collections::HashMap;
+
+use image::RgbImage;
+use rerun::{EntityPath, RecordingStream, TextLogLevel};
+
+use super::layout::{self, GROUND_TRUTH_RGB, MARGIN_RGB, PREDICTED_RGB};
+use super::rerun_err;
+use crate::annotation::{DissectionAnnotation, PointPx};
+use crate::error::{Error, Result};
+use crate::output::colormap::overlay_rgba;
+use crate::pipeline::frame::ModelInputs;
+use crate::pipeline::{Event, EventKind, FrameResult};
+use crate::recording::messages::{ImagePayload, JointStateMsg};
+
+fn color(rgb: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(rgb[0], rgb[1], rgb[2])
+}
+
+fn to_f32(points: &[PointPx]) -> Vec<[f32; 2]> {
+    points.iter().map(|p| [p[0] as f32, p[1] as f32]).collect()
+}
+
+/// What a stream's entities show at the current time (`true`: data, `false`: cleared). An
+/// entity a frame has nothing for is cleared once — the first time, or when its data goes — and
+/// stays empty until it is logged again.
+#[derive(Debug, Default)]
+pub struct Shown(HashMap<EntityPath, bool>);
+
+impl Shown {
+    /// Logs `value` on `path` with `log`, or clears `path` when there is no value and it is not
+    /// cleared already.
+    pub fn log_or_clear<T>(
+        &mut self,
+        rec: &RecordingStream,
+        path: impl Into<EntityPath>,
+        value: Option<T>,
+        log: impl FnOnce(&RecordingStream, &EntityPath, T) -> Result<()>,
+    ) -> Result<()> {
+        let path = path.into();
+        match value {
+            Some(v) => {
+                log(rec, &path, v)?;
+                self.0.insert(path, true);
+            }
+            None => {
+                if self.0.get(&path) != Some(&false) {
+                    rec.log(path.clone(), &rerun::Clear::flat())
+                        .map_err(rerun_err)?;
+                    self.0.insert(path, false);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A JPEG of a frame at `size_px` (scaled, or corrupted), drawn at the frame's size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jpeg {
+    pub bytes: Vec<u8>,
+    pub size_px: [u32; 2],
+}
+
+impl Jpeg {
+    /// `rgb` scaled by `scale` and encoded as JPEG (quality 90).
+    pub fn encode(rgb: &RgbImage, scale: f32) -> Result<Jpeg> {
+        let w = ((rgb.width() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
+        let h = ((rgb.height() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
+        let scaled;
+        let pixels = if (w, h) == rgb.dimensions() {
+            rgb
+        } else {
+            scaled = crate::model::preprocess::resize_bilinear(rgb, w, h);
+            &scaled
+        };
+        let mut bytes = Vec::new();
+        jpeg_encoder::Encoder::new(&mut bytes, 90)
+            .encode(
+                pixels.as_raw(),
+                w as u16,
+                h as u16,
+                jpeg_encoder::ColorType::Rgb,
+            )
+            .map_err(|err| Error::Encode {
+                what: "logged frame".into(),
+                message: err.to_string(),
+            })?;
+        Ok(Jpeg {
+            bytes,
+            size_px: [w, h],
+        })
+    }
+}
+
+/// A frame as it is logged.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FrameImage {
+    /// The recorded JPEG/PNG bytes, passed through.
+    Recorded(Vec<u8>),
+    /// Re-encoded (`--log-scale`, a corruption).
+    Jpeg(Jpeg),
+    /// Raw pixels (a raw recorded frame).
+    Rgb(RgbImage),
+}
+
+impl FrameImage {
+    /// What the replay logs of a frame: the decoded frame re-encoded at `scale` when the workers
+    /// kept it, else the recorded bytes, else the raw pixels (`None` when they do not decode).
+    pub fn of(r: &FrameResult, scale: f32) -> Result<Option<FrameImage>> {
+        Ok(match (&r.rgb, &r.image.payload) {
+            (Some(rgb), _) => Some(FrameImage::Jpeg(Jpeg::encode(rgb, scale)?)),
+            (None, ImagePayload::Compressed { data, .. }) => {
+                Some(FrameImage::Recorded(data.clone()))
+            }
+            (None, ImagePayload::Raw { .. }) => r.image.to_rgb().ok().map(FrameImage::Rgb),
+        })
+    }
+}
+
+/// The frame at the bottom of its view (draw order 0); a re-encoded one is scaled back onto
+/// `frame_px` by its transform.
+pub fn image(
+    rec: &RecordingStream,
+    path: &EntityPath,
+    image: FrameImage,
+    frame_px: [u32; 2],
+) -> Result<()> {
+    match image {
+        FrameImage::Recorded(bytes) => rec.log(
+            path.clone(),
+            &rerun::EncodedImage::from_file_contents(bytes).with_draw_order(0.0),
+        ),
+        FrameImage::Jpeg(Jpeg { bytes, size_px }) => rec
+            .log(
+                path.clone(),
+                &rerun::EncodedImage::from_file_contents(bytes).with_draw_order(0.0),
+            )
+            .and_then(|()| rec.log(path.clone(), &scale_onto(size_px, frame_px))),
+        FrameImage::Rgb(rgb) => {
+            let size = [rgb.width(), rgb.height()];
+            rec.log(
+                path.clone(),
+                &rerun::Image::from_rgb24(rgb.into_raw(), size).with_draw_order(0.0),
+            )
+        }
+    }
+    .map_err(rerun_err)
+}
+
+/// The transform that draws an image of `size_px` over a frame of `frame_px`.
+fn scale_onto(size_px: [u32; 2], frame_px: [u32; 2]) -> rerun::Transform3D {
+    rerun::Transform3D::from_scale([
+        frame_px[0] as f32 / size_px[0] as f32,
+        frame_px[1] as f32 / size_px[1] as f32,
+        1.0,
+    ])
+}
+
+/// A confidence map (`values` on 0..`scale` at `size_px`, the model's resolution) as a JET
+/// overlay with alpha from the confidence, scaled onto the frame.
+pub fn overlay(
+    rec: &RecordingStream,
+    path: &EntityPath,
+    values: &[f32],
+    scale: f32,
+    size_px: [u32; 2],
+    frame_px: [u32; 2],
+    opacity: f32,
+) -> Result<()> {
+    rec.log(
+        path.clone(),
+        &rerun::Image::from_rgba32(overlay_rgba(values, scale), size_px)
+            .with_opacity(opacity)
+            .with_draw_order(10.0),
+    )
+    .and_then(|()| rec.log(path.clone(), &scale_onto(size_px, frame_px)))
+    .map_err(rerun_err)
+}
+
+/// Trajectories as lines through their points (red predicted, green ground truth).
+pub fn trajectories(
+    rec: &RecordingStream,
+    path: &EntityPath,
+    strips: &[Vec<PointPx>],
+    rgb: [u8; 3],
+    label: Option<&str>,
+) -> Result<()> {
+    let strips: Vec<Vec<[f32; 2]>> = strips.iter().map(|s| to_f32(s)).collect();
+    let points: Vec<[f32; 2]> = strips.iter().flatten().copied().collect();
+    let lines = rerun::LineStrips2D::new(strips)
+        .with_colors([color(rgb)])
+        .with_radii([2.0])
+        .with_draw_order(20.0);
+    let lines = match label {
+        Some(l) => lines.with_labels([l]),
+        None => lines,
+    };
+    rec.log(path.clone(), &lines)
+        .and_then(|()| {
+            rec.log(
+                path.clone(),
+                &rerun::Points2D::new(points)
+                    .with_colors([color(rgb)])
+                    .with_radii([3.5])
+                    .with_draw_order(21.0),
+            )
+        })
+        .map_err(rerun_err)
+}
+
+/// The annotated safety margins as closed yellow rings.
+pub fn safety_margins(
+    rec: &RecordingStream,
+    path: &EntityPath,
+    margins: &[Vec<PointPx>],
+) -> Result<()> {
+    let rings: Vec<Vec<[f32; 2]>> = margins
+        .iter()
+        .map(|m| {
+            let mut ring = to_f32(m);
+            ring.extend(ring.first().copied());
+            ring
+        })
+        .collect();
+    rec.log(
+        path.clone(),
+        &rerun::LineStrips2D::new(rings)
+            .with_colors([color(MARGIN_RGB)])
+            .with_radii([1.5])
+            .with_draw_order(15.0),
+    )
+    .map_err(rerun_err)
+}
+
+/// A projected instrument tip, labelled.
+pub fn tip(
+    rec: &RecordingStream,
+    path: &EntityPath,
+    tip_px: PointPx,
+    label: &str,
+    rgb: [u8; 3],
+) -> Result<()> {
+    rec.log(
+        path.clone(),
+        &rerun::Points2D::new([[tip_px[0] as f32, tip_px[1] as f32]])
+            .with_colors([color(rgb)])
+            .with_radii([5.0])
+            .with_labels([label])
+            .with_draw_order(30.0),
+    )
+    .map_err(rerun_err)
+}
+
+/// An arm's joint positions, one curve per joint (a joint without a name is `joint_<k>`;
+/// non-finite positions are not logged).
+pub fn joints(rec: &RecordingStream, side: &str, joints: &JointStateMsg) -> Result<()> {
+    for (k, position) in joints.position.iter().enumerate() {
+        if !position.is_finite() {
+            continue;
+        }
+        let path = match joints.name.get(k).filter(|n| !n.is_empty()) {
+            Some(name) => layout::joint(side, name),
+            None => layout::joint(side, &format!("joint_{k}")),
+        };
+        rec.log(path, &rerun::Scalars::single(*position))
+            .map_err(rerun_err)?;
+    }
+    Ok(())
+}
+
+/// The error curves of a frame (one row per metric it has; NaN never logged).
+pub fn metrics(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
+    let mut values: Vec<(&str, f64)> = Vec::new();
+    if let Some(t) = &r.record.trajectory {
+        values.extend([
+            (layout::ADE, t.image_px.ade),
+            (layout::FDE, t.image_px.fde),
+            (layout::FRECHET, t.image_px.frechet),
+        ]);
+    }
+    if let Some(c) = &r.record.confidence {
+        values.extend([
+            (layout::MAE, c.mae),
+            (layout::MSE, c.mse),
+            (layout::IOU, c.iou),
+        ]);
+    }
+    values.extend(r.tip_confidence.map(|t| (layout::TIP_CONFIDENCE, t)));
+    for (path, v) in values {
+        scalar(rec, path, v)?;
+    }
+    Ok(())
+}
+
+/// One value of a curve, if finite.
+pub fn scalar(rec: &RecordingStream, path: impl Into<EntityPath>, value: f64) -> Result<()> {
+    if value.is_finite() {
+        rec.log(path, &rerun::Scalars::single(value))
+            .map_err(rerun_err)?;
+    }
+    Ok(())
+}
+
+/// How loud an event is (one of the SDK's `TextLogLevel`s): a frame that could not be processed
+/// is an error, the rest warnings.
+pub fn level(kind: EventKind) -> &'static str {
+    if kind.fails_frame() {
+        TextLogLevel::ERROR
+    } else {
+        TextLogLevel::WARN
+    }
+}
+
+/// A frame's events in the event log.
+pub fn events(rec: &RecordingStream, events: &[Event]) -> Result<()> {
+    for ev in events {
+        rec.log(
+            layout::EVENTS,
+            &rerun::TextLog::new(format!("[{:?}] {}", ev.kind, ev.message))
+                .with_level(level(ev.kind)),
+        )
+        .map_err(rerun_err)?;
+    }
+    Ok(())
+}
+
+/// A problem of the recording found while reading, in the event log.
+pub fn recording_problem(rec: &RecordingStream, problem: &str) -> Result<()> {
+    rec.log(
+        layout::EVENTS,
+        &rerun::TextLog::new(format!("[recording] {problem}")).with_level(TextLogLevel::WARN),
+    )
+    .map_err(rerun_err)
+}
+
+/// A model input as an image.
+pub fn input(rec: &RecordingStream, path: &EntityPath, image: &RgbImage) -> Result<()> {
+    rec.log(
+        path.clone(),
+        &rerun::Image::from_rgb24(image.as_raw().clone(), [image.width(), image.height()]),
+    )
+    .map_err(rerun_err)
+}
+
+/// The model inputs of a frame: the trajectory model's frames on `trajectory_paths` (oldest
+/// first, named from its card), the confidence model's input.
+pub fn inputs(
+    rec: &RecordingStream,
+    shown: &mut Shown,
+    trajectory_paths: &[String],
+    inputs: Option<&ModelInputs>,
+) -> Result<()> {
+    for (k, path) in trajectory_paths.iter().enumerate() {
+        let frame = inputs.and_then(|i| i.trajectory.get(k));
+        shown.log_or_clear(rec, path.as_str(), frame, |rec, p, img| input(rec, p, img))?;
+    }
+    shown.log_or_clear(
+        rec,
+        layout::INPUT_CONFIDENCE,
+        inputs.map(|i| &i.confidence),
+        input,
+    )
+}
+
+/// The paths of the views every recording of a frame has.
+pub struct FramePaths<'a> {
+    pub image: &'a str,
+    pub confidence: &'a str,
+    pub trajectory_predicted: &'a str,
+    pub trajectory_gt: &'a str,
+}
+
+/// The frame and what both models and the ground truth drew on it: the frame, the predicted
+/// overlay, the predicted and annotated trajectories (each logged, or cleared when absent).
+pub fn frame_views(
+    rec: &RecordingStream,
+    shown: &mut Shown,
+    paths: &FramePaths<'_>,
+    r: &FrameResult,
+    image: Option<FrameImage>,
+    opacity: f32,
+) -> Result<()> {
+    let frame_px = [r.width, r.height];
+    shown.log_or_clear(rec, paths.image, image, |rec, p, img| {
+        self::image(rec, p, img, frame_px)
+    })?;
+    shown.log_or_clear(rec, paths.confidence, r.confidence.as_ref(), |rec, p, m| {
+        overlay(
+            rec,
+            p,
+            &m.values,
+            m.scale,
+            [m.width, m.height],
+            frame_px,
+            opacity,
+        )
+    })?;
+    shown.log_or_clear(
+        rec,
+        paths.trajectory_predicted,
+        r.trajectory_px.as_ref(),
+        |rec, p, pts| {
+            trajectories(
+                rec,
+                p,
+                std::slice::from_ref(pts),
+                PREDICTED_RGB,
+                Some("predicted"),
+            )
+        },
+    )?;
+    shown.log_or_clear(
+        rec,
+        paths.trajectory_gt,
+        r.annotation.as_ref(),
+        |rec, p, ann: &DissectionAnnotation| {
+            trajectories(rec, p, &ann.trajectories, GROUND_TRUTH_RGB, None)
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failures_are_errors_and_the_rest_warnings() {
+        // The bug: levels decided by matching strings ("ERROR"), so a renamed level went unseen.
+        for kind in [EventKind::Decode, EventKind::Model] {
+            assert_eq!(level(kind), TextLogLevel::ERROR, "{kind:?}");
+        }
+        for kind in [
+            EventKind::Annotation,
+            EventKind::AdeOverThreshold,
+            EventKind::MaeOverThreshold,
+            EventKind::TipOutsideMargin,
+            EventKind::TipLowConfidence,
+            EventKind::Recording,
+        ] {
+            assert_eq!(level(kind), TextLogLevel::WARN, "{kind:?}");
+        }
+    }
+}

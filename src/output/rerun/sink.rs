@@ -1,0 +1,413 @@
+//! The replay's sink: every frame's views, curves and events in frame order into one recording,
+//! or with `--split` into one segment per clip or time window beside an index of the whole run's
+//! curves and events; the summary and the reading problems at the end.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use super::destination::{Destination, Stream};
+use super::entities::{self, FrameImage, FramePaths, Shown};
+use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
+use super::{blueprint, rerun_err};
+use crate::error::{Error, Result};
+use crate::output::file_name;
+use crate::pipeline::FrameResult;
+
+/// How `--split` cuts a run into several recordings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Split {
+    /// One recording per annotated clip (frames until the next clip stay in the current one).
+    Clip,
+    /// One recording per window of this many minutes of recorded time.
+    Minutes(f64),
+}
+
+impl Split {
+    pub fn parse(s: &str) -> std::result::Result<Split, String> {
+        if s == "clip" {
+            return Ok(Split::Clip);
+        }
+        match s.parse::<f64>() {
+            Ok(m) if m.is_finite() && m > 0.0 => Ok(Split::Minutes(m)),
+            _ => Err(format!("expected `clip` or a number of minutes, got {s:?}")),
+        }
+    }
+
+    /// The key of the segment a run starts in: frames before the first clip, or the first
+    /// window.
+    fn first_key(self) -> String {
+        match self {
+            Split::Clip => "start".into(),
+            Split::Minutes(_) => format!("{:03}", 0),
+        }
+    }
+}
+
+/// What is logged, and how.
+#[derive(Debug, Clone)]
+pub struct RerunOptions {
+    pub destination: Destination,
+    pub application_id: &'static str,
+    pub recording_name: String,
+    /// Log every N-th frame (metrics and events are logged for every frame).
+    pub log_every: u32,
+    /// Re-encode logged frames at this scale (1: the recorded bytes, passed through).
+    pub log_scale: f32,
+    /// Log the model inputs: the trajectory card's frame count, which names their entities.
+    pub log_inputs: Option<usize>,
+    /// Opacity of the confidence overlays.
+    pub overlay_opacity: f32,
+    pub split: Option<Split>,
+}
+
+impl RerunOptions {
+    pub fn new(destination: Destination) -> RerunOptions {
+        RerunOptions {
+            destination,
+            application_id: "esd-replay",
+            recording_name: "esd-replay".into(),
+            log_every: 1,
+            log_scale: 1.0,
+            log_inputs: None,
+            overlay_opacity: 0.55,
+            split: None,
+        }
+    }
+
+    pub fn with_recording_name(mut self, name: impl Into<String>) -> Self {
+        self.recording_name = name.into();
+        self
+    }
+
+    pub fn with_log_every(mut self, n: u32) -> Self {
+        self.log_every = n.max(1);
+        self
+    }
+
+    pub fn with_log_scale(mut self, scale: f32) -> Self {
+        self.log_scale = scale;
+        self
+    }
+
+    /// Log the model inputs of a trajectory model of `trajectory_frames` input frames.
+    pub fn with_log_inputs(mut self, trajectory_frames: usize) -> Self {
+        self.log_inputs = Some(trajectory_frames);
+        self
+    }
+
+    pub fn with_overlay_opacity(mut self, opacity: f32) -> Self {
+        self.overlay_opacity = opacity;
+        self
+    }
+
+    pub fn with_split(mut self, split: Option<Split>) -> Self {
+        self.split = split;
+        self
+    }
+
+    /// Whether the workers must keep the decoded frame (re-encoding).
+    pub fn needs_rgb(&self) -> bool {
+        self.log_scale != 1.0
+    }
+
+    fn open(&self, destination: &Destination, name: &str) -> Result<Stream> {
+        let s = Stream::open(
+            self.application_id,
+            name,
+            blueprint::replay(self.log_inputs),
+            destination,
+        )?;
+        for (path, name, color) in layout::SERIES {
+            s.rec
+                .log_static(
+                    path,
+                    &rerun::SeriesLines::new()
+                        .with_names([name])
+                        .with_colors([rerun::Color::from_rgb(color[0], color[1], color[2])]),
+                )
+                .map_err(rerun_err)?;
+        }
+        Ok(s)
+    }
+}
+
+/// Logged frames between waits for the SDK's writer (see [`RerunSink::log_frame`]).
+const FLUSH_EVERY_FRAMES: u64 = 128;
+
+/// The recording (or segment) that gets the views.
+struct Segment {
+    stream: Stream,
+    shown: Shown,
+    /// Its key with `--split`: its clip, or its window `000`, `001`, ...
+    key: String,
+    /// Its file with `--split`.
+    path: Option<PathBuf>,
+    frames: u64,
+}
+
+/// The ordered sink's Rerun side.
+pub struct RerunSink {
+    opts: RerunOptions,
+    current: Segment,
+    /// With `--split`: the run's curves and events, beside the segments.
+    index: Option<Stream>,
+    /// With `--split`: the file names taken so far (a key met again gets a new file).
+    taken: BTreeSet<PathBuf>,
+    split_start_ns: Option<u64>,
+    trajectory_inputs: Vec<String>,
+    written: Vec<PathBuf>,
+    logged_frames: u64,
+}
+
+/// `OUT.rrd` + `key` → `OUT-key.rrd` (the key made a safe file name), or `OUT-key-2.rrd`, ...
+/// when that name is taken.
+fn segment_path(base: &Path, key: &str, taken: &BTreeSet<PathBuf>) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map_or_else(|| "replay".into(), |s| s.to_string_lossy().into_owned());
+    let slug = file_name::slug(key);
+    let mut path = base.with_file_name(format!("{stem}-{slug}.rrd"));
+    let mut n = 2;
+    while taken.contains(&path) {
+        path = base.with_file_name(format!("{stem}-{slug}-{n}.rrd"));
+        n += 1;
+    }
+    path
+}
+
+impl RerunSink {
+    pub fn open(opts: RerunOptions) -> Result<RerunSink> {
+        let mut taken = BTreeSet::new();
+        let (stream, index, key, path) = match (opts.split, &opts.destination) {
+            (None, d) => (
+                opts.open(d, &opts.recording_name)?,
+                None,
+                String::new(),
+                None,
+            ),
+            (Some(split), Destination::File(path)) => {
+                let index = opts.open(
+                    &Destination::File(path.clone()),
+                    &format!("{} (index)", opts.recording_name),
+                )?;
+                let key = split.first_key();
+                let first = segment_path(path, &key, &taken);
+                taken.insert(first.clone());
+                let stream = opts.open(&Destination::File(first.clone()), &opts.recording_name)?;
+                (stream, Some(index), key, Some(first))
+            }
+            (Some(_), _) => {
+                return Err(Error::invalid(
+                    "--split writes .rrd files; it needs -o, not --spawn or --connect",
+                ));
+            }
+        };
+        Ok(RerunSink {
+            trajectory_inputs: opts
+                .log_inputs
+                .map_or_else(Vec::new, layout::trajectory_inputs),
+            opts,
+            current: Segment {
+                stream,
+                shown: Shown::default(),
+                key,
+                path,
+                frames: 0,
+            },
+            index,
+            taken,
+            split_start_ns: None,
+            written: Vec::new(),
+            logged_frames: 0,
+        })
+    }
+
+    pub fn logged_frames(&self) -> u64 {
+        self.logged_frames
+    }
+
+    /// Every open stream: the segment (or the one recording) and the index.
+    fn streams(&self) -> impl Iterator<Item = &Stream> {
+        std::iter::once(&self.current.stream).chain(self.index.as_ref())
+    }
+
+    /// The segment key of a frame with `--split`.
+    fn segment_key(&mut self, split: Split, r: &FrameResult) -> String {
+        match split {
+            // Frames without an annotation stay in the current clip's segment.
+            Split::Clip => r
+                .record
+                .clip
+                .clone()
+                .unwrap_or_else(|| self.current.key.clone()),
+            Split::Minutes(m) => {
+                let start = *self.split_start_ns.get_or_insert(r.log_time_ns);
+                let window = (r.log_time_ns.saturating_sub(start) as f64 / 60e9 / m).floor();
+                format!("{:03}", window as u64)
+            }
+        }
+    }
+
+    /// With `--split`, opens the frame's segment when it is not the current one.
+    fn maybe_split(&mut self, r: &FrameResult) -> Result<()> {
+        let Some(split) = self.opts.split else {
+            return Ok(());
+        };
+        let key = self.segment_key(split, r);
+        let Destination::File(base) = &self.opts.destination else {
+            return Ok(());
+        };
+        if self.current.key == key {
+            return Ok(());
+        }
+        let path = segment_path(base, &key, &self.taken);
+        let stream = self.opts.open(
+            &Destination::File(path.clone()),
+            &format!("{} {key}", self.opts.recording_name),
+        )?;
+        self.taken.insert(path.clone());
+        let next = Segment {
+            stream,
+            shown: Shown::default(),
+            key,
+            path: Some(path),
+            frames: 0,
+        };
+        let done = std::mem::replace(&mut self.current, next);
+        if done.frames > 0 {
+            self.written.extend(done.stream.finish()?);
+        } else if let Some(p) = &done.path {
+            // Dropped uncommitted: a segment without frames leaves no file, and frees its name.
+            self.taken.remove(p);
+        }
+        Ok(())
+    }
+
+    /// Logs one frame (in frame order).
+    pub fn log_frame(&mut self, r: &FrameResult) -> Result<()> {
+        self.maybe_split(r)?;
+        self.current.frames += 1;
+        let frame = r.record.frame;
+        for s in self.streams() {
+            s.rec.set_time_sequence("frame", frame as i64);
+            s.rec
+                .set_timestamp_nanos_since_epoch("capture_time", r.log_time_ns as i64);
+        }
+        if frame.is_multiple_of(u64::from(self.opts.log_every.max(1))) {
+            self.log_views(r)?;
+            self.logged_frames += 1;
+            // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for
+            // it now and then keeps memory flat however long the recording is.
+            if self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES) {
+                for s in self.streams() {
+                    s.rec.flush_blocking().map_err(rerun_err)?;
+                }
+            }
+        }
+        for s in self.streams() {
+            entities::metrics(&s.rec, r)?;
+            entities::events(&s.rec, &r.events)?;
+        }
+        Ok(())
+    }
+
+    /// The views of a logged frame, each entity logged or cleared.
+    fn log_views(&mut self, r: &FrameResult) -> Result<()> {
+        let image = FrameImage::of(r, self.opts.log_scale)?;
+        let Segment { stream, shown, .. } = &mut self.current;
+        let rec = &stream.rec;
+        let paths = FramePaths {
+            image: layout::IMAGE,
+            confidence: layout::CONFIDENCE_PREDICTED,
+            trajectory_predicted: layout::TRAJECTORY_PREDICTED,
+            trajectory_gt: layout::TRAJECTORY_GT,
+        };
+        entities::frame_views(rec, shown, &paths, r, image, self.opts.overlay_opacity)?;
+        let frame_px = [r.width, r.height];
+        shown.log_or_clear(
+            rec,
+            layout::CONFIDENCE_GT,
+            r.gt_map.as_ref(),
+            |rec, p, gt| {
+                entities::overlay(
+                    rec,
+                    p,
+                    &gt.values,
+                    1.0,
+                    [gt.width, gt.height],
+                    frame_px,
+                    self.opts.overlay_opacity,
+                )
+            },
+        )?;
+        shown.log_or_clear(
+            rec,
+            layout::SAFETY_MARGIN,
+            r.annotation.as_ref(),
+            |rec, p, ann| entities::safety_margins(rec, p, &ann.safety_margins),
+        )?;
+        for (path, tip, label, rgb) in [
+            (layout::TIP_LEFT, r.tip_left_px, "grasper", GRASPER_RGB),
+            (layout::TIP_RIGHT, r.tip_right_px, "knife", KNIFE_RGB),
+        ] {
+            shown.log_or_clear(rec, path, tip, |rec, p, tip| {
+                entities::tip(rec, p, tip, label, rgb)
+            })?;
+        }
+        for (side, joints) in [("left", &r.joints_left), ("right", &r.joints_right)] {
+            if let Some(j) = joints {
+                entities::joints(rec, side, j)?;
+            }
+        }
+        if self.opts.log_inputs.is_some() {
+            entities::inputs(rec, shown, &self.trajectory_inputs, r.inputs.as_ref())?;
+        }
+        Ok(())
+    }
+
+    /// Logs the run's summary (static) and the recording's problems, and closes every stream.
+    /// Returns the files written.
+    pub fn finish(mut self, summary_markdown: &str, problems: &[String]) -> Result<Vec<PathBuf>> {
+        for s in self.streams() {
+            for p in problems {
+                entities::recording_problem(&s.rec, p)?;
+            }
+            s.rec
+                .log_static(
+                    layout::SUMMARY,
+                    &rerun::TextDocument::from_markdown(summary_markdown),
+                )
+                .map_err(rerun_err)?;
+        }
+        let mut written = std::mem::take(&mut self.written);
+        written.extend(self.current.stream.finish()?);
+        if let Some(index) = self.index {
+            written.extend(index.finish()?);
+        }
+        Ok(written)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segment_names_are_safe_and_never_reused() {
+        // The bug: a clip met again (or two clips with the same safe name) reopened the same
+        // file, and its first segment was overwritten.
+        let base = Path::new("/out/run.rrd");
+        let mut taken = BTreeSet::new();
+        let first = segment_path(base, "synth_0001/clip_0002", &taken);
+        assert_eq!(first, Path::new("/out/run-synth_0001-clip_0002.rrd"));
+        taken.insert(first);
+        assert_eq!(
+            segment_path(base, "synth_0001-clip_0002", &taken),
+            Path::new("/out/run-synth_0001-clip_0002-2.rrd")
+        );
+        assert_eq!(
+            segment_path(base, "000", &taken),
+            Path::new("/out/run-000.rrd")
+        );
+    }
+}
