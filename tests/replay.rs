@@ -24,19 +24,7 @@ fn read_json(path: &Path) -> Value {
 
 /// `check_rrd.py` on a recording and its report: its findings (the test fails on any failure).
 fn check_rrd(rrd: &Path, report: &Path) -> Value {
-    let out = Command::new(python())
-        .arg(repo_root().join("tests/python/check_rrd.py"))
-        .args([rrd, report])
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "check_rrd.py failed on {}:\n{}\n{}",
-        rrd.display(),
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    serde_json::from_slice(&out.stdout).expect("check_rrd prints JSON")
+    check_rrd_with(rrd, report, &[])
 }
 
 /// `check_rrd.py` on one recording against a report, with extra options (`--index`).
@@ -73,7 +61,9 @@ fn rrd_contents(rrd: &Path, pixels: &[&str]) -> Value {
 fn rows(contents: &Value, entity: &str, archetype: &str) -> Vec<u64> {
     contents["rows"][entity][archetype]
         .as_array()
-        .map_or_else(Vec::new, |a| a.iter().map(|v| v.as_u64().unwrap()).collect())
+        .map_or_else(Vec::new, |a| {
+            a.iter().map(|v| v.as_u64().unwrap()).collect()
+        })
 }
 
 /// The frames of the report, with their index.
@@ -139,17 +129,16 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
     eprintln!("{findings}");
     // The one "log or clear" rule (the bug: a ground truth left showing on the frames after its
     // annotated frame, or cleared again on every frame): each ground-truth entity is logged on
-    // the annotated frames and cleared once, on the first frame after each of them.
+    // the annotated frames and cleared once, on the first frame without (the first frame of the
+    // run, and each frame after an annotated one).
     let contents = rrd_contents(&rrd, &[]);
     let annotated: Vec<u64> = report_frames(&r)
         .iter()
         .filter(|f| f.get("confidence").is_some())
         .map(|f| f["frame"].as_u64().unwrap())
         .collect();
-    let cleared: Vec<u64> = annotated
-        .iter()
-        .map(|f| f + 1)
-        .filter(|f| !annotated.contains(f) && *f < 300)
+    let cleared: Vec<u64> = (0..300)
+        .filter(|f| !annotated.contains(f) && (*f == 0 || annotated.contains(&(f - 1))))
         .collect();
     for (entity, archetype) in [
         ("endoscope/confidence/ground_truth", "Image"),
@@ -449,8 +438,9 @@ fn split_by_clip_writes_one_recording_per_clip_and_an_index() {
     // The index: the whole run's curves and events, no views.
     check_rrd_with(&rrd, &report, &["--index"]);
     // Each segment: its frames only (images of its logged frames, its curves), checked against
-    // the report cut to those frames.
-    for (key, frames) in &segments {
+    // the report cut to those frames. The run's summary is known at its end: the index and the
+    // last segment have it.
+    for (k, (key, frames)) in segments.iter().enumerate() {
         let segment = dir.path().join(format!("run-{}.rrd", slug(key)));
         let part = dir.path().join(format!("{}.part.json", slug(key)));
         let logged = frames
@@ -461,7 +451,16 @@ fn split_by_clip_writes_one_recording_per_clip_and_an_index() {
         cut["frames"] = Value::Array(frames.clone());
         cut["logged_frames"] = logged.into();
         std::fs::write(&part, serde_json::to_vec(&cut).unwrap()).unwrap();
-        check_rrd(&segment, &part);
+        let last = k + 1 == segments.len();
+        check_rrd_with(
+            &segment,
+            &part,
+            if last {
+                &[]
+            } else {
+                &["--allow-missing", "summary"]
+            },
+        );
     }
 }
 
@@ -490,14 +489,17 @@ fn log_scale_shrinks_the_logged_frames_and_scales_them_back() {
         let small = &half["image_sizes"]["endoscope/image"][frame];
         assert_eq!(
             small,
-            &serde_json::json!([(w * 0.5).round(), (h * 0.5).round()]),
+            &serde_json::json!([(w * 0.5).round() as u64, (h * 0.5).round() as u64]),
             "frame {frame}"
         );
         let (sw, sh) = (small[0].as_f64().unwrap(), small[1].as_f64().unwrap());
         let scale = &half["scales"]["endoscope/image"][frame];
         let want = [w / sw, h / sh, 1.0];
         for (k, v) in want.iter().enumerate() {
-            assert!((scale[k].as_f64().unwrap() - v).abs() < 1e-6, "frame {frame}: {scale}");
+            assert!(
+                (scale[k].as_f64().unwrap() - v).abs() < 1e-6,
+                "frame {frame}: {scale}"
+            );
         }
     }
 }
@@ -532,15 +534,15 @@ fn corrupt_applies_the_corruption_to_what_the_models_see_and_what_is_logged() {
         b.iter().map(|x| x.0).collect::<Vec<_>>()
     );
     for ((frame, m0), (_, m1)) in a.iter().zip(&b) {
-        assert!((m0 - m1).abs() > 1e-6, "frame {frame}: MAE {m0} clean, {m1} in fog");
+        assert!(
+            (m0 - m1).abs() > 1e-6,
+            "frame {frame}: MAE {m0} clean, {m1} in fog"
+        );
     }
     // The logged frames are the corrupted ones: fog lifts and flattens the image.
     let px = |c: &Value| c["pixels"]["endoscope/image"].as_object().unwrap().clone();
     let (p0, p1) = (px(clean_rrd), px(fog_rrd));
-    assert_eq!(
-        p0.keys().collect::<Vec<_>>(),
-        p1.keys().collect::<Vec<_>>()
-    );
+    assert_eq!(p0.keys().collect::<Vec<_>>(), p1.keys().collect::<Vec<_>>());
     for (frame, s0) in &p0 {
         let s1 = &p1[frame];
         let d_mean = (s0[0].as_f64().unwrap() - s1[0].as_f64().unwrap()).abs();
@@ -552,9 +554,10 @@ fn corrupt_applies_the_corruption_to_what_the_models_see_and_what_is_logged() {
     }
 }
 
-/// The least change of (mean + spread) of the pixel values that fog at severity 5 makes to a
-/// demo frame (a re-encoded but clean frame changes them by well under 1).
-const FOG_PIXEL_SHIFT: f64 = 10.0;
+/// A change of (mean + spread) of a frame's pixel values (0..255) that only a corruption makes:
+/// fog at severity 5 shifts the demo's frames by 10.5 at the least, re-encoding a clean frame
+/// (`--log-scale 0.999`) by 0.1 at the most.
+const FOG_PIXEL_SHIFT: f64 = 2.0;
 
 #[test]
 fn log_inputs_names_the_input_views_from_the_trajectory_card() {
@@ -693,7 +696,10 @@ fn robustness(dir: &Path, extra: &[&str]) -> (Value, String) {
             .arg(&json)
             .args(extra),
     );
-    (read_json(&json), String::from_utf8_lossy(&out.stdout).into_owned())
+    (
+        read_json(&json),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
 }
 
 /// A cell's per-frame MAE, frame -> value.
@@ -749,10 +755,18 @@ fn robustness_prints_table_one_for_a_subset() {
             let name = &row["corruption"];
             assert!((a - c).abs() > 1e-6, "{name} 1 = clean on frame {f0}: {a}");
             assert!((b - c).abs() > 1e-6, "{name} 5 = clean on frame {f0}: {b}");
-            assert!((b - a).abs() > 1e-6, "{name} 5 = {name} 1 on frame {f0}: {a}");
+            assert!(
+                (b - a).abs() > 1e-6,
+                "{name} 5 = {name} 1 on frame {f0}: {a}"
+            );
         }
     }
-    assert!(t["clean"]["metrics"]["mae"]["mean"].as_f64().unwrap().is_finite());
+    assert!(
+        t["clean"]["metrics"]["mae"]["mean"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
     assert!(
         std::fs::read_to_string(&md)
             .unwrap()
