@@ -332,6 +332,6 @@ mod tests {
             dir.path().join("libonnxruntime.so.1.23.2")
         );
         let err = library_version(&dir.path().join("other.so")).unwrap_err();
-        assert!(err.contains("cannot load"), "{err}");
+        assert!(matches!(err, ModelError::LibraryLoad { .. }), "{err}");
     }
 }

@@ -80,13 +80,6 @@ impl EventKind {
     pub fn fails_frame(self) -> bool {
         matches!(self, EventKind::Decode | EventKind::Model)
     }
-
-    pub fn level(self) -> &'static str {
-        match self {
-            EventKind::Decode | EventKind::Model => "ERROR",
-            _ => "WARN",
-        }
-    }
 }
 
 /// One event of a frame.
