@@ -1,0 +1,191 @@
+"""The run: which procedures are done already, one Ray task for each of the others, the progress
+bar, and ``esd-replay merge`` over the reports at the end."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .manifest import Procedure
+from .task import ChildKilled, Job, Outcome, done_key, is_done, ray_task
+
+#: What the driver writes in ``OUT/`` besides the per-procedure folders.
+DATASET_JSON = "dataset.json"
+DATASET_CSV = "dataset.csv"
+DATASET_MD = "dataset.md"
+FAILURES_JSON = "failures.json"
+PROCEDURES_JSON = "procedures.json"
+
+
+@dataclass
+class RunOptions:
+    manifest: str
+    out_dir: str
+    command: str
+    address: str
+    bin: str
+    cpus_per_task: int
+    gpus_per_task: float
+    retries: int
+    #: The CPUs of a local cluster (None: all).
+    num_cpus: int | None
+    extra_args: list[str]
+    #: The model files (absolute) and their SHA-256.
+    models: dict[str, str]
+    version: str
+
+
+def _first_line(e: BaseException) -> str:
+    cause = getattr(e, "cause", None) or e
+    text = str(cause).strip() or type(cause).__name__
+    return text.splitlines()[0] if isinstance(cause, ChildKilled) else " ".join(text.split())[:500]
+
+
+def _start_ray(opts: RunOptions):
+    import ray
+
+    if opts.address == "local":
+        ray.init(
+            address="local",
+            num_cpus=opts.num_cpus,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level="WARNING",
+            # The tasks pass small objects only: keep the shared-memory store small.
+            object_store_memory=256 * 1024 * 1024,
+        )
+    else:
+        # The package travels to the cluster's workers; the binary and the models must be on
+        # every node (or on shared storage) at the same paths.
+        package = str(Path(__file__).resolve().parent)
+        ray.init(
+            address=opts.address,
+            log_to_driver=False,
+            logging_level="WARNING",
+            runtime_env={"py_modules": [package]},
+        )
+    return ray
+
+
+def _run_jobs(jobs: list[Job], opts: RunOptions, outcomes: dict[str, Outcome], total: int) -> None:
+    from tqdm import tqdm
+
+    ray = _start_ray(opts)
+    task = ray.remote(ray_task).options(
+        num_cpus=opts.cpus_per_task,
+        num_gpus=opts.gpus_per_task,
+        max_retries=opts.retries,
+        retry_exceptions=[ChildKilled],
+    )
+    bar = tqdm(total=total, initial=total - len(jobs), desc="recordings", unit="rec",
+               disable=None, file=sys.stderr)
+    failed = sum(o.status == "failed" for o in outcomes.values())
+    bar.set_postfix(failed=failed)
+    refs = {task.remote(job): job for job in jobs}
+    pending = list(refs)
+    try:
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                job = refs[ref]
+                try:
+                    outcome = ray.get(ref)
+                except ray.exceptions.RayError as e:
+                    outcome = Outcome(job.id, job.files, "failed",
+                                      error=f"failed {opts.retries + 1} attempts: {_first_line(e)}")
+                outcomes[job.id] = outcome
+                failed += outcome.status == "failed"
+                bar.update(1)
+                bar.set_postfix(failed=failed)
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        bar.close()
+        ray.shutdown()
+
+
+def _failure(opts: RunOptions, p: Procedure, o: Outcome) -> dict:
+    return {
+        "source": f"{opts.manifest}:{p.line_no}",
+        "recordings": list(p.files) or [p.line],
+        "error": o.error or "failed",
+    }
+
+
+def _write_json(path: Path, value) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(value, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def run(procedures: list[Procedure], opts: RunOptions) -> int:
+    """Runs every procedure not done yet, merges, prints the dataset table; the exit code is 0
+    when every procedure gave a report without problems, 1 when some failed or found problems
+    in their data."""
+    out_dir = Path(opts.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # Left by a task whose worker was lost (one run per OUT at a time).
+    for stale in out_dir.glob(".*.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+    outcomes: dict[str, Outcome] = {}
+    jobs: list[Job] = []
+    for p in procedures:
+        if p.error:
+            outcomes[p.id] = Outcome(p.id, list(p.files), "failed", error=p.error)
+            continue
+        key = done_key(opts.command, opts.extra_args, list(p.files), opts.models, opts.version)
+        done = is_done(out_dir / p.id, key)
+        if done is not None:
+            outcomes[p.id] = Outcome(p.id, list(p.files), "skipped", exit_code=done["exit_code"],
+                                     report=str(out_dir / p.id / "report.json"))
+            continue
+        jobs.append(Job(
+            id=p.id,
+            files=list(p.files),
+            out_dir=str(out_dir),
+            command=opts.command,
+            bin=opts.bin,
+            workers=opts.cpus_per_task,
+            extra_args=opts.extra_args,
+            key=key,
+            cwd=os.getcwd(),
+            use_gpu=opts.gpus_per_task > 0,
+        ))
+    if jobs:
+        _run_jobs(jobs, opts, outcomes, len(procedures))
+
+    ordered = [(p, outcomes[p.id]) for p in procedures]
+    failures = [_failure(opts, p, o) for p, o in ordered if o.status == "failed"]
+    _write_json(out_dir / FAILURES_JSON, failures)
+    _write_json(out_dir / PROCEDURES_JSON, [asdict(o) for _, o in ordered])
+    for f in failures:
+        print(f"failed: {f['source']} ({'; '.join(f['recordings'])}): {f['error']}",
+              file=sys.stderr)
+    counts = {s: sum(o.status == s for _, o in ordered) for s in ("done", "skipped", "failed")}
+    print(f"esd-replay-ray: {len(procedures)} procedures: {counts['done']} done, "
+          f"{counts['skipped']} done before (skipped), {counts['failed']} failed",
+          file=sys.stderr)
+
+    reports = [o.report for _, o in ordered if o.report]
+    if not reports:
+        print("esd-replay-ray: no report to merge", file=sys.stderr)
+        return 1
+    merge = [opts.bin, "merge", *reports,
+             "--json", str(out_dir / DATASET_JSON),
+             "--csv", str(out_dir / DATASET_CSV),
+             "--markdown", str(out_dir / DATASET_MD),
+             "--failures", str(out_dir / FAILURES_JSON)]
+    sys.stdout.flush()
+    rc = subprocess.run(merge, check=False).returncode
+    print(f"esd-replay-ray: dataset in {out_dir / DATASET_JSON}", file=sys.stderr)
+    if rc not in (0, 1):
+        return rc if rc > 0 else 1
+    return 1 if (failures or rc == 1) else 0

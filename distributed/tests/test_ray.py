@@ -1,0 +1,254 @@
+"""esd-replay-ray on a real local Ray cluster (127.0.0.1) with the real esd-replay binary
+($ESD_REPLAY_BIN, set by `cargo test --release --test distributed`): four small synthetic
+recordings, merged by the Ray run and by hand, checked against aggregates computed here with
+numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+METRICS = {
+    "ade": ("trajectory", "image_px", "ade"),
+    "fde": ("trajectory", "image_px", "fde"),
+    "frechet": ("trajectory", "image_px", "frechet"),
+    "ade_128": ("trajectory", "model_128", "ade"),
+    "fde_128": ("trajectory", "model_128", "fde"),
+    "frechet_128": ("trajectory", "model_128", "frechet"),
+    "mae": ("confidence", "mae"),
+    "mse": ("confidence", "mse"),
+    "iou": ("confidence", "iou"),
+}
+# The esd-replay arguments of every run: the embedded engine (no ONNX Runtime needed) and the
+# checkout's models.
+ESD_ARGS = ["--backend", "tract", "--models", str(REPO / "models")]
+
+
+@pytest.fixture(scope="session")
+def esd_bin() -> str:
+    b = os.environ.get("ESD_REPLAY_BIN")
+    if not b:
+        pytest.fail("ESD_REPLAY_BIN is not set: run these via `cargo test --release --test distributed`")
+    return b
+
+
+def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, cwd=REPO, **kw)
+
+
+def ray_run(manifest: Path, out: Path, bin_: str, *extra: str) -> subprocess.CompletedProcess:
+    """One `esd-replay-ray run` with a local cluster of 2 CPUs."""
+    cmd = [Path(sys.executable).parent / "esd-replay-ray", "run", manifest, "--out", out,
+           "--num-cpus", "2", "--bin", bin_, *extra, "--", *ESD_ARGS]
+    r = run(cmd, timeout=300)
+    print(f"$ {' '.join(map(str, cmd))}\n-> {r.returncode}\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+@pytest.fixture(scope="session")
+def data(tmp_path_factory, esd_bin) -> dict:
+    """Four synthetic recordings (different seeds, so different scenes and clip ids) and their
+    manifest, with relative paths."""
+    d = tmp_path_factory.mktemp("recordings")
+    recs = []
+    for i in range(4):
+        rec = d / f"rec{i}.mcap"
+        r = run([esd_bin, "synth", "-o", rec, "--frames", "20", "--size", "160x128",
+                 "--seed", str(11 + i)])
+        assert r.returncode == 0, r.stderr
+        recs.append(rec)
+    manifest = d / "manifest.txt"
+    manifest.write_text("# four procedures\n" + "".join(f"{r.name}\n" for r in recs))
+    return {"dir": d, "recordings": recs, "manifest": manifest}
+
+
+@pytest.fixture(scope="session")
+def baseline(tmp_path_factory, data, esd_bin) -> dict:
+    """The fault-free Ray run."""
+    out = tmp_path_factory.mktemp("ray") / "out"
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    return {"out": out, "dataset": load(out / "dataset.json"), "stdout": r.stdout}
+
+
+def load(path: Path):
+    return json.loads(Path(path).read_text())
+
+
+def without_report_paths(dataset: dict) -> dict:
+    """The dataset less where each report was read from (the only field that names the run's
+    folders)."""
+    d = json.loads(json.dumps(dataset))
+    for r in d["recordings"]:
+        r.pop("report")
+    return d
+
+
+def value(frame: dict, path: tuple) -> float | None:
+    """A frame's metric: None when the frame has no such metric, NaN when it was written as
+    null (JSON has no NaN)."""
+    v = frame.get(path[0])
+    if v is None:
+        return None
+    for k in path[1:]:
+        v = v[k]
+    return math.nan if v is None else float(v)
+
+
+def summary(values: list[float]) -> dict:
+    v = np.array(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    out = {"count": int(finite.size), "skipped": int(v.size - finite.size)}
+    if finite.size:
+        out.update(mean=float(np.mean(finite)), median=float(np.median(finite)),
+                   p90=float(np.percentile(finite, 90)), max=float(np.max(finite)))
+    return out
+
+
+def assert_summaries(got: dict, frames: list[dict], what: str) -> None:
+    for name, path in METRICS.items():
+        values = [x for f in frames if (x := value(f, path)) is not None]
+        if not values:
+            assert name not in got, f"{what}: {name} without values"
+            continue
+        want = summary(values)
+        have = got[name]
+        assert have["count"] == want["count"] and have["skipped"] == want["skipped"], (what, name)
+        for k in ("mean", "median", "p90", "max"):
+            assert math.isclose(have[k], want[k], rel_tol=1e-12, abs_tol=1e-12), \
+                f"{what} {name} {k}: {have[k]} != numpy's {want[k]}"
+
+
+def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, esd_bin, tmp_path):
+    """Catches: a dataset figure computed as a mean of per-recording means (or a median of
+    medians), frames lost or counted twice on the way through Ray, a per-clip table that mixes
+    recordings, worst frames ranked per recording instead of across the dataset."""
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    reports = []
+    for rec in data["recordings"]:
+        rep = seq / f"{rec.stem}.json"
+        r = run([esd_bin, "eval", rec, "--workers", "1", "--json", rep, *ESD_ARGS])
+        assert r.returncode == 0, r.stderr
+        reports.append(rep)
+    r = run([esd_bin, "merge", *reports, "--json", seq / "dataset.json"])
+    assert r.returncode == 0, r.stderr
+    by_hand = load(seq / "dataset.json")
+    ray = baseline["dataset"]
+    assert without_report_paths(ray) == without_report_paths(by_hand)
+
+    # Against numpy over every frame of every recording.
+    per_rec = {";".join(load(p)["recordings"]): load(p)["frames"] for p in reports}
+    scored = {k: [f for f in v if "trajectory" in f or "confidence" in f]
+              for k, v in per_rec.items()}
+    every = [f for frames in scored.values() for f in frames]
+    assert len(every) > 20, "the recordings must have annotated frames for this test to mean anything"
+    assert ray["frames"] == len(every)
+    assert ray["frames_total"] == sum(len(v) for v in per_rec.values())
+    assert_summaries(ray["metrics"], every, "dataset")
+    assert [r["recording"] for r in ray["recordings"]] == [str(p) for p in data["recordings"]]
+    for entry in ray["recordings"]:
+        assert_summaries(entry["metrics"], scored[entry["recording"]], entry["recording"])
+    clips = {}
+    for rec, frames in scored.items():
+        for f in frames:
+            clips.setdefault((rec, f.get("clip")), []).append(f)
+    assert {(c["recording"], c.get("clip")) for c in ray["clips"]} == set(clips)
+    for c in ray["clips"]:
+        assert_summaries(c["metrics"], clips[(c["recording"], c.get("clip"))], str(c["clip"]))
+    ade = [(-v, i, f["frame"], rec) for i, (rec, frames) in enumerate(scored.items())
+           for f in frames if (v := value(f, METRICS["ade_128"])) is not None and math.isfinite(v)]
+    ranked = sorted(ade)[:10]
+    assert [(w["recording"], w["frame"], w["value"]) for w in ray["worst"]] == \
+        [(rec, frame, -v) for v, _, frame, rec in ranked]
+    # The driver printed the dataset table.
+    assert "Mean per recording and over the dataset" in baseline["stdout"]
+
+
+def test_sigkilled_task_is_retried(data, baseline, esd_bin, tmp_path):
+    """Catches: a task whose esd-replay was SIGKILLed recorded as failed (not retried), its
+    half-written outputs left in the results, or a procedure run or merged twice."""
+    log = tmp_path / "invocations.log"
+    armed = tmp_path / "armed"
+    wrapper = tmp_path / "esd-replay"
+    # The real binary, SIGKILLed 0.5 s into its first run on rec2 (the wrapper's PID is the
+    # binary's after exec).
+    wrapper.write_text(f"""#!/usr/bin/env bash
+if [ "$1" = eval ] && [[ " $* " == *"/rec2.mcap "* ]] && mkdir {armed} 2>/dev/null; then
+  ( sleep 0.5; if kill -9 $$ 2>/dev/null; then echo "killed $$" >> {log}; else echo "missed $$" >> {log}; fi ) &
+fi
+echo "run $$ $1 $*" >> {log}
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    out = tmp_path / "out"
+    r = ray_run(data["manifest"], out, str(wrapper))
+    assert r.returncode == 0, r.stderr
+    lines = log.read_text().splitlines()
+    assert any(line.startswith("killed") for line in lines), f"the kill did not happen: {lines}"
+    evals = [line for line in lines if line.split()[2] == "eval"]
+    for rec in data["recordings"]:
+        runs = [line for line in evals if f"{rec} " in line + " "]
+        assert len(runs) == (2 if rec.name == "rec2.mcap" else 1), (rec, runs)
+    assert without_report_paths(load(out / "dataset.json")) == without_report_paths(baseline["dataset"])
+    procedures = load(out / "procedures.json")
+    assert [p["status"] for p in procedures] == ["done"] * 4
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == sorted(p["id"] for p in procedures)
+
+
+def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
+    """Catches: a procedure that cannot run stopping the whole run, or vanishing from the
+    dataset without its error; an exit code of 0 when some failed."""
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(b"this is not an MCAP file\n" * 100)
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text(f"{data['recordings'][0]}\n{damaged.name}\nmissing.mcap\n"
+                        f"{data['recordings'][1]}\n")
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, esd_bin)
+    assert r.returncode == 1, r.stderr
+    failures = load(out / "failures.json")
+    assert [f["source"] for f in failures] == [f"{manifest}:2", f"{manifest}:3"]
+    assert failures[0]["recordings"] == [str(damaged)]
+    assert "exited 1 without a report" in failures[0]["error"]
+    assert "MCAP" in failures[0]["error"] or "magic" in failures[0]["error"], failures[0]
+    assert failures[1]["error"] == f"not found: {tmp_path / 'missing.mcap'}"
+    dataset = load(out / "dataset.json")
+    assert [r["recording"] for r in dataset["recordings"]] == \
+        [str(data["recordings"][0]), str(data["recordings"][1])]
+    assert all(r["frames"] > 0 for r in dataset["recordings"])
+    assert dataset["failures"] == failures
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "failed", "done"]
+    assert "failed: " in r.stdout
+
+
+def test_resume_does_no_work_and_redoes_what_changed(data, baseline, esd_bin):
+    """Catches: a rerun that recomputes everything, or one that trusts a result folder whose
+    report is gone or changed since."""
+    out = baseline["out"]
+    first = {p: (out / p / "report.json").stat().st_mtime_ns
+             for p in [d.name for d in out.iterdir() if d.is_dir()]}
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["skipped"] * 4
+    assert {p: (out / p / "report.json").stat().st_mtime_ns for p in first} == first
+    assert load(out / "dataset.json") == baseline["dataset"]
+
+    # One result gone, one report edited since: those two are redone, the others kept.
+    ids = [p["id"] for p in load(out / "procedures.json")]
+    shutil.rmtree(out / ids[0])
+    edited = out / ids[3] / "report.json"
+    edited.write_text(edited.read_text().replace('"frames_total"', '"frames_total" ', 1))
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "skipped", "skipped", "done"]
+    assert load(out / "dataset.json") == baseline["dataset"]
