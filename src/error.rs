@@ -30,6 +30,8 @@ pub enum Error {
     Corrupt(#[from] crate::corrupt::CorruptError),
     #[error("model {path}: {message}")]
     Model { path: PathBuf, message: String },
+    #[error("report {path}: {message}")]
+    Report { path: PathBuf, message: String },
     #[error("Rerun: {0}")]
     Rerun(String),
 }

@@ -5,6 +5,7 @@ mod export;
 mod gt;
 mod import;
 mod inspect;
+mod merge;
 mod replay;
 mod robustness;
 mod run_args;
@@ -46,6 +47,8 @@ enum Command {
     Gt(gt::Args),
     /// Frames and ground-truth maps in the mmseg layout the paper's code trains on.
     Export(export::Args),
+    /// The dataset view of many reports: per recording, per clip and overall, exact.
+    Merge(merge::Args),
     /// Datasets on disk into a recording.
     #[command(subcommand)]
     Import(import::Format),
@@ -74,6 +77,7 @@ pub fn main() -> ExitCode {
         Command::Gt(args) => gt::run(args),
         Command::Export(args) => export::run(args),
         Command::Import(format) => import::run(format),
+        Command::Merge(args) => merge::run(args),
     };
     match result {
         Ok(code) => code,

@@ -233,7 +233,7 @@ pub const TABLE_METRICS: [Metric; 9] = [
     Metric::Frechet,
 ];
 
-fn header(m: Metric) -> &'static str {
+pub(crate) fn header(m: Metric) -> &'static str {
     match m {
         Metric::Ade128 => "ADE (128)",
         Metric::Fde128 => "FDE (128)",
@@ -247,7 +247,7 @@ fn header(m: Metric) -> &'static str {
     }
 }
 
-fn fmt(v: Option<f64>) -> String {
+pub(crate) fn fmt(v: Option<f64>) -> String {
     match v {
         Some(v) if v.abs() >= 100.0 => format!("{v:.1}"),
         Some(v) => format!("{v:.2}"),
@@ -259,36 +259,31 @@ fn mean(s: Option<&Summary>) -> Option<f64> {
     s.and_then(|s| s.mean)
 }
 
-/// The run and per-clip tables (means), and the run's distribution of each metric.
-pub fn terminal_tables(report: &Report) -> String {
-    let mut out = String::new();
-    let s = &report.summary;
-    let mut clips = Table::new();
-    clips.load_preset(UTF8_FULL_CONDENSED);
-    let mut head = vec!["clip".to_string(), "frames".to_string()];
-    head.extend(TABLE_METRICS.iter().map(|m| header(*m).to_string()));
-    clips.set_header(head);
-    for c in &s.clips {
-        let mut row = vec![
-            c.clip.clone().unwrap_or_else(|| "(none)".into()),
-            c.frames.to_string(),
-        ];
-        row.extend(TABLE_METRICS.iter().map(|m| fmt(mean(c.metrics.get(m)))));
-        clips.add_row(row);
-    }
-    let mut row = vec!["run".to_string(), s.frames.to_string()];
-    row.extend(TABLE_METRICS.iter().map(|m| fmt(mean(s.metrics.get(m)))));
-    clips.add_row(row);
-    let _ = writeln!(
-        out,
-        "Mean per clip and over the run (frames with a ground truth):\n{clips}"
-    );
+/// One row of a table of means: its name, its frames and their metrics.
+pub(crate) type MeansRow<'a> = (String, usize, &'a BTreeMap<Metric, Summary>);
 
+/// Each metric's mean per row (`first` names the first column).
+pub(crate) fn means_table<'a>(first: &str, rows: impl IntoIterator<Item = MeansRow<'a>>) -> Table {
+    let mut t = Table::new();
+    t.load_preset(UTF8_FULL_CONDENSED);
+    let mut head = vec![first.to_string(), "frames".to_string()];
+    head.extend(TABLE_METRICS.iter().map(|m| header(*m).to_string()));
+    t.set_header(head);
+    for (name, frames, metrics) in rows {
+        let mut row = vec![name, frames.to_string()];
+        row.extend(TABLE_METRICS.iter().map(|m| fmt(mean(metrics.get(m)))));
+        t.add_row(row);
+    }
+    t
+}
+
+/// Each metric's distribution: count, skipped, mean, median, p90, max.
+pub(crate) fn distribution_table(metrics: &BTreeMap<Metric, Summary>) -> Table {
     let mut dist = Table::new();
     dist.load_preset(UTF8_FULL_CONDENSED);
     dist.set_header(["metric", "count", "skipped", "mean", "median", "p90", "max"]);
     for m in TABLE_METRICS {
-        if let Some(v) = s.metrics.get(&m) {
+        if let Some(v) = metrics.get(&m) {
             dist.add_row([
                 header(m).to_string(),
                 v.count.to_string(),
@@ -300,7 +295,49 @@ pub fn terminal_tables(report: &Report) -> String {
             ]);
         }
     }
-    let _ = writeln!(out, "Run:\n{dist}");
+    dist
+}
+
+/// The markdown table of the paper's six metrics' means per row.
+pub(crate) fn markdown_means<'a>(
+    md: &mut String,
+    first: &str,
+    rows: impl IntoIterator<Item = MeansRow<'a>>,
+) {
+    let cols: Vec<&str> = TABLE_METRICS[..6].iter().map(|m| header(*m)).collect();
+    let _ = writeln!(md, "| {first} | frames | {} |", cols.join(" | "));
+    let _ = writeln!(md, "|---|---|{}", "---|".repeat(cols.len()));
+    for (name, n, metrics) in rows {
+        let vals: Vec<String> = TABLE_METRICS[..6]
+            .iter()
+            .map(|m| fmt(mean(metrics.get(m))))
+            .collect();
+        let _ = writeln!(md, "| {name} | {n} | {} |", vals.join(" | "));
+    }
+}
+
+/// The run and per-clip tables (means), and the run's distribution of each metric.
+pub fn terminal_tables(report: &Report) -> String {
+    let mut out = String::new();
+    let s = &report.summary;
+    let clips = means_table(
+        "clip",
+        s.clips
+            .iter()
+            .map(|c| {
+                (
+                    c.clip.clone().unwrap_or_else(|| "(none)".into()),
+                    c.frames,
+                    &c.metrics,
+                )
+            })
+            .chain(std::iter::once(("run".to_string(), s.frames, &s.metrics))),
+    );
+    let _ = writeln!(
+        out,
+        "Mean per clip and over the run (frames with a ground truth):\n{clips}"
+    );
+    let _ = writeln!(out, "Run:\n{}", distribution_table(&s.metrics));
     if !s.worst.is_empty() {
         let worst: Vec<String> = s
             .worst
@@ -377,9 +414,6 @@ pub fn markdown_summary(report: &Report) -> String {
         md,
         "## Metrics (mean per clip; trajectory in the paper's 128 x 128 frame)\n"
     );
-    let cols: Vec<&str> = TABLE_METRICS[..6].iter().map(|m| header(*m)).collect();
-    let _ = writeln!(md, "| clip | frames | {} |", cols.join(" | "));
-    let _ = writeln!(md, "|---|---|{}", "---|".repeat(cols.len()));
     let sum = &report.summary;
     let rows = sum
         .clips
@@ -396,13 +430,7 @@ pub fn markdown_summary(report: &Report) -> String {
             sum.frames,
             &sum.metrics,
         )));
-    for (name, n, metrics) in rows {
-        let vals: Vec<String> = TABLE_METRICS[..6]
-            .iter()
-            .map(|m| fmt(mean(metrics.get(m))))
-            .collect();
-        let _ = writeln!(md, "| {name} | {n} | {} |", vals.join(" | "));
-    }
+    markdown_means(&mut md, "clip", rows);
     if !report.events.is_empty() {
         let _ = writeln!(md, "\n## Events\n");
         for (kind, n) in &report.events {

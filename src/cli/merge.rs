@@ -1,0 +1,85 @@
+//! `esd-replay merge`: the dataset view of many per-recording reports (`eval --json`,
+//! `replay --report`): per recording, per clip and overall, exact from the per-frame values.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use esd_replay::metrics::Metric;
+use esd_replay::output::merge::{Dataset, Failure, MergeOptions, RecordingReport};
+
+use super::UsageError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Reports of `eval --json` or `replay --report`, one per recording (or procedure).
+    #[arg(required = true, value_name = "REPORT.json")]
+    reports: Vec<PathBuf>,
+    /// Write the dataset (per recording, per clip, overall, failures) as JSON.
+    #[arg(long, value_name = "F.json")]
+    json: Option<PathBuf>,
+    /// Write every summary as CSV, one row per scope (dataset, recording, clip) and metric.
+    #[arg(long, value_name = "F.csv")]
+    csv: Option<PathBuf>,
+    /// Write the dataset as markdown.
+    #[arg(long, value_name = "F.md")]
+    markdown: Option<PathBuf>,
+    /// Procedures that gave no report, listed among the failures: a JSON list of
+    /// `{"source": ..., "recordings": [...], "error": ...}` (what `esd-replay-ray` writes).
+    #[arg(long, value_name = "F.json")]
+    failures: Option<PathBuf>,
+    /// The metric the worst frames are ranked by.
+    #[arg(long, default_value_t = Metric::Ade128)]
+    worst_by: Metric,
+    /// How many worst frames to list.
+    #[arg(long, value_name = "K", default_value_t = 10)]
+    worst: usize,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let mut failures: Vec<Failure> = match &args.failures {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| UsageError(format!("--failures {}: {e}", path.display())))?;
+            serde_json::from_str(&text).map_err(|e| {
+                UsageError(format!(
+                    "--failures {}: expected a JSON list of {{source, recordings, error}}: {e}",
+                    path.display()
+                ))
+            })?
+        }
+        None => Vec::new(),
+    };
+    let mut reports = Vec::new();
+    for path in &args.reports {
+        match RecordingReport::read(path) {
+            Ok(r) => reports.push(r),
+            Err(e) => failures.push(Failure {
+                source: path.display().to_string(),
+                recordings: Vec::new(),
+                error: e.to_string(),
+            }),
+        }
+    }
+    let options = MergeOptions::default()
+        .with_worst_by(args.worst_by)
+        .with_worst_k(args.worst);
+    let dataset = Dataset::build(&reports, failures, options)?;
+    println!("{}", dataset.terminal());
+    if let Some(path) = &args.json {
+        super::write_text(path, &dataset.to_json())?;
+    }
+    if let Some(path) = &args.csv {
+        super::write_text(path, &dataset.csv())?;
+    }
+    if let Some(path) = &args.markdown {
+        super::write_text(path, &dataset.markdown())?;
+    }
+    if !dataset.failures.is_empty() {
+        eprintln!(
+            "error: {} of the dataset's recordings or reports failed (listed above)",
+            dataset.failures.len()
+        );
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
