@@ -20,6 +20,9 @@ DATASET_CSV = "dataset.csv"
 DATASET_MD = "dataset.md"
 FAILURES_JSON = "failures.json"
 PROCEDURES_JSON = "procedures.json"
+#: Every procedure's `.rrd` files side by side (hard links), for `rerun server -d OUT/recordings`
+#: (which does not look into sub-folders).
+RECORDINGS = "recordings"
 
 
 @dataclass
@@ -125,6 +128,24 @@ def _write_json(path: Path, value) -> None:
     os.replace(tmp, path)
 
 
+def _link_recordings(out_dir: Path, ids: list[str]) -> None:
+    """Hard-links the `.rrd` files of the results `ids` into `OUT/recordings/` (a copy where the
+    file system has no hard links)."""
+    rrds = [rrd for i in ids for rrd in sorted((out_dir / i).glob("*.rrd"))]
+    if not rrds:
+        return
+    folder = out_dir / RECORDINGS
+    folder.mkdir(exist_ok=True)
+    for rrd in rrds:
+        tmp = folder / f".{rrd.name}.tmp"
+        tmp.unlink(missing_ok=True)
+        try:
+            os.link(rrd, tmp)
+        except OSError:
+            shutil.copy2(rrd, tmp)
+        os.replace(tmp, folder / rrd.name)
+
+
 def run(procedures: list[Procedure], opts: RunOptions) -> int:
     """Runs every procedure not done yet, merges, prints the dataset table; the exit code is 0
     when every procedure gave a report without problems, 1 when some failed or found problems
@@ -163,6 +184,7 @@ def run(procedures: list[Procedure], opts: RunOptions) -> int:
         _run_jobs(jobs, opts, outcomes, len(procedures))
 
     ordered = [(p, outcomes[p.id]) for p in procedures]
+    _link_recordings(out_dir, [o.id for _, o in ordered if o.report])
     failures = [_failure(opts, p, o) for p, o in ordered if o.status == "failed"]
     _write_json(out_dir / FAILURES_JSON, failures)
     _write_json(out_dir / PROCEDURES_JSON, [asdict(o) for _, o in ordered])

@@ -63,7 +63,7 @@ def data(tmp_path_factory, esd_bin) -> dict:
     for i in range(4):
         rec = d / f"rec{i}.mcap"
         r = run([esd_bin, "synth", "-o", rec, "--frames", "20", "--size", "160x128",
-                 "--seed", str(11 + i)])
+                 "--fps", "2", "--seed", str(11 + i)])
         assert r.returncode == 0, r.stderr
         recs.append(rec)
     manifest = d / "manifest.txt"
@@ -176,58 +176,83 @@ def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, esd_bin, tmp_p
 
 def test_sigkilled_task_is_retried(data, baseline, esd_bin, tmp_path):
     """Catches: a task whose esd-replay was SIGKILLed recorded as failed (not retried), its
-    half-written outputs left in the results, or a procedure run or merged twice."""
+    half-written outputs left in the results, or a procedure run or merged twice. The run is a
+    replay (the same per-frame metrics as eval, so the same dataset): also catches a replay's
+    .rrd missing from its folder or from OUT/recordings/ (what `rerun server -d` serves)."""
     log = tmp_path / "invocations.log"
     armed = tmp_path / "armed"
     wrapper = tmp_path / "esd-replay"
-    # The real binary, SIGKILLed 0.5 s into its first run on rec2 (the wrapper's PID is the
-    # binary's after exec).
+    # The real binary (the wrapper's PID is the binary's after exec), SIGKILLed on its first run
+    # on rec2 as soon as it has the recording open (mapped or as a file descriptor): mid-run.
     wrapper.write_text(f"""#!/usr/bin/env bash
-if [ "$1" = eval ] && [[ " $* " == *"/rec2.mcap "* ]] && mkdir {armed} 2>/dev/null; then
-  ( sleep 0.5; if kill -9 $$ 2>/dev/null; then echo "killed $$" >> {log}; else echo "missed $$" >> {log}; fi ) &
+if [ "$1" = replay ] && [[ " $* " == *"/rec2.mcap "* ]] && mkdir {armed} 2>/dev/null; then
+  ( for i in $(seq 1000); do
+      if grep -qs rec2.mcap /proc/$$/maps || ls -l /proc/$$/fd 2>/dev/null | grep -q rec2.mcap; then
+        kill -9 $$ && echo "killed $$" >> {log}; exit
+      fi
+      sleep 0.01
+    done; echo "missed $$" >> {log} ) &
 fi
 echo "run $$ $1 $*" >> {log}
 exec {esd_bin} "$@"
 """)
     wrapper.chmod(0o755)
     out = tmp_path / "out"
-    r = ray_run(data["manifest"], out, str(wrapper))
+    r = ray_run(data["manifest"], out, str(wrapper), "--command", "replay")
     assert r.returncode == 0, r.stderr
     lines = log.read_text().splitlines()
     assert any(line.startswith("killed") for line in lines), f"the kill did not happen: {lines}"
-    evals = [line for line in lines if line.split()[2] == "eval"]
+    replays = [line for line in lines if line.startswith("run ") and line.split()[2] == "replay"]
     for rec in data["recordings"]:
-        runs = [line for line in evals if f"{rec} " in line + " "]
+        runs = [line for line in replays if f"{rec} " in line + " "]
         assert len(runs) == (2 if rec.name == "rec2.mcap" else 1), (rec, runs)
     assert without_report_paths(load(out / "dataset.json")) == without_report_paths(baseline["dataset"])
     procedures = load(out / "procedures.json")
     assert [p["status"] for p in procedures] == ["done"] * 4
-    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == sorted(p["id"] for p in procedures)
+    ids = sorted(p["id"] for p in procedures)
+    assert sorted(p.name for p in out.iterdir() if p.is_dir() and p.name != "recordings") == ids
+    assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary folders left"
+    for i in ids:
+        rrd = out / i / f"{i}.rrd"
+        assert rrd.stat().st_size > 0
+        assert (out / "recordings" / rrd.name).stat().st_ino == rrd.stat().st_ino
 
 
 def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
     """Catches: a procedure that cannot run stopping the whole run, or vanishing from the
     dataset without its error; an exit code of 0 when some failed."""
+    # Not an MCAP file: esd-replay reads no frame and reports the damage.
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(b"this is not an MCAP file\n" * 100)
+    # Cut short: the frames before the cut are recovered, the damage is listed.
+    truncated = tmp_path / "truncated.mcap"
+    whole = data["recordings"][2].read_bytes()
+    truncated.write_bytes(whole[: len(whole) * 2 // 3])
     manifest = tmp_path / "manifest.txt"
     manifest.write_text(f"{data['recordings'][0]}\n{damaged.name}\nmissing.mcap\n"
-                        f"{data['recordings'][1]}\n")
+                        f"{truncated.name}\n{data['recordings'][1]}\n")
     out = tmp_path / "out"
     r = ray_run(manifest, out, esd_bin)
     assert r.returncode == 1, r.stderr
+    # The driver's failure: the missing file, with its error.
     failures = load(out / "failures.json")
-    assert [f["source"] for f in failures] == [f"{manifest}:2", f"{manifest}:3"]
-    assert failures[0]["recordings"] == [str(damaged)]
-    assert "exited 1 without a report" in failures[0]["error"]
-    assert "MCAP" in failures[0]["error"] or "magic" in failures[0]["error"], failures[0]
-    assert failures[1]["error"] == f"not found: {tmp_path / 'missing.mcap'}"
+    assert failures == [{"source": f"{manifest}:3", "recordings": [str(tmp_path / "missing.mcap")],
+                         "error": f"not found: {tmp_path / 'missing.mcap'}"}]
+    procedures = load(out / "procedures.json")
+    assert [p["status"] for p in procedures] == ["done", "done", "failed", "done", "done"]
+    # The dataset: every recording with a report, the missing one and the unreadable one among
+    # the failures with their errors, the truncated one among the damaged.
     dataset = load(out / "dataset.json")
     assert [r["recording"] for r in dataset["recordings"]] == \
-        [str(data["recordings"][0]), str(data["recordings"][1])]
-    assert all(r["frames"] > 0 for r in dataset["recordings"])
-    assert dataset["failures"] == failures
-    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "failed", "done"]
+        [str(data["recordings"][0]), str(damaged), str(truncated), str(data["recordings"][1])]
+    assert dataset["failures"][0] == failures[0]
+    assert dataset["failures"][1]["recordings"] == [str(damaged)]
+    assert dataset["failures"][1]["error"].startswith("no frame could be read (damage: ")
+    assert len(dataset["failures"]) == 2, dataset["failures"]
+    assert dataset["damaged"] == [str(damaged), str(truncated)]
+    by_name = {r["recording"]: r for r in dataset["recordings"]}
+    assert by_name[str(truncated)]["frames_total"] > 0
+    assert all(by_name[str(data["recordings"][i])]["frames"] == 10 for i in (0, 1))
     assert "failed: " in r.stdout
 
 
