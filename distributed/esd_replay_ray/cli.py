@@ -23,34 +23,24 @@ class UsageError(Exception):
     """A bad argument (exit 2)."""
 
 
-def _positive_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}")
-    return v
+def _at_least(minimum, cast, what: str):
+    """An argparse type: ``cast`` of the argument, refused below ``minimum`` (or not a number)."""
+
+    def parse(s: str):
+        try:
+            v = cast(s)
+        except ValueError:
+            v = None
+        if v is None or not v >= minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}")
+        return v
+
+    return parse
 
 
-def _non_negative_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected 0 or more, got {s!r}")
-    return v
-
-
-def _non_negative_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        v = -1.0
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected 0 or more, got {s!r}")
-    return v
+_positive_int = _at_least(1, int, "a positive integer")
+_non_negative_int = _at_least(0, int, "0 or more")
+_non_negative_float = _at_least(0.0, float, "0 or more")
 
 
 def _address(s: str) -> str:

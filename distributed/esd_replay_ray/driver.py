@@ -43,10 +43,16 @@ class RunOptions:
     version: str
 
 
-def _first_line(e: BaseException) -> str:
+def _task_error(e: BaseException, retries: int) -> str:
+    """What a task that raised is recorded with: a child killed or a worker lost on every attempt
+    (what Ray retries), or the task's own error (not retried)."""
+    from ray.exceptions import RayTaskError
+
     cause = getattr(e, "cause", None) or e
     text = str(cause).strip() or type(cause).__name__
-    return text.splitlines()[0] if isinstance(cause, ChildKilled) else " ".join(text.split())[:500]
+    if isinstance(cause, ChildKilled) or not isinstance(e, RayTaskError):
+        return f"failed {retries + 1} attempts: {text.splitlines()[0]}"
+    return f"task failed: {' '.join(text.split())[:500]}"
 
 
 def _start_ray(opts: RunOptions):
@@ -100,7 +106,7 @@ def _run_jobs(jobs: list[Job], opts: RunOptions, outcomes: dict[str, Outcome], t
                     outcome = ray.get(ref)
                 except ray.exceptions.RayError as e:
                     outcome = Outcome(job.id, job.files, "failed",
-                                      error=f"failed {opts.retries + 1} attempts: {_first_line(e)}")
+                                      error=_task_error(e, opts.retries))
                 outcomes[job.id] = outcome
                 failed += outcome.status == "failed"
                 bar.update(1)

@@ -218,6 +218,36 @@ exec {esd_bin} "$@"
         assert (out / "recordings" / rrd.name).stat().st_ino == rrd.stat().st_ino
 
 
+def test_a_task_killed_on_every_attempt_is_a_failure_and_the_run_goes_on(data, esd_bin, tmp_path):
+    """Catches: a procedure whose child dies on every retry stopping the run, retried without
+    end, or recorded without its error; an exit code of 0 when it failed."""
+    log = tmp_path / "invocations.log"
+    wrapper = tmp_path / "esd-replay"
+    # Every run on rec1 SIGKILLs the real binary (the wrapper's PID is the binary's after exec).
+    wrapper.write_text(f"""#!/usr/bin/env bash
+if [ "$1" = eval ] && [[ " $* " == *"/rec1.mcap "* ]]; then
+  echo "run $$" >> {log}; ( kill -9 $$ ) &
+fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in data["recordings"][:3]))
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, str(wrapper), "--retries", "1")
+    assert r.returncode == 1, r.stderr
+    assert len(log.read_text().splitlines()) == 2, "one run and one retry"
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "done"]
+    failures = load(out / "failures.json")
+    assert [f["recordings"] for f in failures] == [[str(data["recordings"][1])]]
+    assert failures[0]["error"].startswith("failed 2 attempts: esd-replay was killed by SIGKILL"), \
+        failures
+    dataset = load(out / "dataset.json")
+    assert [e["recording"] for e in dataset["recordings"]] == \
+        [str(data["recordings"][0]), str(data["recordings"][2])]
+    assert dataset["failures"] == failures
+
+
 def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
     """Catches: a procedure that cannot run stopping the whole run, or vanishing from the
     dataset without its error; an exit code of 0 when some failed."""
