@@ -335,13 +335,10 @@ fn failures_are_listed_and_the_others_merged() {
     assert_eq!(failures[0]["source"], "manifest.txt:3");
     assert_eq!(failures[0]["error"], "not found");
     assert_eq!(failures[1]["source"], garbage.display().to_string());
-    assert!(
-        failures[1]["error"]
-            .as_str()
-            .unwrap()
-            .contains("not a report"),
-        "{failures:#?}"
-    );
+    let error = failures[1]["error"].as_str().unwrap();
+    assert!(error.contains("not a report"), "{failures:#?}");
+    // Catches: the report's path said again in its error (the source names it).
+    assert!(!error.contains("garbage.json"), "{error}");
     assert_eq!(failures[2]["source"], failed.display().to_string());
     assert!(failures[2]["error"].as_str().unwrap().starts_with("2 of "));
     assert_eq!(dataset["reports"], 2);

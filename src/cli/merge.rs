@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use esd_replay::Error;
 use esd_replay::metrics::Metric;
 use esd_replay::output::merge::{Dataset, Failure, MergeOptions, RecordingReport};
 
@@ -56,7 +57,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Err(e) => failures.push(Failure {
                 source: path.display().to_string(),
                 recordings: Vec::new(),
-                error: e.to_string(),
+                // The source names the report already.
+                error: match e {
+                    Error::Report { message, .. } => message,
+                    e => e.to_string(),
+                },
             }),
         }
     }
