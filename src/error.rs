@@ -46,6 +46,8 @@ pub enum Error {
         path: PathBuf,
         problem: crate::model::ModelError,
     },
+    #[error("report {}: {message}", .path.display())]
+    Report { path: PathBuf, message: String },
     #[error("Rerun: {0}")]
     Rerun(String),
 }

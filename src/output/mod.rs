@@ -1,9 +1,10 @@
 //! Outputs: files written atomically and named safely, Rerun recordings (layout, blueprints,
-//! entity loggers, destinations, the replay sink, the robustness recording), and the report
-//! serialisers.
+//! entity loggers, destinations, the replay sink, the robustness recording), the report
+//! serialisers, and the dataset merged from many reports.
 
 pub mod atomic;
 pub mod colormap;
 pub mod file_name;
+pub mod merge;
 pub mod report;
 pub mod rerun;

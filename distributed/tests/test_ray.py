@@ -1,0 +1,309 @@
+"""esd-replay-ray on a real local Ray cluster (127.0.0.1) with the real esd-replay binary
+($ESD_REPLAY_BIN, set by `cargo test --release --test distributed`): four small synthetic
+recordings, merged by the Ray run and by hand, checked against aggregates computed here with
+numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+METRICS = {
+    "ade": ("trajectory", "image_px", "ade"),
+    "fde": ("trajectory", "image_px", "fde"),
+    "frechet": ("trajectory", "image_px", "frechet"),
+    "ade_128": ("trajectory", "model_128", "ade"),
+    "fde_128": ("trajectory", "model_128", "fde"),
+    "frechet_128": ("trajectory", "model_128", "frechet"),
+    "mae": ("confidence", "mae"),
+    "mse": ("confidence", "mse"),
+    "iou": ("confidence", "iou"),
+}
+# The esd-replay arguments of every run: the embedded engine (no ONNX Runtime needed) and the
+# checkout's models.
+ESD_ARGS = ["--backend", "tract", "--models", str(REPO / "models")]
+
+
+@pytest.fixture(scope="session")
+def esd_bin() -> str:
+    b = os.environ.get("ESD_REPLAY_BIN")
+    if not b:
+        pytest.fail("ESD_REPLAY_BIN is not set: run these via `cargo test --release --test distributed`")
+    return b
+
+
+def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, cwd=REPO, **kw)
+
+
+def ray_run(manifest: Path, out: Path, bin_: str, *extra: str) -> subprocess.CompletedProcess:
+    """One `esd-replay-ray run` with a local cluster of 2 CPUs."""
+    cmd = [Path(sys.executable).parent / "esd-replay-ray", "run", manifest, "--out", out,
+           "--num-cpus", "2", "--bin", bin_, *extra, "--", *ESD_ARGS]
+    r = run(cmd, timeout=300)
+    print(f"$ {' '.join(map(str, cmd))}\n-> {r.returncode}\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+@pytest.fixture(scope="session")
+def data(tmp_path_factory, esd_bin) -> dict:
+    """Four synthetic recordings (different seeds, so different scenes and clip ids) and their
+    manifest, with relative paths."""
+    d = tmp_path_factory.mktemp("recordings")
+    recs = []
+    for i in range(4):
+        rec = d / f"rec{i}.mcap"
+        r = run([esd_bin, "synth", "-o", rec, "--frames", "20", "--size", "160x128",
+                 "--fps", "2", "--seed", str(11 + i)])
+        assert r.returncode == 0, r.stderr
+        recs.append(rec)
+    manifest = d / "manifest.txt"
+    manifest.write_text("# four procedures\n" + "".join(f"{r.name}\n" for r in recs))
+    return {"dir": d, "recordings": recs, "manifest": manifest}
+
+
+@pytest.fixture(scope="session")
+def baseline(tmp_path_factory, data, esd_bin) -> dict:
+    """The fault-free Ray run."""
+    out = tmp_path_factory.mktemp("ray") / "out"
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    return {"out": out, "dataset": load(out / "dataset.json"), "stdout": r.stdout}
+
+
+def load(path: Path):
+    return json.loads(Path(path).read_text())
+
+
+def without_report_paths(dataset: dict) -> dict:
+    """The dataset less where each report was read from (the only field that names the run's
+    folders)."""
+    d = json.loads(json.dumps(dataset))
+    for r in d["recordings"]:
+        r.pop("report")
+    return d
+
+
+def value(frame: dict, path: tuple) -> float | None:
+    """A frame's metric: None when the frame has no such metric, NaN when it was written as
+    null (JSON has no NaN)."""
+    v = frame.get(path[0])
+    if v is None:
+        return None
+    for k in path[1:]:
+        v = v[k]
+    return math.nan if v is None else float(v)
+
+
+def summary(values: list[float]) -> dict:
+    v = np.array(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    out = {"count": int(finite.size), "skipped": int(v.size - finite.size)}
+    if finite.size:
+        out.update(mean=float(np.mean(finite)), median=float(np.median(finite)),
+                   p90=float(np.percentile(finite, 90)), max=float(np.max(finite)))
+    return out
+
+
+def assert_summaries(got: dict, frames: list[dict], what: str) -> None:
+    for name, path in METRICS.items():
+        values = [x for f in frames if (x := value(f, path)) is not None]
+        if not values:
+            assert name not in got, f"{what}: {name} without values"
+            continue
+        want = summary(values)
+        have = got[name]
+        assert have["count"] == want["count"] and have["skipped"] == want["skipped"], (what, name)
+        for k in ("mean", "median", "p90", "max"):
+            assert math.isclose(have[k], want[k], rel_tol=1e-12, abs_tol=1e-12), \
+                f"{what} {name} {k}: {have[k]} != numpy's {want[k]}"
+
+
+def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, esd_bin, tmp_path):
+    """Catches: a dataset figure computed as a mean of per-recording means (or a median of
+    medians), frames lost or counted twice on the way through Ray, a per-clip table that mixes
+    recordings, worst frames ranked per recording instead of across the dataset."""
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    reports = []
+    for rec in data["recordings"]:
+        rep = seq / f"{rec.stem}.json"
+        r = run([esd_bin, "eval", rec, "--workers", "1", "--json", rep, *ESD_ARGS])
+        assert r.returncode == 0, r.stderr
+        reports.append(rep)
+    r = run([esd_bin, "merge", *reports, "--json", seq / "dataset.json"])
+    assert r.returncode == 0, r.stderr
+    by_hand = load(seq / "dataset.json")
+    ray = baseline["dataset"]
+    assert without_report_paths(ray) == without_report_paths(by_hand)
+
+    # Against numpy over every frame of every recording.
+    per_rec = {";".join(load(p)["recordings"]): load(p)["frames"] for p in reports}
+    scored = {k: [f for f in v if "trajectory" in f or "confidence" in f]
+              for k, v in per_rec.items()}
+    every = [f for frames in scored.values() for f in frames]
+    assert len(every) > 20, "the recordings must have annotated frames for this test to mean anything"
+    assert ray["frames"] == len(every)
+    assert ray["frames_total"] == sum(len(v) for v in per_rec.values())
+    assert_summaries(ray["metrics"], every, "dataset")
+    assert [r["recording"] for r in ray["recordings"]] == [str(p) for p in data["recordings"]]
+    for entry in ray["recordings"]:
+        assert_summaries(entry["metrics"], scored[entry["recording"]], entry["recording"])
+    clips = {}
+    for rec, frames in scored.items():
+        for f in frames:
+            clips.setdefault((rec, f.get("clip")), []).append(f)
+    assert {(c["recording"], c.get("clip")) for c in ray["clips"]} == set(clips)
+    for c in ray["clips"]:
+        assert_summaries(c["metrics"], clips[(c["recording"], c.get("clip"))], str(c["clip"]))
+    ade = [(-v, i, f["frame"], rec) for i, (rec, frames) in enumerate(scored.items())
+           for f in frames if (v := value(f, METRICS["ade_128"])) is not None and math.isfinite(v)]
+    ranked = sorted(ade)[:10]
+    assert [(w["recording"], w["frame"], w["value"]) for w in ray["worst"]] == \
+        [(rec, frame, -v) for v, _, frame, rec in ranked]
+    # The driver printed the dataset table.
+    assert "Mean per recording and over the dataset" in baseline["stdout"]
+
+
+def test_sigkilled_task_is_retried(data, baseline, esd_bin, tmp_path):
+    """Catches: a task whose esd-replay was SIGKILLed recorded as failed (not retried), its
+    half-written outputs left in the results, or a procedure run or merged twice. The run is a
+    replay (the same per-frame metrics as eval, so the same dataset): also catches a replay's
+    .rrd missing from its folder or from OUT/recordings/ (what `rerun server -d` serves)."""
+    log = tmp_path / "invocations.log"
+    armed = tmp_path / "armed"
+    wrapper = tmp_path / "esd-replay"
+    # The real binary (the wrapper's PID is the binary's after exec), SIGKILLed on its first run
+    # on rec2 as soon as it has the recording open (mapped or as a file descriptor): mid-run.
+    wrapper.write_text(f"""#!/usr/bin/env bash
+if [ "$1" = replay ] && [[ " $* " == *"/rec2.mcap "* ]] && mkdir {armed} 2>/dev/null; then
+  ( for i in $(seq 1000); do
+      if grep -qs rec2.mcap /proc/$$/maps || ls -l /proc/$$/fd 2>/dev/null | grep -q rec2.mcap; then
+        kill -9 $$ && echo "killed $$" >> {log}; exit
+      fi
+      sleep 0.01
+    done; echo "missed $$" >> {log} ) &
+fi
+echo "run $$ $1 $*" >> {log}
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    out = tmp_path / "out"
+    r = ray_run(data["manifest"], out, str(wrapper), "--command", "replay")
+    assert r.returncode == 0, r.stderr
+    lines = log.read_text().splitlines()
+    assert any(line.startswith("killed") for line in lines), f"the kill did not happen: {lines}"
+    replays = [line for line in lines if line.startswith("run ") and line.split()[2] == "replay"]
+    for rec in data["recordings"]:
+        runs = [line for line in replays if f"{rec} " in line + " "]
+        assert len(runs) == (2 if rec.name == "rec2.mcap" else 1), (rec, runs)
+    assert without_report_paths(load(out / "dataset.json")) == without_report_paths(baseline["dataset"])
+    procedures = load(out / "procedures.json")
+    assert [p["status"] for p in procedures] == ["done"] * 4
+    ids = sorted(p["id"] for p in procedures)
+    assert sorted(p.name for p in out.iterdir() if p.is_dir() and p.name != "recordings") == ids
+    assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary folders left"
+    for i in ids:
+        rrd = out / i / f"{i}.rrd"
+        assert rrd.stat().st_size > 0
+        assert (out / "recordings" / rrd.name).stat().st_ino == rrd.stat().st_ino
+
+
+def test_a_task_killed_on_every_attempt_is_a_failure_and_the_run_goes_on(data, esd_bin, tmp_path):
+    """Catches: a procedure whose child dies on every retry stopping the run, retried without
+    end, or recorded without its error; an exit code of 0 when it failed."""
+    log = tmp_path / "invocations.log"
+    wrapper = tmp_path / "esd-replay"
+    # Every run on rec1 SIGKILLs the real binary (the wrapper's PID is the binary's after exec).
+    wrapper.write_text(f"""#!/usr/bin/env bash
+if [ "$1" = eval ] && [[ " $* " == *"/rec1.mcap "* ]]; then
+  echo "run $$" >> {log}; ( kill -9 $$ ) &
+fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in data["recordings"][:3]))
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, str(wrapper), "--retries", "1")
+    assert r.returncode == 1, r.stderr
+    assert len(log.read_text().splitlines()) == 2, "one run and one retry"
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "done"]
+    failures = load(out / "failures.json")
+    assert [f["recordings"] for f in failures] == [[str(data["recordings"][1])]]
+    assert failures[0]["error"].startswith("failed 2 attempts: esd-replay was killed by SIGKILL"), \
+        failures
+    dataset = load(out / "dataset.json")
+    assert [e["recording"] for e in dataset["recordings"]] == \
+        [str(data["recordings"][0]), str(data["recordings"][2])]
+    assert dataset["failures"] == failures
+
+
+def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
+    """Catches: a procedure that cannot run stopping the whole run, or vanishing from the
+    dataset without its error; an exit code of 0 when some failed."""
+    # Not an MCAP file: esd-replay reads no frame and reports the damage.
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(b"this is not an MCAP file\n" * 100)
+    # Cut short: the frames before the cut are recovered, the damage is listed.
+    truncated = tmp_path / "truncated.mcap"
+    whole = data["recordings"][2].read_bytes()
+    truncated.write_bytes(whole[: len(whole) * 2 // 3])
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text(f"{data['recordings'][0]}\n{damaged.name}\nmissing.mcap\n"
+                        f"{truncated.name}\n{data['recordings'][1]}\n")
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, esd_bin)
+    assert r.returncode == 1, r.stderr
+    # The driver's failure: the missing file, with its error.
+    failures = load(out / "failures.json")
+    assert failures == [{"source": f"{manifest}:3", "recordings": [str(tmp_path / "missing.mcap")],
+                         "error": f"not found: {tmp_path / 'missing.mcap'}"}]
+    procedures = load(out / "procedures.json")
+    assert [p["status"] for p in procedures] == ["done", "done", "failed", "done", "done"]
+    # The dataset: every recording with a report, the missing one and the unreadable one among
+    # the failures with their errors, the truncated one among the damaged.
+    dataset = load(out / "dataset.json")
+    assert [r["recording"] for r in dataset["recordings"]] == \
+        [str(data["recordings"][0]), str(damaged), str(truncated), str(data["recordings"][1])]
+    assert dataset["failures"][0] == failures[0]
+    assert dataset["failures"][1]["recordings"] == [str(damaged)]
+    assert dataset["failures"][1]["error"].startswith("no frame could be read (damage: ")
+    assert len(dataset["failures"]) == 2, dataset["failures"]
+    assert dataset["damaged"] == [str(damaged), str(truncated)]
+    by_name = {r["recording"]: r for r in dataset["recordings"]}
+    assert by_name[str(truncated)]["frames_total"] > 0
+    assert all(by_name[str(data["recordings"][i])]["frames"] == 10 for i in (0, 1))
+    assert "failed: " in r.stdout
+
+
+def test_resume_does_no_work_and_redoes_what_changed(data, baseline, esd_bin):
+    """Catches: a rerun that recomputes everything, or one that trusts a result folder whose
+    report is gone or changed since."""
+    out = baseline["out"]
+    first = {p: (out / p / "report.json").stat().st_mtime_ns
+             for p in [d.name for d in out.iterdir() if d.is_dir()]}
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["skipped"] * 4
+    assert {p: (out / p / "report.json").stat().st_mtime_ns for p in first} == first
+    assert load(out / "dataset.json") == baseline["dataset"]
+
+    # One result gone, one report edited since: those two are redone, the others kept.
+    ids = [p["id"] for p in load(out / "procedures.json")]
+    shutil.rmtree(out / ids[0])
+    edited = out / ids[3] / "report.json"
+    edited.write_text(edited.read_text().replace('"frames_total"', '"frames_total" ', 1))
+    r = ray_run(data["manifest"], out, esd_bin)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "skipped", "skipped", "done"]
+    assert load(out / "dataset.json") == baseline["dataset"]
