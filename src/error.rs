@@ -11,6 +11,8 @@ pub enum Error {
         path: PathBuf,
         cause: std::io::Error,
     },
+    #[error("{}: {why}", .path.display())]
+    NotMcap { path: PathBuf, why: NotMcap },
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
     #[error("MCAP: {0}")]
@@ -70,6 +72,17 @@ impl Error {
     pub fn invalid(message: impl Into<String>) -> Self {
         Error::InvalidArgument(message.into())
     }
+}
+
+/// Why a path given as a recording is none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum NotMcap {
+    #[error("is a directory, not an MCAP file")]
+    Directory,
+    #[error("is empty, not an MCAP file")]
+    Empty,
+    #[error("is not an MCAP file (it does not start with the MCAP magic bytes)")]
+    NoMagic,
 }
 
 fn list_or_none(items: &[String]) -> String {

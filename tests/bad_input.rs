@@ -67,8 +67,11 @@ fn an_image_override_matching_nothing_is_refused_with_the_channels_it_could_have
         .output()
         .unwrap();
     let msg = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{msg}");
-    assert!(msg.contains("no channel plays the image role"), "{msg}");
+    assert_eq!(out.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("--topics image=/camera/nope matches no channel"),
+        "{msg}"
+    );
     // the demo's real image channel is listed so the user can correct the override
     assert!(msg.contains("/endoscope/image/compressed"), "{msg}");
     assert_no_file(&rrd);
@@ -76,7 +79,7 @@ fn an_image_override_matching_nothing_is_refused_with_the_channels_it_could_have
 
 /// Bug caught: a selection past the recording's end gave an empty report and exit code 0.
 #[test]
-fn a_selection_past_the_end_is_refused_and_writes_no_report() {
+fn a_selection_past_the_end_is_refused_with_the_recordings_span() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("eval.json");
     let out = bin()
@@ -88,9 +91,49 @@ fn a_selection_past_the_end_is_refused_and_writes_no_report() {
         .output()
         .unwrap();
     let msg = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{msg}");
-    assert!(msg.contains("the selection holds no image frame"), "{msg}");
+    assert_eq!(out.status.code(), Some(2), "{msg}");
+    assert!(msg.contains("--start/--end select nothing"), "{msg}");
+    // the demo is 30 s long: its span is in the message
+    assert!(
+        msg.contains("span 29.9") || msg.contains("span 30.0"),
+        "{msg}"
+    );
     assert_no_file(&json);
+}
+
+/// Bug caught: a path that is no recording said `No such device (os error 19)` (a directory),
+/// repeated its cause (a missing file), or read as a recording without channels (not MCAP).
+#[test]
+fn paths_that_are_no_recording_say_what_they_are_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let png = common::repo_root().join("tests/fixtures/onnx/pattern.png");
+    let missing = dir.path().join("missing.mcap");
+    for (path, needle) in [
+        (dir.path().to_path_buf(), "is a directory, not an MCAP file"),
+        (empty.clone(), "is empty, not an MCAP file"),
+        (
+            png,
+            "is not an MCAP file (it does not start with the MCAP magic bytes)",
+        ),
+        (missing.clone(), "No such file or directory"),
+    ] {
+        let out = bin()
+            .arg("replay")
+            .arg(&path)
+            .arg("-o")
+            .arg(dir.path().join("out.rrd"))
+            .output()
+            .unwrap();
+        let msg = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{}: {msg}", path.display());
+        assert!(msg.contains(needle), "{msg}");
+        assert!(msg.contains(&path.display().to_string()), "{msg}");
+        assert_eq!(msg.trim().lines().count(), 1, "one line: {msg}");
+        assert_eq!(msg.matches(needle).count(), 1, "the cause said once: {msg}");
+        assert!(!dir.path().join("out.rrd").exists());
+    }
 }
 
 /// Bug caught: `--start` after `--end` panicked inside the reader (an inverted BTreeMap range).

@@ -350,32 +350,29 @@ fn failures_are_listed_and_the_others_merged() {
     );
 }
 
-/// Catches: a recording of which no frame could be read (not an MCAP file: esd-replay still
-/// writes a report, with the damage) passing as a recording that merely had no annotations.
+/// Catches: a report of which no frame could be read (esd-replay itself now refuses such a run,
+/// but a report from another version, or edited, can still say so) passing as a recording that
+/// merely had no annotations.
 #[test]
 fn a_recording_without_frames_is_a_failure() {
     let r = reports();
     let junk = r.dir.path().join("junk.mcap");
-    std::fs::write(&junk, b"not an MCAP file\n".repeat(64)).unwrap();
+    let mut report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&r.a).unwrap()).unwrap();
+    report["recordings"] = serde_json::json!([junk.display().to_string()]);
+    report["frames"] = serde_json::json!([]);
+    report["frames_total"] = 0.into();
+    report["frames_annotated"] = 0.into();
+    report["problems"] = serde_json::json!({"BadRecord": 3});
     let json = r.dir.path().join("junk.json");
-    bin()
-        .arg("eval")
-        .arg(&junk)
-        .args(["--backend", "tract", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
+    std::fs::write(&json, serde_json::to_vec(&report).unwrap()).unwrap();
     let (dataset, out) = merge(&[&r.a, &json], &[]);
     assert_eq!(out.status.code(), Some(1));
     let failures = dataset["failures"].as_array().unwrap();
     assert_eq!(failures.len(), 1, "{failures:#?}");
     assert_eq!(failures[0]["source"], json.display().to_string());
     let error = failures[0]["error"].as_str().unwrap();
-    assert!(
-        error.starts_with("no frame could be read (damage: "),
-        "{error}"
-    );
-    assert!(error.contains("BadRecord"), "{error}");
+    assert_eq!(error, "no frame could be read (damage: BadRecord 3)");
     assert_eq!(dataset["damaged"][0], junk.display().to_string());
 }
 

@@ -77,6 +77,17 @@ fn truncation_sweep_never_panics_and_never_loses_frames_as_the_cut_moves_later()
     let mut previous = 0;
     for i in 0..=50 {
         let cut = bytes.len() * i / 50;
+        if cut < 8 {
+            // Shorter than the magic: refused when opened, as no recording.
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("cut.mcap");
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            assert!(matches!(
+                Recording::open(&[&path]),
+                Err(esd_replay::Error::NotMcap { .. })
+            ));
+            continue;
+        }
         let (n, problems) = count_frames(&bytes[..cut]);
         assert!(
             n >= previous,
@@ -84,8 +95,7 @@ fn truncation_sweep_never_panics_and_never_loses_frames_as_the_cut_moves_later()
         );
         if i < 50 {
             assert!(
-                problems.count(ProblemKind::Truncated) + problems.count(ProblemKind::BadRecord) > 0
-                    || cut < 8,
+                problems.count(ProblemKind::Truncated) + problems.count(ProblemKind::BadRecord) > 0,
                 "cut at {cut} reported no truncation: {problems:?}"
             );
         }

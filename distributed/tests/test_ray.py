@@ -251,7 +251,7 @@ exec {esd_bin} "$@"
 def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
     """Catches: a procedure that cannot run stopping the whole run, or vanishing from the
     dataset without its error; an exit code of 0 when some failed."""
-    # Not an MCAP file: esd-replay reads no frame and reports the damage.
+    # Not an MCAP file: esd-replay refuses it (exit 1, no report): a failure with its error.
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(b"this is not an MCAP file\n" * 100)
     # Cut short: the frames before the cut are recovered, the damage is listed.
@@ -264,22 +264,22 @@ def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):
     out = tmp_path / "out"
     r = ray_run(manifest, out, esd_bin)
     assert r.returncode == 1, r.stderr
-    # The driver's failure: the missing file, with its error.
+    # The driver's failures: the unreadable file and the missing one, each with its error.
     failures = load(out / "failures.json")
-    assert failures == [{"source": f"{manifest}:3", "recordings": [str(tmp_path / "missing.mcap")],
-                         "error": f"not found: {tmp_path / 'missing.mcap'}"}]
+    assert [f["source"] for f in failures] == [f"{manifest}:2", f"{manifest}:3"], failures
+    assert failures[0]["recordings"] == [str(damaged)]
+    assert "is not an MCAP file" in failures[0]["error"], failures[0]
+    assert failures[1] == {"source": f"{manifest}:3", "recordings": [str(tmp_path / "missing.mcap")],
+                           "error": f"not found: {tmp_path / 'missing.mcap'}"}
     procedures = load(out / "procedures.json")
-    assert [p["status"] for p in procedures] == ["done", "done", "failed", "done", "done"]
-    # The dataset: every recording with a report, the missing one and the unreadable one among
-    # the failures with their errors, the truncated one among the damaged.
+    assert [p["status"] for p in procedures] == ["done", "failed", "failed", "done", "done"]
+    # The dataset: every recording with a report, the two failures with their errors, the
+    # truncated one among the damaged.
     dataset = load(out / "dataset.json")
     assert [r["recording"] for r in dataset["recordings"]] == \
-        [str(data["recordings"][0]), str(damaged), str(truncated), str(data["recordings"][1])]
-    assert dataset["failures"][0] == failures[0]
-    assert dataset["failures"][1]["recordings"] == [str(damaged)]
-    assert dataset["failures"][1]["error"].startswith("no frame could be read (damage: ")
-    assert len(dataset["failures"]) == 2, dataset["failures"]
-    assert dataset["damaged"] == [str(damaged), str(truncated)]
+        [str(data["recordings"][0]), str(truncated), str(data["recordings"][1])]
+    assert dataset["failures"] == failures
+    assert dataset["damaged"] == [str(truncated)]
     by_name = {r["recording"]: r for r in dataset["recordings"]}
     assert by_name[str(truncated)]["frames_total"] > 0
     assert all(by_name[str(data["recordings"][i])]["frames"] == 10 for i in (0, 1))

@@ -12,7 +12,6 @@ use super::pool::{PoolOptions, PoolStats, run_pool};
 use crate::error::{Error, Result};
 use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
 use crate::recording::assemble::{AssembleOptions, Frame, Frames, context_window_ns};
-use crate::recording::profile::Role;
 use crate::recording::source::problems::ProblemLog;
 use crate::recording::stream::Recording;
 
@@ -177,25 +176,8 @@ impl Prepared {
             &self.recording,
             cfg.assemble.clone().with_context_offsets_s(offsets),
         );
-        let channels_seen = frames.channels_seen().to_vec();
-        let roles_missed: Vec<String> = Role::ALL
-            .iter()
-            .filter(|r| !frames.roles().contains_key(r))
-            .map(|r| r.name().to_owned())
-            .collect();
-        let no_frames = |reason: &str| Error::NoFrames {
-            reason: reason.to_owned(),
-            channels_seen: channels_seen.clone(),
-            roles_missed: roles_missed.clone(),
-        };
-        if !frames.roles().contains_key(&Role::Image) {
-            return Err(no_frames("no channel plays the image role"));
-        }
-        if frames.range_is_empty() {
-            return Err(Error::invalid(
-                "the time range is empty: --start resolves after --end",
-            ));
-        }
+        frames.check_selection()?;
+        let nothing_read = frames.no_frames("the selection holds no image frame");
         on_start(frames.expected_frames());
         let started = Instant::now();
         let make_worker = |_w: usize| -> Result<Processor> {
@@ -222,7 +204,7 @@ impl Prepared {
             stop,
         )?;
         if assembled == 0 && !pool.stopped {
-            return Err(no_frames("the selection holds no image frame"));
+            return Err(nothing_read);
         }
         Ok(RunOutcome {
             pool,

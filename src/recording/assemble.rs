@@ -6,6 +6,7 @@ use std::io::Cursor;
 use std::sync::Arc;
 
 use crate::annotation::{AnnotationProblem, DissectionAnnotation, validate};
+use crate::error::Error;
 use crate::recording::messages::{
     CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, PixelError, TipPoseMsg,
     check_raw_layout,
@@ -192,6 +193,8 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), PixelError> {
 struct Prepass {
     channels: Vec<ChannelInfo>,
     start_ns: u64,
+    /// The last message's log time (0 when nothing was read).
+    end_ns: u64,
     annotated: BTreeMap<u64, u64>,
     /// Messages per topic over all files, when every file's summary counts them.
     topic_counts: Option<BTreeMap<String, u64>>,
@@ -207,6 +210,8 @@ pub struct Frames<'a> {
     options: AssembleOptions,
     /// Every channel of the recordings, as `topic (schema, message encoding)`.
     channels_seen: Vec<String>,
+    /// The recordings' first and last message log times.
+    span_ns: (u64, u64),
     range: (u64, u64),
     /// Annotated image timestamp → the log time its annotation arrives at (from the first pass).
     annotated: BTreeMap<u64, u64>,
@@ -297,6 +302,7 @@ impl<'a> Frames<'a> {
                 .iter()
                 .map(|c| format!("{} ({}, {})", c.topic, c.schema, c.message_encoding))
                 .collect(),
+            span_ns: (pre.start_ns, pre.end_ns),
             range,
             annotated: pre.annotated,
             matched: BTreeSet::new(),
@@ -334,9 +340,60 @@ impl<'a> Frames<'a> {
         self.expected_frames
     }
 
-    /// Whether the time range selects nothing (its start resolves after its end).
-    pub fn range_is_empty(&self) -> bool {
-        self.range.0 > self.range.1
+    /// The recordings' first and last message log times (what `--start`/`--end` select from).
+    pub fn span_ns(&self) -> (u64, u64) {
+        self.span_ns
+    }
+
+    /// Refuses, before any frame is read, a selection that can yield no frame: a `--topics`
+    /// override that matches no channel, no channel for the image role, a time range that is
+    /// empty or lies outside the recordings. Bad arguments are [`Error::InvalidArgument`].
+    pub fn check_selection(&self) -> Result<(), Error> {
+        let channels = if self.channels_seen.is_empty() {
+            "none".to_owned()
+        } else {
+            self.channels_seen.join(", ")
+        };
+        for (role, topic) in &self.options.topics {
+            if self.roles.get(role) != Some(topic) {
+                return Err(Error::invalid(format!(
+                    "--topics {}={topic} matches no channel of a fitting schema; the channels: \
+                     {channels}",
+                    role.name()
+                )));
+            }
+        }
+        if !self.roles.contains_key(&Role::Image) {
+            return Err(self.no_frames("no channel plays the image role"));
+        }
+        if self.range.0 > self.range.1 {
+            return Err(Error::invalid(
+                "the time range is empty: --start resolves after --end",
+            ));
+        }
+        let (first, last) = self.span_ns;
+        if self.range.0 > last || self.range.1 < first {
+            return Err(Error::invalid(format!(
+                "--start/--end select nothing: the recordings span {:.3} s (log times {first} to \
+                 {last} ns); --start and --end take seconds from the start or absolute \
+                 nanoseconds",
+                last.saturating_sub(first) as f64 / 1e9
+            )));
+        }
+        Ok(())
+    }
+
+    /// The error of a run that yielded no frame: `reason`, the channels seen, the roles missed.
+    pub fn no_frames(&self, reason: &str) -> Error {
+        Error::NoFrames {
+            reason: reason.to_owned(),
+            channels_seen: self.channels_seen.clone(),
+            roles_missed: Role::ALL
+                .iter()
+                .filter(|r| !self.roles.contains_key(r))
+                .map(|r| r.name().to_owned())
+                .collect(),
+        }
     }
 
     /// Annotations in the recording (whether or not their frames are selected).
@@ -645,7 +702,7 @@ impl Iterator for Frames<'_> {
 fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
     let mut channels: Vec<ChannelInfo> = Vec::new();
     let mut by_topic: BTreeMap<String, BTreeMap<u64, u64>> = BTreeMap::new();
-    let mut start_ns = u64::MAX;
+    let (mut start_ns, mut end_ns) = (u64::MAX, 0u64);
     let mut topic_counts: Option<BTreeMap<String, u64>> = Some(BTreeMap::new());
     for file in &recording.files {
         let mut registry = SchemaRegistry::default();
@@ -677,6 +734,9 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
         if let Some(t) = probe.start_time_ns() {
             start_ns = start_ns.min(t);
         }
+        if let Some(t) = probe.end_time_ns() {
+            end_ns = end_ns.max(t);
+        }
         let source = match annotation_topics {
             Some(topics) => Source::new(
                 file,
@@ -689,6 +749,7 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
         };
         for raw in source {
             start_ns = start_ns.min(raw.log_time_ns);
+            end_ns = end_ns.max(raw.log_time_ns);
             if seen.insert(raw.channel.id) {
                 channels.push(ChannelInfo::of(&raw.channel));
             }
@@ -714,6 +775,7 @@ fn prepass(recording: &Recording, options: &AssembleOptions) -> Prepass {
     Prepass {
         channels,
         start_ns: if start_ns == u64::MAX { 0 } else { start_ns },
+        end_ns,
         annotated,
         topic_counts,
     }

@@ -12,7 +12,7 @@ use std::collections::{BTreeMap, BTreeSet, BinaryHeap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, NotMcap, Result};
 use problems::{Location, ProblemKind, ProblemLog};
 pub use registry::{ChannelInfo, SchemaRegistry, resolve_roles};
 use summary::Summary;
@@ -27,10 +27,24 @@ pub struct McapFile {
 impl McapFile {
     pub fn open(path: impl AsRef<Path>) -> Result<McapFile> {
         let path = path.as_ref().to_path_buf();
+        let not_mcap = |why| Error::NotMcap {
+            path: path.clone(),
+            why,
+        };
+        let meta = std::fs::metadata(&path).map_err(|e| Error::io(&path, e))?;
+        if meta.is_dir() {
+            return Err(not_mcap(NotMcap::Directory));
+        }
+        if meta.len() == 0 {
+            return Err(not_mcap(NotMcap::Empty));
+        }
         let file = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
         // SAFETY: the map is read-only; a file truncated under us by another process is outside
         // what the tool guards against (as for every reader of memory-mapped recordings).
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(&path, e))?;
+        if !map.starts_with(walk::MAGIC) {
+            return Err(not_mcap(NotMcap::NoMagic));
+        }
         Ok(McapFile { path, map })
     }
 
@@ -136,6 +150,7 @@ pub struct Source<'a> {
     /// Messages per topic from the summary's statistics (indexed files).
     topic_counts: Option<BTreeMap<String, u64>>,
     summary_start_ns: Option<u64>,
+    summary_end_ns: Option<u64>,
     delivered: u64,
 }
 
@@ -181,6 +196,7 @@ impl<'a> Source<'a> {
             expected_messages: None,
             topic_counts: None,
             summary_start_ns: None,
+            summary_end_ns: None,
             delivered: 0,
         };
         match summary {
@@ -247,6 +263,7 @@ impl<'a> Source<'a> {
         let unfiltered =
             options.start_ns.is_none() && options.end_ns.is_none() && options.topics.is_none();
         self.summary_start_ns = summary.start_time_ns();
+        self.summary_end_ns = summary.end_time_ns();
         self.topic_counts = summary.stats.as_ref().map(|s| {
             let mut counts = BTreeMap::new();
             for (id, n) in &s.channel_message_counts {
@@ -284,6 +301,11 @@ impl<'a> Source<'a> {
     /// its chunk index).
     pub fn start_time_ns(&self) -> Option<u64> {
         self.summary_start_ns
+    }
+
+    /// The last message's log time, from the summary (indexed files).
+    pub fn end_time_ns(&self) -> Option<u64> {
+        self.summary_end_ns
     }
 
     pub fn problems(&self) -> &ProblemLog {

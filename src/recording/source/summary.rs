@@ -170,6 +170,14 @@ impl Summary {
             })
     }
 
+    /// The last message's log time: from the statistics, else the latest chunk's end.
+    pub fn end_time_ns(&self) -> Option<u64> {
+        self.stats
+            .as_ref()
+            .map(|s| s.message_end_time)
+            .or_else(|| self.chunk_indexes.iter().map(|c| c.message_end_time).max())
+    }
+
     /// Whether every chunk the index points at lies inside the file.
     pub fn chunks_inside(&self, file_len: usize) -> bool {
         self.chunk_indexes
