@@ -48,6 +48,9 @@ pub enum Error {
         path: PathBuf,
         problem: crate::model::ModelError,
     },
+    /// `--backend onnxruntime` without a usable library (the problem names the path tried).
+    #[error("--backend onnxruntime: {0}")]
+    OnnxRuntime(crate::model::ModelError),
     #[error("report {}: {message}", .path.display())]
     Report { path: PathBuf, message: String },
     #[error("Rerun: {0}")]

@@ -151,6 +151,31 @@ fn a_start_after_the_end_is_a_usage_error() {
     assert!(!msg.contains("panicked"), "{msg}");
 }
 
+/// Bug caught: a bad `--ort-lib` was reported as `model /nonexistent.so: ...` (as if it were a
+/// model) with exit code 1.
+#[test]
+fn a_bad_ort_lib_is_a_usage_error_that_names_the_library() {
+    let out = bin()
+        .arg("eval")
+        .arg(demo())
+        .args([
+            "--backend",
+            "onnxruntime",
+            "--ort-lib",
+            "/nonexistent/libonnxruntime.so",
+        ])
+        .output()
+        .unwrap();
+    let msg = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("--backend onnxruntime: cannot load the ONNX Runtime library /nonexistent/libonnxruntime.so"),
+        "{msg}"
+    );
+    assert!(!msg.contains("model /nonexistent"), "{msg}");
+    assert_eq!(msg.trim().lines().count(), 1, "{msg}");
+}
+
 fn assert_no_file(path: &Path) {
     let dir = path.parent().unwrap();
     let left: Vec<_> = std::fs::read_dir(dir)

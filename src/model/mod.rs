@@ -105,12 +105,7 @@ impl EngineOptions {
             BackendKind::Mock => (BackendKind::Mock, None, None),
             BackendKind::Onnxruntime => match ort(self.ort_lib.as_deref()) {
                 Ok(lib) => (BackendKind::Onnxruntime, Some(lib), None),
-                Err(problem) => {
-                    return Err(Error::model(
-                        self.ort_lib.clone().unwrap_or_default(),
-                        problem,
-                    ));
-                }
+                Err(problem) => return Err(Error::OnnxRuntime(problem)),
             },
             BackendKind::Auto => match ort(self.ort_lib.as_deref()) {
                 Ok(lib) => (BackendKind::Onnxruntime, Some(lib), None),
