@@ -14,6 +14,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
+use strum::VariantArray as _;
 
 use serde_json::Value;
 use sha2::{Digest, Sha256};
@@ -215,7 +216,7 @@ fn every_layout_of_the_official_writer_reads_as_the_original() {
     // Every role but an imported GT map (synth records none).
     assert_eq!(
         frames.roles.len(),
-        Role::ALL.len() - 1,
+        Role::VARIANTS.len() - 1,
         "{:?}",
         frames.roles
     );

@@ -3,6 +3,7 @@
 mod common;
 
 use std::path::Path;
+use strum::VariantArray as _;
 
 use common::{RawOut, demo, write_mcap};
 use esd_replay::annotation::DissectionAnnotation;
@@ -615,7 +616,7 @@ fn a_summary_without_schemas_or_channels_still_gives_every_role_and_frame() {
         .clone();
     assert_eq!(
         roles.len(),
-        Role::ALL.len() - 1,
+        Role::VARIANTS.len() - 1,
         "all but a GT map: {roles:?}"
     );
     let image_topic = topics::IMAGE_COMPRESSED.to_owned();

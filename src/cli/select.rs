@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use strum::VariantArray as _;
 
 use esd_replay::recording::assemble::{AssembleOptions, TimeBound};
 use esd_replay::recording::profile::Role;
@@ -30,8 +31,8 @@ fn parse_topic(s: &str) -> Result<(Role, String), String> {
     let (role, topic) = s
         .split_once('=')
         .ok_or_else(|| format!("expected ROLE=TOPIC, got {s:?}"))?;
-    let role = Role::parse(role.trim()).ok_or_else(|| {
-        let names: Vec<&str> = Role::ALL.iter().map(|r| r.name()).collect();
+    let role = role.trim().parse::<Role>().map_err(|_| {
+        let names: Vec<&str> = Role::VARIANTS.iter().map(|r| r.name()).collect();
         format!("unknown role {role:?}; roles: {}", names.join(", "))
     })?;
     Ok((role, topic.trim().to_owned()))

@@ -4,6 +4,7 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::io::Cursor;
 use std::sync::Arc;
+use strum::VariantArray as _;
 
 use crate::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use crate::error::Error;
@@ -388,7 +389,7 @@ impl<'a> Frames<'a> {
         Error::NoFrames {
             reason: reason.to_owned(),
             channels_seen: self.channels_seen.clone(),
-            roles_missed: Role::ALL
+            roles_missed: Role::VARIANTS
                 .iter()
                 .filter(|r| !self.roles.contains_key(r))
                 .map(|r| r.name().to_owned())

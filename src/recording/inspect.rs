@@ -3,6 +3,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
+use strum::VariantArray as _;
 
 use serde::Serialize;
 
@@ -249,7 +250,7 @@ pub fn render_text(r: &InspectReport) -> String {
         }
     }
     let _ = writeln!(out, "\nreplay uses:");
-    for role in Role::ALL {
+    for &role in Role::VARIANTS {
         let _ = writeln!(
             out,
             "  {:<14} {}",

@@ -16,9 +16,24 @@ pub enum WireEncoding {
     Json,
 }
 
-/// What a channel carries for the replay.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+/// What a channel carries for the replay (`Role::VARIANTS` in this order; named in snake_case,
+/// `"joints_left"`, as in `--topics` and the reports).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    strum::VariantArray,
+    strum::IntoStaticStr,
+    strum::EnumString,
+)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum Role {
     Image,
     JointsLeft,
@@ -31,32 +46,8 @@ pub enum Role {
 }
 
 impl Role {
-    pub const ALL: [Role; 8] = [
-        Role::Image,
-        Role::JointsLeft,
-        Role::JointsRight,
-        Role::TipLeft,
-        Role::TipRight,
-        Role::CameraInfo,
-        Role::Annotation,
-        Role::GtConfidence,
-    ];
-
     pub fn name(self) -> &'static str {
-        match self {
-            Role::Image => "image",
-            Role::JointsLeft => "joints_left",
-            Role::JointsRight => "joints_right",
-            Role::TipLeft => "tip_left",
-            Role::TipRight => "tip_right",
-            Role::CameraInfo => "camera_info",
-            Role::Annotation => "annotation",
-            Role::GtConfidence => "gt_confidence",
-        }
-    }
-
-    pub fn parse(name: &str) -> Option<Role> {
-        Role::ALL.into_iter().find(|r| r.name() == name)
+        self.into()
     }
 
     /// The topics this role is found on when no `--topics` override names one.

@@ -1,6 +1,7 @@
 //! The schema registry (one decoder per schema of a file) and the roles channels play.
 
 use std::collections::{BTreeMap, HashMap};
+use strum::VariantArray as _;
 
 use crate::recording::codec::{Decoder, MessageKind, Unsupported};
 use crate::recording::profile::Role;
@@ -76,7 +77,7 @@ pub fn resolve_roles(
     overrides: &BTreeMap<Role, String>,
 ) -> BTreeMap<Role, String> {
     let mut roles = BTreeMap::new();
-    for role in Role::ALL {
+    for &role in Role::VARIANTS {
         let fits = |c: &&ChannelInfo| c.kind.is_some_and(|k| kind_fits(role, k));
         let chosen = if let Some(topic) = overrides.get(&role) {
             channels.iter().filter(fits).find(|c| &c.topic == topic)
@@ -86,7 +87,7 @@ pub fn resolve_roles(
                 .find_map(|t| channels.iter().filter(fits).find(|c| c.topic == *t))
                 .or_else(|| match role {
                     Role::Image | Role::CameraInfo | Role::Annotation => {
-                        let taken: Vec<&str> = Role::ALL
+                        let taken: Vec<&str> = Role::VARIANTS
                             .iter()
                             .filter(|r| **r != role)
                             .flat_map(|r| r.default_topics().iter().copied())
