@@ -144,12 +144,22 @@ pub fn run(
 }
 
 /// The records of every frame under each condition, in frame order.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ConditionRecords(HashMap<Condition, Vec<FrameRecord>>);
 
 impl ConditionRecords {
     pub fn push(&mut self, condition: Condition, record: FrameRecord) {
         self.0.entry(condition).or_default().push(record);
+    }
+
+    /// Appends every record of `other`, condition by condition.
+    pub fn extend(&mut self, other: &ConditionRecords) {
+        for (condition, records) in &other.0 {
+            self.0
+                .entry(*condition)
+                .or_default()
+                .extend(records.iter().cloned());
+        }
     }
 
     fn take(&mut self, condition: Condition) -> Vec<FrameRecord> {

@@ -439,3 +439,130 @@ fn csv_and_markdown_carry_the_figures() {
         "{md}"
     );
 }
+
+/// `robustness --json` tables (fog at severities 1 and 5) of the recordings `a` and `b` of
+/// [`reports`].
+fn robustness_tables() -> &'static (PathBuf, PathBuf) {
+    static R: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    R.get_or_init(|| {
+        let dir = reports().dir.path();
+        let table = |name: &str| {
+            let json = dir.join(format!("{name}-robustness.json"));
+            run_ok(
+                bin()
+                    .arg("robustness")
+                    .arg(dir.join(format!("{name}.mcap")))
+                    .args(["--corruptions", "fog", "--severities", "1,5"])
+                    .args(["--backend", "tract", "--workers", "1", "--json"])
+                    .arg(&json),
+            );
+            json
+        };
+        (table("a"), table("b"))
+    })
+}
+
+/// The cells of a robustness table: clean first, then each corruption's severities.
+fn cells(table: &Value) -> Vec<&Value> {
+    std::iter::once(&table["clean"])
+        .chain(
+            table["corruptions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|r| r["per_severity"].as_array().unwrap()),
+        )
+        .collect()
+}
+
+/// Catches: robustness tables not merged (listed as failures), a merged cell summarised as the
+/// mean of the tables' means (the recordings have different annotated frame counts) or from one
+/// table's frames only, the conditions' frames mixed up, the severity and corruption means not
+/// recomputed from the merged cells.
+#[test]
+fn robustness_cells_are_exact_over_every_recordings_frames() {
+    let (ra, rb) = robustness_tables();
+    let dir = tempfile::tempdir().unwrap();
+    let csv_path = dir.path().join("t.csv");
+    let (merged, out) = merge(&[ra, rb], &["--csv", csv_path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (ta, tb) = (read_json(ra), read_json(rb));
+    assert_ne!(ta["frames"], tb["frames"], "needs different frame counts");
+    assert_eq!(
+        merged["frames"].as_u64().unwrap(),
+        ta["frames"].as_u64().unwrap() + tb["frames"].as_u64().unwrap()
+    );
+    assert_eq!(merged["failures"], serde_json::json!([]));
+    assert_eq!(merged["reports"].as_array().unwrap().len(), 2);
+    let (ca, cb, cm) = (cells(&ta), cells(&tb), cells(&merged));
+    assert_eq!(cm.len(), 3, "clean, fog 1, fog 5");
+    for ((a, b), m) in ca.iter().zip(&cb).zip(&cm) {
+        assert_eq!(
+            (a["severity"].clone(), a.get("corruption")),
+            (m["severity"].clone(), m.get("corruption"))
+        );
+        let frames: Vec<&Value> = a["per_frame"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(b["per_frame"].as_array().unwrap())
+            .collect();
+        let what = format!("cell {} {}", m["corruption"], m["severity"]);
+        assert_eq!(m["frames"], frames.len(), "{what}");
+        assert_eq!(
+            m["per_frame"].as_array().unwrap().len(),
+            frames.len(),
+            "{what}"
+        );
+        assert_exact(&m["metrics"], &frames, &what);
+    }
+    // The corruption's mean over severities, and the table's mean, from the merged cells.
+    let mean = |cell: &Value| cell["metrics"]["mae"]["mean"].as_f64().unwrap();
+    let fog = &merged["corruptions"][0];
+    let over_severities = (mean(cm[1]) + mean(cm[2])) / 2.0;
+    let have = fog["mean_over_severities"]["mae"].as_f64().unwrap();
+    assert!(close(have, over_severities), "{have} != {over_severities}");
+    assert!(close(
+        merged["mean"]["mae"].as_f64().unwrap(),
+        over_severities
+    ));
+    // The mean of the two tables' means is not the merged mean: the test can tell them apart.
+    assert!(!close((mean(ca[0]) + mean(cb[0])) / 2.0, mean(cm[0])));
+    // The CSV is the robustness table's: one row per condition, with the merged means.
+    let mut csv = csv::Reader::from_path(&csv_path).unwrap();
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((&rows[2][0], &rows[2][2]), ("fog", "5"));
+    assert_eq!(
+        rows[2][3].parse::<usize>().unwrap(),
+        cm[2]["per_frame"].as_array().unwrap().len()
+    );
+    assert_eq!(rows[2][4].parse::<f64>().unwrap(), mean(cm[2]));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("mae by severity"), "{stdout}");
+}
+
+/// Catches: a robustness table merged into an eval dataset (or the other way round) instead of a
+/// clear refusal; tables of different conditions (here another seed) merged cell by cell.
+#[test]
+fn robustness_tables_are_not_mixed_with_reports_or_other_conditions() {
+    let r = reports();
+    let (ra, rb) = robustness_tables();
+    let (merged, out) = merge(&[&r.a, ra], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(merged, Value::Null, "nothing written");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot merge robustness tables") && stderr.contains("eval/replay reports"),
+        "{stderr}"
+    );
+    let other_seed = edited(rb, "b-robustness-seed.json", |v| v["seed"] = 7.into());
+    let (_, out) = merge(&[ra, &other_seed], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("different conditions"), "{stderr}");
+}

@@ -45,10 +45,12 @@ def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, cwd=REPO, **kw)
 
 
-def ray_run(manifest: Path, out: Path, bin_: str, *extra: str) -> subprocess.CompletedProcess:
-    """One `esd-replay-ray run` with a local cluster of 2 CPUs."""
+def ray_run(manifest: Path, out: Path, bin_: str, *extra: str,
+            esd_extra: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    """One `esd-replay-ray run` with a local cluster of 2 CPUs (`esd_extra`: more arguments for
+    every esd-replay run)."""
     cmd = [Path(sys.executable).parent / "esd-replay-ray", "run", manifest, "--out", out,
-           "--num-cpus", "2", "--bin", bin_, *extra, "--", *ESD_ARGS]
+           "--num-cpus", "2", "--bin", bin_, *extra, "--", *ESD_ARGS, *esd_extra]
     r = run(cmd, timeout=300)
     print(f"$ {' '.join(map(str, cmd))}\n-> {r.returncode}\n{r.stdout}\n{r.stderr}")
     return r
@@ -172,6 +174,44 @@ def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, esd_bin, tmp_p
         [(rec, frame, -v) for v, _, frame, rec in ranked]
     # The driver printed the dataset table.
     assert "Mean per recording and over the dataset" in baseline["stdout"]
+
+
+def test_robustness_through_ray_equals_merge_by_hand_and_numpy(data, esd_bin, tmp_path):
+    """Catches: the robustness tables of a Ray run not merged (listed as failures), or merged as
+    means of the tables' means; a cell of the merged table not summarised from the frames of
+    every recording under that condition together."""
+    robustness = ("--corruptions", "fog", "--severities", "1,5")
+    recs = data["recordings"][:2]
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in recs))
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, esd_bin, "--command", "robustness", esd_extra=robustness)
+    assert r.returncode == 0, r.stderr
+    assert "mae by severity" in r.stdout, "the driver printed the merged robustness table"
+    merged = load(out / "dataset.json")
+
+    tables = []
+    for rec in recs:
+        t = tmp_path / f"{rec.stem}.json"
+        r = run([esd_bin, "robustness", rec, "--workers", "1", "--json", t, *ESD_ARGS,
+                 *robustness])
+        assert r.returncode == 0, r.stderr
+        tables.append(t)
+    r = run([esd_bin, "merge", *tables, "--json", tmp_path / "by-hand.json"])
+    assert r.returncode == 0, r.stderr
+    by_hand = load(tmp_path / "by-hand.json")
+    # Less where the tables were read from and how long the runs took.
+    strip = lambda d: {k: v for k, v in d.items() if k not in ("reports", "elapsed_s")}
+    assert strip(merged) == strip(by_hand)
+    assert merged["failures"] == [] and len(merged["reports"]) == 2
+
+    def cells(t):
+        return [t["clean"], *(c for row in t["corruptions"] for c in row["per_severity"])]
+    per_table = [cells(load(t)) for t in tables]
+    for i, cell in enumerate(cells(merged)):
+        frames = [f for t in per_table for f in t[i]["per_frame"]]
+        assert cell["frames"] == len(frames) > 0
+        assert_summaries(cell["metrics"], frames, f"{cell.get('corruption')} {cell['severity']}")
 
 
 def test_sigkilled_task_is_retried(data, baseline, esd_bin, tmp_path):

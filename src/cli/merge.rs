@@ -1,24 +1,28 @@
 //! `esd-replay merge`: the dataset view of many per-recording reports (`eval --json`,
-//! `replay --report`): per recording, per clip and overall, exact from the per-frame values.
+//! `replay --report`: per recording, per clip and overall; `robustness --json`: one table),
+//! exact from the per-frame values.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use esd_replay::Error;
 use esd_replay::metrics::Metric;
-use esd_replay::output::merge::{Dataset, Failure, MergeOptions, RecordingReport};
+use esd_replay::output::merge::{Failure, MergeOptions, Merged, Report};
 
 use super::UsageError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Reports of `eval --json` or `replay --report`, one per recording (or procedure).
+    /// Reports of `eval --json` or `replay --report`, one per recording (or procedure); or
+    /// tables of `robustness --json` (of the same corruptions, severities and seed), not mixed.
     #[arg(required = true, value_name = "REPORT.json")]
     reports: Vec<PathBuf>,
-    /// Write the dataset (per recording, per clip, overall, failures) as JSON.
+    /// Write the dataset (per recording, per clip, overall, failures) as JSON (robustness: the
+    /// merged table, with the tables merged and the failures).
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
-    /// Write every summary as CSV, one row per scope (dataset, recording, clip) and metric.
+    /// Write every summary as CSV, one row per scope (dataset, recording, clip) and metric
+    /// (robustness: one row per corruption and severity, as `robustness --csv`).
     #[arg(long, value_name = "F.csv")]
     csv: Option<PathBuf>,
     /// Write the dataset as markdown.
@@ -52,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let mut reports = Vec::new();
     for path in &args.reports {
-        match RecordingReport::read(path) {
+        match Report::read(path) {
             Ok(r) => reports.push(r),
             Err(e) => failures.push(Failure {
                 source: path.display().to_string(),
@@ -68,7 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let options = MergeOptions::default()
         .with_worst_by(args.worst_by)
         .with_worst_k(args.worst);
-    let dataset = Dataset::build(&reports, failures, options)?;
+    let dataset = Merged::build(reports, failures, options)?;
     println!("{}", dataset.terminal());
     if let Some(path) = &args.json {
         super::write_text(path, &dataset.to_json())?;
@@ -79,10 +83,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.markdown {
         super::write_text(path, &dataset.markdown())?;
     }
-    if !dataset.failures.is_empty() {
+    if !dataset.failures().is_empty() {
         eprintln!(
             "error: {} of the dataset's recordings or reports failed (listed above)",
-            dataset.failures.len()
+            dataset.failures().len()
         );
         return Ok(ExitCode::from(1));
     }

@@ -1,7 +1,8 @@
 //! The dataset view of many per-recording reports (`esd-replay merge`): the figures per
 //! recording, per clip and over the dataset computed exactly from every report's per-frame
 //! values (never means of means), the failures and damaged recordings, and its pure serialisers
-//! (JSON, long-format CSV, markdown, terminal tables).
+//! (JSON, long-format CSV, markdown, terminal tables); robustness tables merged per condition
+//! from their per-frame records into one table (the robustness table's own serialisers).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -12,10 +13,12 @@ use serde::{Deserialize, Deserializer, Serialize};
 use super::report::{
     MeansRow, TABLE_METRICS, distribution_table, fmt, header, markdown_means, means_table,
 };
+use crate::corrupt::{Corruption, Severity};
 use crate::metrics::{
     ClipSummary, ConfidenceErrors, FrameRecord, Metric, Summary, TrajectoryErrors,
     TrajectoryMetrics, summarize, summarize_metrics, worst_k,
 };
+use crate::robustness::{ConditionRecords, RobustnessOptions, RobustnessTable};
 use crate::{Error, Result};
 
 /// How the dataset is summarised.
@@ -182,20 +185,9 @@ impl RecordingReport {
             message,
         };
         let r: ReportJson = serde_json::from_str(json).map_err(|e| {
-            let robustness =
-                serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(json)
-                    .is_ok_and(|m| m.contains_key("clean") && m.contains_key("corruptions"));
-            if robustness {
-                bad(
-                    "a robustness table without per-frame metrics (this esd-replay merges the \
-                     reports of eval and replay)"
-                        .into(),
-                )
-            } else {
-                bad(format!(
-                    "not a report of `esd-replay eval --json` or `replay --report`: {e}"
-                ))
-            }
+            bad(format!(
+                "not a report of `esd-replay eval --json` or `replay --report`: {e}"
+            ))
         })?;
         if r.tool != "esd-replay" {
             return Err(bad(format!("written by {:?}, not esd-replay", r.tool)));
@@ -224,12 +216,6 @@ impl RecordingReport {
                 .map(FrameJson::into_record)
                 .collect(),
         })
-    }
-
-    /// Reads and parses a report file.
-    pub fn read(path: &Path) -> Result<RecordingReport> {
-        let json = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        RecordingReport::parse(path, &json)
     }
 
     /// The recording's name in the dataset: its files joined by `;` (a manifest line).
@@ -592,9 +578,7 @@ impl Dataset {
         if !self.damaged.is_empty() {
             let _ = writeln!(out, "Damaged recordings: {}", self.damaged.join(", "));
         }
-        for f in &self.failures {
-            let _ = writeln!(out, "failed: {}: {}", f.source, f.error);
-        }
+        failure_lines(&mut out, &self.failures, "failed: ");
         out
     }
 
@@ -696,13 +680,293 @@ impl Dataset {
                 let _ = writeln!(md, "* {}: {}", r.recording, kinds.join(", "));
             }
         }
-        if !self.failures.is_empty() {
-            let _ = writeln!(md, "\n## Failures\n");
-            for f in &self.failures {
-                let _ = writeln!(md, "* {}: {}", f.source, f.error);
+        markdown_failures(&mut md, &self.failures);
+        md
+    }
+}
+
+/// One report of `esd-replay eval --json` / `replay --report` or `robustness --json`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Report {
+    Recording(RecordingReport),
+    Robustness(RobustnessReport),
+}
+
+impl Report {
+    /// Parses the JSON of a report read from `path`: a robustness table (it has `clean` and
+    /// `corruptions`) or an eval/replay report.
+    pub fn parse(path: &Path, json: &str) -> Result<Report> {
+        let robustness = serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(json)
+            .is_ok_and(|m| m.contains_key("clean") && m.contains_key("corruptions"));
+        if robustness {
+            RobustnessReport::parse(path, json).map(Report::Robustness)
+        } else {
+            RecordingReport::parse(path, json).map(Report::Recording)
+        }
+    }
+
+    /// Reads and parses a report file.
+    pub fn read(path: &Path) -> Result<Report> {
+        let json = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Report::parse(path, &json)
+    }
+}
+
+/// A robustness table's cell as `robustness --json` writes it (its summaries are recomputed).
+#[derive(Deserialize)]
+struct CellJson {
+    per_frame: Vec<FrameJson>,
+}
+
+#[derive(Deserialize)]
+struct CorruptionRowJson {
+    corruption: Corruption,
+    per_severity: Vec<SeverityCellJson>,
+}
+
+#[derive(Deserialize)]
+struct SeverityCellJson {
+    severity: Severity,
+    #[serde(flatten)]
+    cell: CellJson,
+}
+
+/// What the merge reads of a `robustness --json` table.
+#[derive(Deserialize)]
+struct RobustnessJson {
+    seed: u64,
+    #[serde(default)]
+    elapsed_s: f64,
+    clean: CellJson,
+    corruptions: Vec<CorruptionRowJson>,
+}
+
+/// One recording's robustness table, as the merge needs it: its conditions and every frame's
+/// record under each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustnessReport {
+    /// Where the table came from (its path).
+    pub source: String,
+    pub seed: u64,
+    pub corruptions: Vec<Corruption>,
+    pub severities: Vec<Severity>,
+    pub elapsed_s: f64,
+    pub records: ConditionRecords,
+}
+
+impl RobustnessReport {
+    /// Parses the JSON of a `robustness --json` table read from `path`.
+    pub fn parse(path: &Path, json: &str) -> Result<RobustnessReport> {
+        let bad = |message: String| Error::Report {
+            path: path.to_path_buf(),
+            message,
+        };
+        let t: RobustnessJson = serde_json::from_str(json).map_err(|e| {
+            bad(format!(
+                "not a robustness table of `esd-replay robustness --json` with per-frame \
+                 metrics: {e}"
+            ))
+        })?;
+        let corruptions: Vec<Corruption> = t.corruptions.iter().map(|r| r.corruption).collect();
+        let severities: Vec<Severity> = t.corruptions.first().map_or_else(Vec::new, |r| {
+            r.per_severity.iter().map(|c| c.severity).collect()
+        });
+        let mut records = ConditionRecords::default();
+        for f in t.clean.per_frame {
+            records.push(None, f.into_record());
+        }
+        for row in t.corruptions {
+            let row_severities: Vec<Severity> =
+                row.per_severity.iter().map(|c| c.severity).collect();
+            if row_severities != severities {
+                return Err(bad(format!(
+                    "{} has severities {row_severities:?}, the table's first corruption {severities:?}",
+                    row.corruption
+                )));
+            }
+            for c in row.per_severity {
+                for f in c.cell.per_frame {
+                    records.push(Some((row.corruption, c.severity)), f.into_record());
+                }
             }
         }
+        Ok(RobustnessReport {
+            source: path.display().to_string(),
+            seed: t.seed,
+            corruptions,
+            severities,
+            elapsed_s: t.elapsed_s,
+            records,
+        })
+    }
+}
+
+/// Many recordings' robustness tables as one: each cell (clean, every corruption at every
+/// severity) summarised from the frames of every recording under that condition together.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobustnessDataset {
+    pub tool: &'static str,
+    pub version: &'static str,
+    /// The tables merged, in order.
+    pub reports: Vec<String>,
+    /// Tables that could not be read, and the procedures that gave none.
+    pub failures: Vec<Failure>,
+    /// `elapsed_s` is the sum of the tables' run times.
+    #[serde(flatten)]
+    pub table: RobustnessTable,
+}
+
+impl RobustnessDataset {
+    /// Merges `reports` (in this order); they must share their corruptions, severities and seed
+    /// (else their cells would not be the same conditions).
+    pub fn build(
+        reports: &[RobustnessReport],
+        failures: Vec<Failure>,
+    ) -> Result<RobustnessDataset> {
+        let mut records = ConditionRecords::default();
+        let options = match reports.first() {
+            Some(first) => {
+                for r in &reports[1..] {
+                    if (&r.corruptions, &r.severities, r.seed)
+                        != (&first.corruptions, &first.severities, first.seed)
+                    {
+                        return Err(Error::invalid(format!(
+                            "{} and {} are robustness tables of different conditions (corruptions, \
+                             severities or seed): their cells cannot be merged",
+                            first.source, r.source
+                        )));
+                    }
+                }
+                RobustnessOptions::new(first.corruptions.clone(), first.severities.clone())
+                    .with_seed(first.seed)
+            }
+            None => RobustnessOptions::new(Vec::new(), Vec::new()),
+        };
+        for r in reports {
+            records.extend(&r.records);
+        }
+        let elapsed_s = reports.iter().map(|r| r.elapsed_s).sum();
+        Ok(RobustnessDataset {
+            tool: "esd-replay",
+            version: env!("CARGO_PKG_VERSION"),
+            reports: reports.iter().map(|r| r.source.clone()).collect(),
+            failures,
+            table: RobustnessTable::build(records, &options, elapsed_s),
+        })
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("the merged table serialises")
+    }
+
+    pub fn csv(&self) -> String {
+        self.table.csv()
+    }
+
+    pub fn terminal(&self) -> String {
+        let mut out = format!(
+            "{} robustness tables merged, {} failures\n{}",
+            self.reports.len(),
+            self.failures.len(),
+            self.table.terminal()
+        );
+        failure_lines(&mut out, &self.failures, "failed: ");
+        out
+    }
+
+    pub fn markdown(&self) -> String {
+        let mut md = self.table.markdown();
+        let _ = writeln!(md, "\n{} robustness tables merged.", self.reports.len());
+        markdown_failures(&mut md, &self.failures);
         md
+    }
+}
+
+/// What `esd-replay merge` makes of its reports: a dataset of eval/replay reports, or one
+/// robustness table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Merged {
+    Dataset(Dataset),
+    Robustness(RobustnessDataset),
+}
+
+impl Merged {
+    /// Merges `reports`, all of one kind (mixing eval/replay reports and robustness tables is
+    /// an error: they measure different things). Without any report, an empty dataset.
+    pub fn build(
+        reports: Vec<Report>,
+        failures: Vec<Failure>,
+        options: MergeOptions,
+    ) -> Result<Merged> {
+        let mut recordings = Vec::new();
+        let mut robustness = Vec::new();
+        for r in reports {
+            match r {
+                Report::Recording(r) => recordings.push(r),
+                Report::Robustness(r) => robustness.push(r),
+            }
+        }
+        match (recordings.first(), robustness.first()) {
+            (Some(rec), Some(rob)) => Err(Error::invalid(format!(
+                "cannot merge robustness tables ({}) with eval/replay reports ({}): merge each \
+                 kind on its own",
+                rob.source, rec.source
+            ))),
+            (None, Some(_)) => {
+                RobustnessDataset::build(&robustness, failures).map(Merged::Robustness)
+            }
+            _ => Dataset::build(&recordings, failures, options).map(Merged::Dataset),
+        }
+    }
+
+    pub fn failures(&self) -> &[Failure] {
+        match self {
+            Merged::Dataset(d) => &d.failures,
+            Merged::Robustness(r) => &r.failures,
+        }
+    }
+
+    pub fn to_json(&self) -> String {
+        match self {
+            Merged::Dataset(d) => d.to_json(),
+            Merged::Robustness(r) => r.to_json(),
+        }
+    }
+
+    pub fn csv(&self) -> String {
+        match self {
+            Merged::Dataset(d) => d.csv(),
+            Merged::Robustness(r) => r.csv(),
+        }
+    }
+
+    pub fn markdown(&self) -> String {
+        match self {
+            Merged::Dataset(d) => d.markdown(),
+            Merged::Robustness(r) => r.markdown(),
+        }
+    }
+
+    pub fn terminal(&self) -> String {
+        match self {
+            Merged::Dataset(d) => d.terminal(),
+            Merged::Robustness(r) => r.terminal(),
+        }
+    }
+}
+
+/// The markdown section of the failures, if any.
+fn markdown_failures(md: &mut String, failures: &[Failure]) {
+    if !failures.is_empty() {
+        let _ = writeln!(md, "\n## Failures\n");
+        failure_lines(md, failures, "* ");
+    }
+}
+
+/// One line per failure (`{prefix}{source}: {error}`).
+fn failure_lines(out: &mut String, failures: &[Failure], prefix: &str) {
+    for f in failures {
+        let _ = writeln!(out, "{prefix}{}: {}", f.source, f.error);
     }
 }
 
