@@ -135,7 +135,13 @@ pub fn run(
             on_frame(frames)
         },
     )?;
-    let table = RobustnessTable::build(records, options, started.elapsed().as_secs_f64());
+    let mut table = RobustnessTable::build(records, options, started.elapsed().as_secs_f64());
+    table.recordings = prepared
+        .config
+        .recordings
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
     Ok(RobustnessRun {
         table,
         failed,
@@ -195,6 +201,8 @@ pub struct CorruptionRow {
 /// The whole table.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RobustnessTable {
+    /// The recordings whose frames the table holds (what a merge refuses to count twice).
+    pub recordings: Vec<String>,
     pub frames: usize,
     pub seed: u64,
     pub clean: Cell,
@@ -277,6 +285,7 @@ impl RobustnessTable {
             })
             .collect();
         RobustnessTable {
+            recordings: Vec::new(),
             frames: clean.frames,
             seed: options.seed,
             clean,

@@ -565,4 +565,14 @@ fn robustness_tables_are_not_mixed_with_reports_or_other_conditions() {
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("different conditions"), "{stderr}");
+    // Catches: the same recording's table given twice, its frames counted twice.
+    let again = edited(ra, "a-robustness-again.json", |_| {});
+    let (merged, out) = merge(&[ra, &again], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(merged, Value::Null, "nothing written");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("robustness tables of the same recordings"),
+        "{stderr}"
+    );
 }

@@ -734,6 +734,8 @@ struct SeverityCellJson {
 /// What the merge reads of a `robustness --json` table.
 #[derive(Deserialize)]
 struct RobustnessJson {
+    #[serde(default)]
+    recordings: Vec<String>,
     seed: u64,
     #[serde(default)]
     elapsed_s: f64,
@@ -747,6 +749,8 @@ struct RobustnessJson {
 pub struct RobustnessReport {
     /// Where the table came from (its path).
     pub source: String,
+    /// The recordings the table holds (empty in tables that predate the field).
+    pub recordings: Vec<String>,
     pub seed: u64,
     pub corruptions: Vec<Corruption>,
     pub severities: Vec<Severity>,
@@ -792,6 +796,7 @@ impl RobustnessReport {
         }
         Ok(RobustnessReport {
             source: path.display().to_string(),
+            recordings: t.recordings,
             seed: t.seed,
             corruptions,
             severities,
@@ -823,6 +828,17 @@ impl RobustnessDataset {
         reports: &[RobustnessReport],
         failures: Vec<Failure>,
     ) -> Result<RobustnessDataset> {
+        let mut seen: BTreeMap<&[String], &str> = BTreeMap::new();
+        for r in reports.iter().filter(|r| !r.recordings.is_empty()) {
+            if let Some(first) = seen.insert(r.recordings.as_slice(), &r.source) {
+                return Err(Error::invalid(format!(
+                    "{first} and {} are robustness tables of the same recordings ({}): their \
+                     frames would count twice",
+                    r.source,
+                    r.recordings.join(";")
+                )));
+            }
+        }
         let mut records = ConditionRecords::default();
         let options = match reports.first() {
             Some(first) => {
@@ -846,12 +862,17 @@ impl RobustnessDataset {
             records.extend(&r.records);
         }
         let elapsed_s = reports.iter().map(|r| r.elapsed_s).sum();
+        let mut table = RobustnessTable::build(records, &options, elapsed_s);
+        table.recordings = reports
+            .iter()
+            .flat_map(|r| r.recordings.iter().cloned())
+            .collect();
         Ok(RobustnessDataset {
             tool: "esd-replay",
             version: env!("CARGO_PKG_VERSION"),
             reports: reports.iter().map(|r| r.source.clone()).collect(),
             failures,
-            table: RobustnessTable::build(records, &options, elapsed_s),
+            table,
         })
     }
 
