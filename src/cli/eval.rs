@@ -25,6 +25,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let cfg = config(&args.run)?;
+    super::check_output(args.json.as_deref())?;
+    super::check_output(args.csv.as_deref())?;
     let prepared = prepare(cfg)?;
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |_| Ok(()))?;

@@ -17,8 +17,15 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = SplitBy::Clip)]
     split_by: SplitBy,
     /// Share of clips (or frames) for validation.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = parse_fraction)]
     val_fraction: f64,
+}
+
+fn parse_fraction(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected a fraction in [0, 1), got {s:?}")),
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

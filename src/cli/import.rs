@@ -30,6 +30,13 @@ pub struct EtsmArgs {
 
 pub fn run(format: Format) -> anyhow::Result<ExitCode> {
     let Format::Etsm(args) = format;
+    if args.fps > 1e9 {
+        return Err(super::UsageError(format!(
+            "--fps {}: at most 1e9 (timestamps are nanoseconds)",
+            args.fps
+        ))
+        .into());
+    }
     let out = AtomicFile::create(&args.output)?;
     let options = ImportOptions {
         encoding: args.encoding,

@@ -6,6 +6,7 @@ mod gt;
 mod import;
 mod inspect;
 mod merge;
+mod options_json;
 mod replay;
 mod robustness;
 mod run_args;
@@ -52,6 +53,9 @@ enum Command {
     /// Datasets on disk into a recording.
     #[command(subcommand)]
     Import(import::Format),
+    /// Every command and option as JSON, from this definition (for the option sweep test).
+    #[command(hide = true)]
+    OptionsJson,
 }
 
 /// A bad argument found after parsing (exit code 2, like clap's own usage errors).
@@ -78,6 +82,7 @@ pub fn main() -> ExitCode {
         Command::Export(args) => export::run(args),
         Command::Import(format) => import::run(format),
         Command::Merge(args) => merge::run(args),
+        Command::OptionsJson => options_json::run(),
     };
     match result {
         Ok(code) => code,
@@ -120,11 +125,29 @@ pub fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Refuses, before any work, an output file that cannot be written (its folder missing or
+/// read-only, the path a folder): otherwise a long run would fail only at its end.
+pub fn check_output(path: Option<&std::path::Path>) -> anyhow::Result<()> {
+    if let Some(path) = path {
+        // dropped uncommitted: the temporary file is removed, nothing is left
+        esd_replay::output::atomic::AtomicFile::create(path)?;
+    }
+    Ok(())
+}
+
 /// Parses a positive, finite number.
 pub fn parse_positive(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("expected a positive number, got {s:?}")),
+    }
+}
+
+/// Parses a non-negative, finite number (thresholds: 0 is valid).
+pub fn parse_non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("expected a number >= 0, got {s:?}")),
     }
 }
 

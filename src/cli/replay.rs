@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use anyhow::Context;
+
 use esd_replay::output::report::{Report, markdown_summary, terminal_tables};
 use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink, Split};
 
@@ -116,7 +118,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.log_inputs {
         rr = rr.with_log_inputs(prepared.trajectory_card.frames);
     }
-    let mut sink = RerunSink::open(rr)?;
+    let mut sink = RerunSink::open(rr).with_context(|| match &destination {
+        Destination::Connect(url) => format!("--connect {url}"),
+        _ => "Rerun".to_owned(),
+    })?;
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "replay", &stop, |r| sink.log_frame(r))?;
     let logged = sink.logged_frames();

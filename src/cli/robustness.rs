@@ -52,6 +52,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     .with_seed(args.seed)
     .with_keep_frames(args.rrd.is_some().then_some(RRD_FRAME_SCALE));
     let mut cfg = config(&args.run)?;
+    for path in [&args.json, &args.csv, &args.markdown] {
+        super::check_output(path.as_deref())?;
+    }
     options.configure(&mut cfg);
     let prepared = prepare(cfg)?;
     let mut rrd = args

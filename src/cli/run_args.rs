@@ -85,10 +85,10 @@ fn default_models_dir() -> PathBuf {
 #[derive(clap::Args, Debug, Clone)]
 pub struct CheckArgs {
     /// An event for frames whose trajectory ADE is above PX image pixels.
-    #[arg(long, value_name = "PX", value_parser = super::parse_positive)]
+    #[arg(long, value_name = "PX", value_parser = super::parse_non_negative)]
     pub fail_ade: Option<f64>,
     /// An event for frames whose confidence MAE (0..255) is above V.
-    #[arg(long, value_name = "V", value_parser = super::parse_positive)]
+    #[arg(long, value_name = "V", value_parser = super::parse_non_negative)]
     pub fail_mae: Option<f64>,
     /// An event when the predicted confidence at the knife tip is below this (0..1).
     #[arg(long, default_value_t = 0.3)]
@@ -127,15 +127,17 @@ pub struct RunArgs {
     pub checks: CheckArgs,
 }
 
-/// Builds the run configuration.
-pub fn config(args: &RunArgs) -> Result<RunConfig, UsageError> {
+/// Builds the run configuration (and checks that the report can be written).
+pub fn config(args: &RunArgs) -> anyhow::Result<RunConfig> {
     let (select, models, checks) = (&args.select, &args.models, &args.checks);
     if !(0.0..=1.0).contains(&checks.tip_min_confidence) {
         return Err(UsageError(format!(
             "--tip-min-confidence must be in 0..1, got {}",
             checks.tip_min_confidence
-        )));
+        ))
+        .into());
     }
+    super::check_output(checks.report.as_deref())?;
     let mut cfg = RunConfig::new(select.recordings.clone(), models.paths());
     cfg.assemble = select.assemble_options();
     cfg.engine = models.engine();

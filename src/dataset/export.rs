@@ -49,8 +49,9 @@ pub fn export_gt(
     gt: &GtOptions,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<GtExportSummary> {
-    create_dir(dir)?;
     let mut frames = Frames::new(recording, assemble);
+    frames.check_selection()?;
+    create_dir(dir)?;
     let total = frames.annotation_count() as u64;
     let (mut maps, mut size) = (0u64, (0, 0));
     for frame in frames.by_ref() {
@@ -167,7 +168,9 @@ pub fn export_mmseg(
         )));
     }
     // Clip split: which clips are validation needs the list of clips first (annotations only).
-    let clips: BTreeSet<String> = Frames::new(recording, assemble.clone())
+    let scan = Frames::new(recording, assemble.clone());
+    scan.check_selection()?;
+    let clips: BTreeSet<String> = scan
         .filter_map(|f| f.annotation.as_ref().and_then(|a| a.clip.clone()))
         .collect();
     let n_val = (clips.len() as f64 * options.val_fraction).ceil() as usize;

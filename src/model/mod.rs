@@ -97,23 +97,21 @@ impl EngineOptions {
     }
 
     /// Picks the backend: `onnxruntime` must find a usable library (else an error), `auto`
-    /// falls back to tract and says why in [`Engine::note`].
+    /// falls back to tract and says why in [`Engine::note`]; a library named explicitly
+    /// (`--ort-lib`) that cannot be loaded is an invalid argument for both.
     pub fn resolve(&self) -> Result<Engine> {
         let ort = |explicit: Option<&Path>| onnxruntime::init(explicit);
         let (kind, library, note) = match self.backend {
             BackendKind::Tract => (BackendKind::Tract, None, None),
             BackendKind::Mock => (BackendKind::Mock, None, None),
-            BackendKind::Onnxruntime => match ort(self.ort_lib.as_deref()) {
+            BackendKind::Onnxruntime | BackendKind::Auto => match ort(self.ort_lib.as_deref()) {
                 Ok(lib) => (BackendKind::Onnxruntime, Some(lib), None),
-                Err(problem) => {
-                    return Err(Error::model(
-                        self.ort_lib.clone().unwrap_or_default(),
-                        problem,
-                    ));
+                Err(why) if self.ort_lib.is_some() => {
+                    return Err(Error::invalid(format!("--ort-lib: {why}")));
                 }
-            },
-            BackendKind::Auto => match ort(self.ort_lib.as_deref()) {
-                Ok(lib) => (BackendKind::Onnxruntime, Some(lib), None),
+                Err(problem) if self.backend == BackendKind::Onnxruntime => {
+                    return Err(Error::model("onnxruntime", problem));
+                }
                 Err(why) => (
                     BackendKind::Tract,
                     None,

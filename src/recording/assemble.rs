@@ -386,7 +386,7 @@ impl<'a> Frames<'a> {
     /// The error of a run that yielded no frame: `reason`, the channels seen, the roles missed.
     pub fn no_frames(&self, reason: &str) -> Error {
         Error::NoFrames {
-            reason: reason.to_owned(),
+            reason: format!("{reason} in {}", self.stream.file_names().join(", ")),
             channels_seen: self.channels_seen.clone(),
             roles_missed: Role::ALL
                 .iter()

@@ -107,6 +107,11 @@ impl<'a> MessageStream<'a> {
         &self.names[file]
     }
 
+    /// The names of the files read, in order.
+    pub fn file_names(&self) -> &[String] {
+        &self.names
+    }
+
     pub fn modes(&self) -> Vec<ReadMode> {
         self.sources.iter().map(Source::mode).collect()
     }
