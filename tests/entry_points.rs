@@ -1,0 +1,163 @@
+//! The library entry points a caller can reach, on arbitrary inputs (issue #16): opening and
+//! reading recordings (arbitrary bytes, mutations of a valid MCAP), the ground truth and the
+//! annotation checks on hostile annotations (NaN, infinite, huge, empty), and model cards on
+//! arbitrary JSON. Each gives a value or an error, never a panic (a panic fails the property).
+
+use std::path::PathBuf;
+
+use esd_replay::annotation::{DissectionAnnotation, validate};
+use esd_replay::ground_truth::{self, GtOptions};
+use esd_replay::model::card::ModelCard;
+use esd_replay::recording::assemble::{AssembleOptions, Frames};
+use esd_replay::recording::stream::Recording;
+use proptest::prelude::*;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name)
+}
+
+/// Opens `bytes` as a recording and reads every frame (errors are fine).
+fn read_all(bytes: &[u8]) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("input.mcap");
+    std::fs::write(&path, bytes).unwrap();
+    let Ok(recording) = Recording::open(&[&path]) else {
+        return;
+    };
+    let frames = Frames::new(&recording, AssembleOptions::default());
+    let _ = frames.check_selection();
+    let _ = frames.span_ns();
+    for frame in frames {
+        let _ = frame.annotation;
+    }
+}
+
+/// A coordinate: ordinary, or one a damaged annotation may hold.
+fn arb_coord() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -10.0..80.0f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(1e300),
+        1 => Just(-1e300),
+    ]
+}
+
+fn arb_polylines() -> impl Strategy<Value = Vec<Vec<[f64; 2]>>> {
+    prop::collection::vec(
+        prop::collection::vec([arb_coord(), arb_coord()], 0..6),
+        0..3,
+    )
+}
+
+fn arb_annotation() -> impl Strategy<Value = DissectionAnnotation> {
+    (0u32..48, 0u32..48, arb_polylines(), arb_polylines()).prop_map(
+        |(image_width, image_height, trajectories, safety_margins)| DissectionAnnotation {
+            image_timestamp_ns: 0,
+            image_width,
+            image_height,
+            trajectories,
+            safety_margins,
+            clip: None,
+        },
+    )
+}
+
+/// A JSON value of any type.
+fn arb_json() -> impl Strategy<Value = serde_json::Value> {
+    use serde_json::{Value, json};
+    prop_oneof![
+        Just(Value::Null),
+        any::<bool>().prop_map(Value::Bool),
+        any::<i64>().prop_map(|v| json!(v)),
+        prop_oneof![
+            Just(0.0),
+            Just(-1.0),
+            Just(1e300),
+            Just(1e-300),
+            any::<f64>()
+        ]
+        .prop_map(|v| json!(v)),
+        ".{0,8}".prop_map(Value::String),
+        prop::collection::vec(-2.0..2.0f64, 0..5).prop_map(|v| json!(v)),
+        Just(json!({})),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Bug caught: a reader that indexes or allocates from unchecked header fields panics on
+    /// a file that is not MCAP (or starts like one).
+    #[test]
+    fn arbitrary_bytes_open_and_read_without_panic(
+        prefix in prop_oneof![Just(b"\x89MCAP0\r\n".to_vec()), Just(Vec::new())],
+        bytes in prop::collection::vec(any::<u8>(), 0..512),
+    ) {
+        read_all(&[prefix, bytes].concat());
+    }
+
+    /// Bug caught: a damaged record (a flipped length, a cut chunk) in a real MCAP panics the
+    /// reader or the frame assembly.
+    #[test]
+    fn mutated_mcap_reads_without_panic(
+        flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8),
+        cut in any::<prop::sample::Index>(),
+        truncate in any::<bool>(),
+    ) {
+        let mut bytes = std::fs::read(fixture("tests/fixtures/json.mcap")).unwrap();
+        for (at, value) in flips {
+            let i = at.index(bytes.len());
+            bytes[i] = value;
+        }
+        if truncate {
+            bytes.truncate(cut.index(bytes.len()));
+        }
+        read_all(&bytes);
+    }
+
+    /// Bug caught: a NaN, infinite or degenerate polygon, or a 0 x 0 frame, panics the ground
+    /// truth (a division, an index, a cast) or the annotation checks.
+    #[test]
+    fn ground_truth_of_hostile_annotations_does_not_panic(
+        ann in arb_annotation(),
+        kappa in prop_oneof![Just(f64::NAN), Just(0.0), Just(1e300), 0.1..5.0f64],
+        (w, h) in (0u32..40, 0u32..40),
+    ) {
+        let _ = validate(&ann);
+        let map = ground_truth::confidence_map(&ann, w, h, &GtOptions::default().with_kappa(kappa));
+        prop_assert_eq!(map.values.len(), (w * h) as usize);
+        let _ = ann.scaled_to(w, h);
+    }
+
+    /// Bug caught: a card with a field of the wrong type or value (0 x 0 input, a negative
+    /// scale, NaN normalisation) panics instead of being refused with the card's path.
+    #[test]
+    fn model_cards_of_arbitrary_json_load_or_are_refused(
+        field in prop::sample::select(vec![
+            "name", "task", "input", "output", "height", "width", "normalization", "scale",
+            "frames", "points", "mean", "std",
+        ]),
+        value in arb_json(),
+        garbage in prop::collection::vec(any::<u8>(), 0..64),
+        raw in any::<bool>(),
+    ) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("card.json");
+        let text = std::fs::read_to_string(fixture("tests/fixtures/onnx/tiny_confidence.json")).unwrap();
+        let mut card: serde_json::Value = serde_json::from_str(&text).unwrap();
+        match field {
+            "mean" | "std" => card["normalization"][field] = value,
+            _ => card[field] = value,
+        }
+        if raw {
+            std::fs::write(&path, &garbage).unwrap();
+        } else {
+            std::fs::write(&path, card.to_string()).unwrap();
+        }
+        if let Err(e) = ModelCard::load(&path) {
+            prop_assert!(e.to_string().contains("card.json"), "{e}");
+        }
+    }
+}
