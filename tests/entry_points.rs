@@ -68,6 +68,14 @@ fn arb_annotation() -> impl Strategy<Value = DissectionAnnotation> {
 fn arb_json() -> impl Strategy<Value = serde_json::Value> {
     use serde_json::{Value, json};
     prop_oneof![
+        // edge values that parse but a card must refuse (a 0 x 0 input, a zero or negative scale)
+        prop::sample::select(vec![
+            json!(0),
+            json!(-1.0),
+            json!(0.0),
+            json!(1e300),
+            json!([])
+        ]),
         Just(Value::Null),
         any::<bool>().prop_map(Value::Bool),
         any::<i64>().prop_map(|v| json!(v)),
@@ -141,7 +149,7 @@ proptest! {
         ]),
         value in arb_json(),
         garbage in prop::collection::vec(any::<u8>(), 0..64),
-        raw in any::<bool>(),
+        raw in prop::bool::weighted(0.2),
     ) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("card.json");
