@@ -49,8 +49,13 @@ pub enum Error {
         problem: crate::model::ModelError,
     },
     /// `--backend onnxruntime` without a usable library (the problem names the path tried).
-    #[error("--backend onnxruntime: {0}")]
-    OnnxRuntime(crate::model::ModelError),
+    /// No usable ONNX Runtime where one was asked for (`option`: `--ort-lib` or `--backend
+    /// onnxruntime`); the problem names the library tried.
+    #[error("{option}: {problem}")]
+    OnnxRuntime {
+        option: &'static str,
+        problem: crate::model::ModelError,
+    },
     #[error("report {}: {message}", .path.display())]
     Report { path: PathBuf, message: String },
     #[error("Rerun: {0}")]
