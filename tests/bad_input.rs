@@ -169,7 +169,9 @@ fn a_bad_ort_lib_is_a_usage_error_that_names_the_library() {
     let msg = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{msg}");
     assert!(
-        msg.contains("--ort-lib: cannot load the ONNX Runtime library /nonexistent/libonnxruntime.so"),
+        msg.contains(
+            "--ort-lib: cannot load the ONNX Runtime library /nonexistent/libonnxruntime.so"
+        ),
         "{msg}"
     );
     assert!(!msg.contains("model /nonexistent"), "{msg}");

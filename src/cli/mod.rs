@@ -91,7 +91,10 @@ pub fn main() -> ExitCode {
             let usage = e.downcast_ref::<UsageError>().is_some()
                 || matches!(
                     e.downcast_ref::<esd_replay::Error>(),
-                    Some(esd_replay::Error::InvalidArgument(_) | esd_replay::Error::OnnxRuntime { .. })
+                    Some(
+                        esd_replay::Error::InvalidArgument(_)
+                            | esd_replay::Error::OnnxRuntime { .. }
+                    )
                 );
             ExitCode::from(if usage { 2 } else { 1 })
         }
