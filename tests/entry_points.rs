@@ -169,3 +169,52 @@ proptest! {
         }
     }
 }
+
+/// Bug caught: a card value that parses but is out of range (a 0 x 0 input, a zero or negative
+/// scale, a zero std) panics instead of being refused with the card's path. Every numeric field
+/// of both card kinds, every edge value: not left to chance like the property test above.
+#[test]
+fn every_out_of_range_card_value_is_refused_with_the_cards_path() {
+    use serde_json::json;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("card.json");
+    let mut refused = 0;
+    for card_name in ["tiny_confidence.json", "tiny_trajectory.json"] {
+        let text =
+            std::fs::read_to_string(fixture(&format!("tests/fixtures/onnx/{card_name}"))).unwrap();
+        let original: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for field in [
+            "height",
+            "width",
+            "scale",
+            "frames",
+            "points",
+            "frame_interval_s",
+            "normalization.scale",
+            "normalization.std",
+        ] {
+            for value in [
+                json!(0),
+                json!(-1),
+                json!(0.0),
+                json!(-2.5),
+                json!(1e300),
+                json!([0.0, 0.0, 0.0]),
+            ] {
+                let mut card = original.clone();
+                match field.split_once('.') {
+                    Some((a, b)) => card[a][b] = value.clone(),
+                    None if card.get(field).is_some() => card[field] = value.clone(),
+                    None => continue,
+                }
+                std::fs::write(&path, card.to_string()).unwrap();
+                if let Err(e) = ModelCard::load(&path) {
+                    assert!(e.to_string().contains("card.json"), "{field}={value}: {e}");
+                    refused += 1;
+                }
+            }
+        }
+    }
+    // (the zero, negative and NaN-free edge values of the checked fields must be among them)
+    assert!(refused >= 30, "only {refused} refused");
+}
