@@ -7,7 +7,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{bin, decode_all, python_script, run_ok, synth};
+use common::{bin, decode_all, metrics_of, python_script, run_ok, synth};
 use esd_replay::recording::messages::Message;
 use serde_json::Value;
 
@@ -197,20 +197,7 @@ fn per_frame_metrics(path: &Path, dir: &Path) -> Vec<Value> {
     ));
     run_ok(bin().arg("eval").arg(path).arg("--json").arg(&json));
     let report: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    report["frames"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| {
-            serde_json::json!([
-                f["frame"],
-                f["log_time_ns"],
-                f["trajectory"],
-                f["confidence"],
-                f["tip_confidence"]
-            ])
-        })
-        .collect()
+    metrics_of(&report)
 }
 
 /// Catches a ROS 1 recording that decodes but does not replay (a channel without its role, a

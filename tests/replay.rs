@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{bin, python, repo_root, run_ok};
+use common::{bin, metrics_of, python, repo_root, run_ok};
 use serde_json::Value;
 
 fn demo() -> PathBuf {
@@ -82,24 +82,6 @@ fn replay(args: &[&str], rrd: &Path, report: &Path) -> std::process::Output {
             .arg(report)
             .args(args),
     )
-}
-
-/// The metrics of every frame, as the report gives them.
-fn metrics_of(report: &Value) -> Vec<Value> {
-    report["frames"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| {
-            serde_json::json!([
-                f["frame"],
-                f["log_time_ns"],
-                f["trajectory"],
-                f["confidence"],
-                f["tip_confidence"]
-            ])
-        })
-        .collect()
 }
 
 #[test]

@@ -182,3 +182,22 @@ pub fn write_mcap(
 pub fn demo() -> PathBuf {
     repo_root().join("recordings/demo.mcap")
 }
+
+/// The metrics of every frame of a report (frame, log time, trajectory, confidence and tip
+/// metrics), comparable between runs.
+pub fn metrics_of(report: &serde_json::Value) -> Vec<serde_json::Value> {
+    report["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            serde_json::json!([
+                f["frame"],
+                f["log_time_ns"],
+                f["trajectory"],
+                f["confidence"],
+                f["tip_confidence"]
+            ])
+        })
+        .collect()
+}
