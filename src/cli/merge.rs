@@ -74,15 +74,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_worst_k(args.worst);
     let dataset = Merged::build(reports, failures, options)?;
     println!("{}", dataset.terminal());
-    if let Some(path) = &args.json {
-        super::write_text(path, &dataset.to_json())?;
-    }
-    if let Some(path) = &args.csv {
-        super::write_text(path, &dataset.csv())?;
-    }
-    if let Some(path) = &args.markdown {
-        super::write_text(path, &dataset.markdown())?;
-    }
+    super::write_texts(&[
+        (&args.json, &|| dataset.to_json()),
+        (&args.csv, &|| dataset.csv()),
+        (&args.markdown, &|| dataset.markdown()),
+    ])?;
     if !dataset.failures().is_empty() {
         eprintln!(
             "error: {} of the dataset's recordings or reports failed (listed above)",

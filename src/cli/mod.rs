@@ -128,6 +128,19 @@ pub fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Writes each text whose path was given (a table command's `--json`, `--csv`, `--markdown`),
+/// rendering only the ones asked for.
+pub fn write_texts(
+    outputs: &[(&Option<std::path::PathBuf>, &dyn Fn() -> String)],
+) -> anyhow::Result<()> {
+    for (path, text) in outputs {
+        if let Some(path) = path {
+            write_text(path, &text())?;
+        }
+    }
+    Ok(())
+}
+
 /// Refuses, before any work, an output file that cannot be written (its folder missing or
 /// read-only, the path a folder): otherwise a long run would fail only at its end.
 pub fn check_output(path: Option<&std::path::Path>) -> anyhow::Result<()> {

@@ -76,15 +76,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     let table = &run.table;
     println!("{}", table.terminal());
-    if let Some(p) = &args.json {
-        super::write_text(p, &table.to_json())?;
-    }
-    if let Some(p) = &args.csv {
-        super::write_text(p, &table.csv())?;
-    }
-    if let Some(p) = &args.markdown {
-        super::write_text(p, &table.markdown())?;
-    }
+    super::write_texts(&[
+        (&args.json, &|| table.to_json()),
+        (&args.csv, &|| table.csv()),
+        (&args.markdown, &|| table.markdown()),
+    ])?;
     if let Some(rec) = rrd
         && let Some(p) = rec.finish(table)?
     {
