@@ -123,7 +123,7 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
         .filter(|f| !annotated.contains(f) && (*f == 0 || annotated.contains(&(f - 1))))
         .collect();
     for (entity, archetype) in [
-        ("endoscope/confidence/ground_truth", "Image"),
+        ("endoscope/confidence/ground_truth", "EncodedImage"),
         ("endoscope/safety_margin", "LineStrips2D"),
         ("endoscope/trajectory/ground_truth", "LineStrips2D"),
     ] {
@@ -269,6 +269,55 @@ fn sigint_leaves_a_valid_recording_of_what_was_done_and_no_temporary_file() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert!(!names.iter().any(|n| n.ends_with(".partial")), "{names:?}");
+}
+
+#[test]
+fn overlays_are_small_pngs_that_decode_to_the_colormap_of_the_map() {
+    // Issue #12 item 3. The bugs: the overlays stored as raw RGBA (200 KB a map), or a palette
+    // or transparency that draws other colours than the JET colormap of the map (opaque where
+    // the map is 0). check_overlays.py writes the recording (official protobuf writer) with a
+    // recorded ground-truth map at the model's resolution, decodes both overlays of every frame
+    // with PIL and compares them with the colormap of the recorded map and of onnxruntime's
+    // prediction on the logged model input.
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, rrd) = (dir.path().join("maps.mcap"), dir.path().join("maps.rrd"));
+    let script = repo_root().join("tests/python/check_overlays.py");
+    run_ok(
+        Command::new(python())
+            .arg(&script)
+            .arg("fixture")
+            .arg(&mcap),
+    );
+    run_ok(
+        bin()
+            .arg("replay")
+            .arg(&mcap)
+            .arg("-o")
+            .arg(&rrd)
+            .arg("--log-inputs"),
+    );
+    let out = Command::new(python())
+        .arg(&script)
+        .arg("check")
+        .arg(&rrd)
+        .arg(&mcap)
+        .arg(repo_root().join("models"))
+        .args(["--max-bytes", "12000"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "check_overlays.py failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let findings: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for entity in [
+        "endoscope/confidence/predicted",
+        "endoscope/confidence/ground_truth",
+    ] {
+        assert_eq!(findings[entity]["rows"], 4, "{entity}: {findings}");
+    }
 }
 
 #[test]
@@ -771,7 +820,7 @@ fn robustness_rrd_holds_every_condition_on_every_annotated_frame() {
     for cond in &conditions {
         for (entity, archetype) in [
             ("image", "EncodedImage"),
-            ("confidence", "Image"),
+            ("confidence", "EncodedImage"),
             ("trajectory/predicted", "LineStrips2D"),
             ("trajectory/ground_truth", "LineStrips2D"),
             ("mae", "Scalars"),

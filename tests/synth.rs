@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use common::{bin, decode_all, synth};
 use esd_replay::recording::messages::{ImagePayload, Message};
 use esd_replay::recording::profile::topics;
+use sha2::{Digest as _, Sha256};
 
 #[test]
 fn same_seed_gives_identical_files_and_another_seed_another_scene() {
@@ -43,6 +44,68 @@ fn same_seed_gives_identical_files_and_another_seed_another_scene() {
         first_annotation(&c, "c2.mcap"),
     );
     assert_ne!(ann_a.trajectories, ann_c.trajectories);
+}
+
+#[test]
+fn the_file_does_not_depend_on_the_number_of_workers() {
+    // The bug: frames written in the order the workers finish them (or a worker's state leaking
+    // into the next frame it renders), so the file changed with --workers. 30 frames over 1 and
+    // 3 workers: the workers finish out of order.
+    let dir = tempfile::tempdir().unwrap();
+    let files: Vec<Vec<u8>> = ["1", "3"]
+        .iter()
+        .map(|workers| {
+            let path = dir.path().join(format!("w{workers}.mcap"));
+            synth(&path, &["--frames", "30", "--workers", workers]);
+            std::fs::read(path).unwrap()
+        })
+        .collect();
+    assert!(
+        files[0] == files[1],
+        "--workers 1 and 3 wrote different files"
+    );
+}
+
+#[test]
+fn a_fixed_seed_still_gives_the_recording_it_gave_before_the_parallel_renderer() {
+    // The bug: a speed-up of the renderer or the frame loop that changes the frames (a skipped
+    // term that was not exactly 0, a reordered sum) or the order of the messages. The hashes
+    // were computed with the sequential renderer (main at bcc5c42, before issue #12's speed-up):
+    // `synth -o X --frames 24 --fps 2 --size 320x256 --seed 7 --encoding E`.
+    let dir = tempfile::tempdir().unwrap();
+    for (encoding, want) in [
+        (
+            "protobuf",
+            "0ade8539fb19b7c07b5194cc60fe9f43775369a91adc3fba0fb7607ab320458c",
+        ),
+        (
+            "json",
+            "a54998799d8e285fd00aa9733d87efd24b016c18d4a63681858f6a12346a39e0",
+        ),
+        (
+            "ros2",
+            "aac1fc0d2c5fbf8969e0c1596acbb53580a124f3a3559408bc231b8b0a916515",
+        ),
+    ] {
+        let path = dir.path().join(format!("{encoding}.mcap"));
+        common::run_ok(bin().arg("synth").arg("-o").arg(&path).args([
+            "--frames",
+            "24",
+            "--fps",
+            "2",
+            "--size",
+            "320x256",
+            "--seed",
+            "7",
+            "--encoding",
+            encoding,
+        ]));
+        let got: String = Sha256::digest(std::fs::read(&path).unwrap())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(got, want, "{encoding}");
+    }
 }
 
 #[test]

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use esd_replay::output::atomic::AtomicFile;
+use esd_replay::pipeline::default_workers;
 use esd_replay::recording::profile::WireEncoding;
 use esd_replay::recording::synth::{SynthOptions, synthesize};
 
@@ -33,6 +34,9 @@ pub struct Args {
     /// JPEG quality of the frames (1-100).
     #[arg(long, default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
+    /// Threads rendering frames (default: one per core); the file is the same for any number.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    workers: Option<u16>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -46,7 +50,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_size(args.size.0, args.size.1)
         .with_encoding(args.encoding)
         .with_annotate_every_s(args.annotate_every)
-        .with_jpeg_quality(args.jpeg_quality);
+        .with_jpeg_quality(args.jpeg_quality)
+        .with_workers(args.workers.map_or_else(default_workers, usize::from));
     options.validate()?;
     let out = AtomicFile::create(&args.output)?;
     let bar = super::progress_bar(u64::from(args.frames), "synth");

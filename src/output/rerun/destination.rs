@@ -2,8 +2,10 @@
 //! open stream to it: opened with its blueprint, flushed, closed and renamed into place.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use rerun::blueprint::Blueprint;
+use rerun::log::ChunkBatcherConfig;
 use rerun::{RecordingStream, RecordingStreamBuilder};
 
 use super::rerun_err;
@@ -20,6 +22,15 @@ pub enum Destination {
     /// A running viewer or server (`rerun+http://127.0.0.1:9876/proxy`).
     Connect(String),
 }
+
+/// How a file's rows are batched into chunks. The SDK's default flushes every 200 ms: a chunk of a
+/// few rows per entity, each chunk with its own ~2 KB Arrow schema, which was more than a frame's
+/// own data once the overlays became PNGs. A file needs no latency: chunks are cut at 2 MiB or
+/// when the replay waits for the writer (every 128 frames).
+const FILE_BATCHER: ChunkBatcherConfig = ChunkBatcherConfig {
+    flush_tick: Duration::from_secs(60),
+    ..ChunkBatcherConfig::DEFAULT
+};
 
 /// One open recording stream (and the file it becomes).
 pub(super) struct Stream {
@@ -40,7 +51,10 @@ impl Stream {
         let (rec, file) = match destination {
             Destination::File(path) => {
                 let file = AtomicFile::create(path)?;
-                let rec = builder.save(file.temp_path()).map_err(rerun_err)?;
+                let rec = builder
+                    .batcher_config(FILE_BATCHER)
+                    .save(file.temp_path())
+                    .map_err(rerun_err)?;
                 (rec, Some(file))
             }
             Destination::Spawn => (builder.spawn().map_err(rerun_err)?, None),

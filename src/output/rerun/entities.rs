@@ -11,7 +11,7 @@ use super::layout::{self, GROUND_TRUTH_RGB, MARGIN_RGB, PREDICTED_RGB};
 use super::rerun_err;
 use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::error::{Error, Result};
-use crate::output::colormap::overlay_rgba;
+use crate::output::colormap::overlay_png;
 use crate::pipeline::frame::ModelInputs;
 use crate::pipeline::{Event, EventKind, FrameResult};
 use crate::recording::messages::{ImagePayload, JointStateMsg};
@@ -161,7 +161,7 @@ fn scale_onto(size_px: [u32; 2], frame_px: [u32; 2]) -> rerun::Transform3D {
 }
 
 /// A confidence map (`values` on 0..`scale` at `size_px`, the model's resolution) as a JET
-/// overlay with alpha from the confidence, scaled onto the frame.
+/// overlay with alpha from the confidence (an indexed PNG), scaled onto the frame.
 pub fn overlay(
     rec: &RecordingStream,
     path: &EntityPath,
@@ -171,9 +171,11 @@ pub fn overlay(
     frame_px: [u32; 2],
     opacity: f32,
 ) -> Result<()> {
+    let png = overlay_png(values, scale, size_px)?;
     rec.log(
         path.clone(),
-        &rerun::Image::from_rgba32(overlay_rgba(values, scale), size_px)
+        &rerun::EncodedImage::new(png)
+            .with_media_type(rerun::MediaType::PNG)
             .with_opacity(opacity)
             .with_draw_order(10.0),
     )

@@ -75,9 +75,14 @@ impl Field {
         let gy = ((p[1] - self.origin_px[1]) / self.cell_px).clamp(0.0, (self.height - 2) as f64);
         let (i, j) = (gx as usize, gy as usize);
         let (fx, fy) = ((gx - i as f64) as f32, (gy - j as f64) as f32);
-        let at = |i: usize, j: usize| self.values[j * self.width + i];
-        let top = at(i, j) + (at(i + 1, j) - at(i, j)) * fx;
-        let bottom = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fx;
+        // The 2x2 cells around the point: one bounds check per row.
+        let k = j * self.width + i;
+        let (t, b) = (
+            &self.values[k..k + 2],
+            &self.values[k + self.width..k + self.width + 2],
+        );
+        let top = t[0] + (t[1] - t[0]) * fx;
+        let bottom = b[0] + (b[1] - b[0]) * fx;
         top + (bottom - top) * fy
     }
 }

@@ -5,11 +5,13 @@ pub mod render;
 pub mod scene;
 
 use std::io::{Seek, Write};
+use std::sync::atomic::AtomicBool;
 
 use image::RgbImage;
 use image::codecs::jpeg::JpegEncoder;
 
 use crate::error::{Error, Result};
+use crate::pipeline::{PoolOptions, default_workers, run_pool};
 use crate::recording::messages::{ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg};
 use crate::recording::profile::{WireEncoding, topics};
 use crate::recording::writer::{RecordingWriter, WriterOptions};
@@ -32,6 +34,8 @@ pub struct SynthOptions {
     pub annotate_every_s: f64,
     pub clip_duration_s: f64,
     pub jpeg_quality: u8,
+    /// Threads rendering and encoding frames (the file does not depend on it).
+    pub workers: usize,
 }
 
 impl Default for SynthOptions {
@@ -46,6 +50,7 @@ impl Default for SynthOptions {
             annotate_every_s: 1.0,
             clip_duration_s: 10.0,
             jpeg_quality: 75,
+            workers: default_workers(),
         }
     }
 }
@@ -78,6 +83,10 @@ impl SynthOptions {
     }
     pub fn with_annotate_every_s(mut self, seconds: f64) -> Self {
         self.annotate_every_s = seconds;
+        self
+    }
+    pub fn with_workers(mut self, workers: usize) -> Self {
+        self.workers = workers.max(1);
         self
     }
 
@@ -225,77 +234,89 @@ pub fn synthesize<W: Write + Seek>(
         None
     };
     let camera_every_frames = (options.fps.round() as u32).max(1);
-    let mut image = RgbImage::new(options.width, options.height);
     let mut previous_joints: Option<(f64, [[f64; 5]; 2])> = None;
-    for frame in 0..options.frames {
-        let t_frame = f64::from(frame) * frame_period_s;
-        if frame % camera_every_frames == 0 {
-            let stamp = ns_at(t_frame);
-            let mut camera = scene.camera.clone();
-            camera.stamp_ns = stamp;
-            writer.write(topics::CAMERA_INFO, stamp, &Message::CameraModel(camera))?;
-            summary.camera_infos += 1;
-        }
-        for k in 0..kin_per_frame {
-            let t = t_frame + f64::from(k) * frame_period_s / f64::from(kin_per_frame);
-            let stamp = ns_at(t);
-            let state = scene.state_at(t);
-            let mut joints = [[0.0; 5]; 2];
-            for (i, (arm, joint_topic, tip_topic)) in [
-                ("left", topics::JOINTS_LEFT, topics::TIP_LEFT),
-                ("right", topics::JOINTS_RIGHT, topics::TIP_RIGHT),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                let (pose, position) = arm_kinematics(&scene, &state, arm, stamp);
-                joints[i] = position;
-                let velocity: Vec<f64> = match previous_joints {
-                    Some((t0, prev)) if t > t0 => position
-                        .iter()
-                        .zip(prev[i])
-                        .map(|(p, p0)| (p - p0) / (t - t0))
-                        .collect(),
-                    _ => vec![0.0; 5],
-                };
-                // Effort: a simple spring model of tissue resistance along the insertion axis.
-                let effort = vec![0.0, 0.0, 40.0 * (position[2] - 0.03).max(0.0), 0.0, 0.0];
-                let msg = JointStateMsg {
-                    stamp_ns: stamp,
-                    frame_id: format!("{arm}_arm_base"),
-                    name: joint_names(arm),
-                    position: position.to_vec(),
-                    velocity,
-                    effort,
-                };
-                writer.write(joint_topic, stamp, &Message::JointState(msg))?;
-                writer.write(tip_topic, stamp, &Message::TipPose(pose))?;
+    // Frames are rendered and encoded in parallel (each by one worker) and written in order,
+    // with the kinematics, camera models and annotations around them, by this thread.
+    let never_stop = AtomicBool::new(false);
+    run_pool(
+        0..options.frames,
+        PoolOptions::new(options.workers),
+        |_| Ok(RgbImage::new(options.width, options.height)),
+        |image, _, frame| {
+            let state = scene.state_at(f64::from(frame) * frame_period_s);
+            render::render(&scene, &state, image);
+            (frame, encode_jpeg(image, options.jpeg_quality))
+        },
+        |_, (frame, jpeg)| {
+            let t_frame = f64::from(frame) * frame_period_s;
+            if frame % camera_every_frames == 0 {
+                let stamp = ns_at(t_frame);
+                let mut camera = scene.camera.clone();
+                camera.stamp_ns = stamp;
+                writer.write(topics::CAMERA_INFO, stamp, &Message::CameraModel(camera))?;
+                summary.camera_infos += 1;
             }
-            previous_joints = Some((t, joints));
-            summary.kinematics_samples += 1;
-        }
+            for k in 0..kin_per_frame {
+                let t = t_frame + f64::from(k) * frame_period_s / f64::from(kin_per_frame);
+                let stamp = ns_at(t);
+                let state = scene.state_at(t);
+                let mut joints = [[0.0; 5]; 2];
+                for (i, (arm, joint_topic, tip_topic)) in [
+                    ("left", topics::JOINTS_LEFT, topics::TIP_LEFT),
+                    ("right", topics::JOINTS_RIGHT, topics::TIP_RIGHT),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    let (pose, position) = arm_kinematics(&scene, &state, arm, stamp);
+                    joints[i] = position;
+                    let velocity: Vec<f64> = match previous_joints {
+                        Some((t0, prev)) if t > t0 => position
+                            .iter()
+                            .zip(prev[i])
+                            .map(|(p, p0)| (p - p0) / (t - t0))
+                            .collect(),
+                        _ => vec![0.0; 5],
+                    };
+                    // Effort: a simple spring model of tissue resistance along the insertion axis.
+                    let effort = vec![0.0, 0.0, 40.0 * (position[2] - 0.03).max(0.0), 0.0, 0.0];
+                    let msg = JointStateMsg {
+                        stamp_ns: stamp,
+                        frame_id: format!("{arm}_arm_base"),
+                        name: joint_names(arm),
+                        position: position.to_vec(),
+                        velocity,
+                        effort,
+                    };
+                    writer.write(joint_topic, stamp, &Message::JointState(msg))?;
+                    writer.write(tip_topic, stamp, &Message::TipPose(pose))?;
+                }
+                previous_joints = Some((t, joints));
+                summary.kinematics_samples += 1;
+            }
 
-        let stamp = ns_at(t_frame);
-        let state = scene.state_at(t_frame);
-        render::render(&scene, &state, &mut image);
-        let data = encode_jpeg(&image, options.jpeg_quality)?;
-        let img = ImageMsg {
-            stamp_ns: stamp,
-            frame_id: scene.camera.frame_id.clone(),
-            payload: ImagePayload::Compressed {
-                format: "jpeg".into(),
-                data,
-            },
-        };
-        writer.write(topics::IMAGE_COMPRESSED, stamp, &Message::Image(img))?;
-        summary.frames += 1;
-        if annotate_every_frames.is_some_and(|n| frame % n == 0) {
-            let annotation = scene.annotation(&state, stamp);
-            writer.write(topics::ANNOTATION, stamp, &Message::Annotation(annotation))?;
-            summary.annotations += 1;
-        }
-        progress(frame + 1);
-    }
+            let stamp = ns_at(t_frame);
+            let img = ImageMsg {
+                stamp_ns: stamp,
+                frame_id: scene.camera.frame_id.clone(),
+                payload: ImagePayload::Compressed {
+                    format: "jpeg".into(),
+                    data: jpeg?,
+                },
+            };
+            writer.write(topics::IMAGE_COMPRESSED, stamp, &Message::Image(img))?;
+            summary.frames += 1;
+            if annotate_every_frames.is_some_and(|n| frame % n == 0) {
+                let state = scene.state_at(t_frame);
+                let annotation = scene.annotation(&state, stamp);
+                writer.write(topics::ANNOTATION, stamp, &Message::Annotation(annotation))?;
+                summary.annotations += 1;
+            }
+            progress(frame + 1);
+            Ok::<(), Error>(())
+        },
+        &never_stop,
+    )?;
     let sink = writer.finish()?;
     Ok((sink, summary))
 }

@@ -2,7 +2,7 @@
 
 use image::RgbImage;
 
-use super::scene::{Clip, Instrument, Scene, SceneState, smoothstep};
+use super::scene::{Affine, Clip, Instrument, Scene, SceneState, smoothstep};
 
 type Rgb = [f64; 3];
 
@@ -34,12 +34,13 @@ fn scale(a: Rgb, k: f64) -> Rgb {
     [a[0] * k, a[1] * k, a[2] * k]
 }
 
-/// The tissue colour at a tissue point (before light and instruments).
-fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64) -> Rgb {
+/// The tissue colour at a tissue point (before light and instruments), `mottle` the mottle field
+/// there. A layer that a mix gives weight exactly 0 is not computed: `mix(a, b, 0.0)` is `a`,
+/// bit for bit, so the frame is the same as if it were.
+fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64, mottle: f64) -> Rgb {
     let f = &clip.fields;
     let c = clip.to_clip(q);
     let d = clip.distance_to_boundary(c);
-    let mottle = f64::from(f.mottle.sample(q));
     // Vessels: the zero crossings of smooth noise form a continuous branching network.
     let vessels = f64::from(f.vessels.sample(q)).abs();
     let vessel_w = smoothstep(0.035, 0.012, vessels);
@@ -48,42 +49,55 @@ fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64) -> Rgb {
     let mut mucosa = mix(MUCOSA, scale(MUCOSA, 0.82), 0.5 + 0.5 * mottle);
     mucosa = mix(mucosa, VESSEL, 0.55 * vessel_w);
 
+    // The pocket fades into normal mucosa beyond the ends of the cut line and above the flap.
+    let band = clip.band_top_px;
+    let w_px = clip.u_end - clip.u_start;
+    let pocket = smoothstep(clip.u_start - 0.25 * w_px, clip.u_start, c[0])
+        * smoothstep(clip.u_end + 0.25 * w_px, clip.u_end, c[0])
+        * smoothstep(-band - 0.45 * h, -band - 0.25 * h, d);
+    if pocket == 0.0 {
+        return mucosa;
+    }
+
     // The dissection front is V-shaped: furthest ahead on the boundary, at the knife.
     let front = state.knife_u - 0.3 * h * (1.0 - (-d.abs() / (0.12 * h)).exp());
     let cut = smoothstep(front + 0.006 * h, front - 0.006 * h, c[0]);
-    let band = clip.band_top_px;
     let fibre = f64::from(f.fibres.sample([c[1], c[0]]));
-    // Above the cut: the lifted flap's underside (submucosa with vessels).
-    let mut flap = mix(FLAP, scale(FLAP, 0.86), 0.5 + 0.5 * mottle);
-    flap = mix(flap, VESSEL, 0.35 * vessel_w);
     // The submucosa being dissected: stretched fibres across the gap, or the open gap once cut.
     let intact = mix(SUBMUCOSA, SUB_FIBRE, smoothstep(0.1, 0.6, fibre));
     let gap = mix(SHADOW, scale(SUBMUCOSA, 0.55), smoothstep(0.0, -band, d));
     let sub = mix(intact, gap, cut);
-    // Below: the muscle layer, exposed where cut, shining through the submucosa where not.
-    let stripes = f64::from(f.fibres.sample(c));
-    let mut muscle = mix(MUSCLE, MUSCLE_LIGHT, smoothstep(-0.4, 0.6, stripes));
-    let burn = f64::from(f.burns.sample(c));
-    muscle = mix(
-        muscle,
-        BURN,
-        cut * smoothstep(0.25, 0.45, burn) * smoothstep(0.05 * h, 0.0, d),
-    );
-    let covered = mix(muscle, SUBMUCOSA, 0.55);
-    let muscle = mix(covered, muscle, cut);
 
     let mut colour = if d < -band {
+        // Above the cut: the lifted flap's underside (submucosa with vessels).
+        let mut flap = mix(FLAP, scale(FLAP, 0.86), 0.5 + 0.5 * mottle);
+        flap = mix(flap, VESSEL, 0.35 * vessel_w);
         mix(sub, flap, smoothstep(-band, -band - 0.01 * h, d))
     } else if d < 0.0 {
         sub
     } else {
+        // Below: the muscle layer, exposed where cut, shining through the submucosa where not.
+        let stripes = f64::from(f.fibres.sample(c));
+        let mut muscle = mix(MUSCLE, MUSCLE_LIGHT, smoothstep(-0.4, 0.6, stripes));
+        if cut != 0.0 {
+            let burn = f64::from(f.burns.sample(c));
+            muscle = mix(
+                muscle,
+                BURN,
+                cut * smoothstep(0.25, 0.45, burn) * smoothstep(0.05 * h, 0.0, d),
+            );
+        }
+        let covered = mix(muscle, SUBMUCOSA, 0.55);
+        let muscle = mix(covered, muscle, cut);
         mix(sub, muscle, smoothstep(0.0, 0.004 * h, d))
     };
     // The cut line is a dark crevice.
-    colour = scale(
-        colour,
-        1.0 - 0.45 * cut * (-(d / (0.006 * h)).powi(2)).exp(),
-    );
+    if cut != 0.0 {
+        colour = scale(
+            colour,
+            1.0 - 0.45 * cut * (-(d / (0.006 * h)).powi(2)).exp(),
+        );
+    }
 
     if let Some((dist, along)) = clip.branch_distance(c) {
         let hw = clip.branch.map_or(0.0, |b| b.half_width_px);
@@ -92,11 +106,6 @@ fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64) -> Rgb {
         colour = mix(colour, lateral, inside);
     }
 
-    // The pocket fades into normal mucosa beyond the ends of the cut line and above the flap.
-    let w_px = clip.u_end - clip.u_start;
-    let pocket = smoothstep(clip.u_start - 0.25 * w_px, clip.u_start, c[0])
-        * smoothstep(clip.u_end + 0.25 * w_px, clip.u_end, c[0])
-        * smoothstep(-band - 0.45 * h, -band - 0.25 * h, d);
     mix(mucosa, colour, pocket)
 }
 
@@ -197,36 +206,48 @@ impl Shape {
     }
 }
 
-/// Renders the frame at `state` into `image` (its size is the scene's), using all cores.
+/// Renders the frame at `state` into `image` (its size is the scene's) on this thread: frames
+/// are rendered in parallel, one per worker.
 pub fn render(scene: &Scene, state: &SceneState, image: &mut RgbImage) {
-    let (w, h) = (image.width() as usize, image.height() as usize);
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(h.max(1));
-    let rows_per = h.div_ceil(threads).max(1);
+    let w = image.width() as usize;
+    let h = f64::from(scene.config.height);
+    let frame = Frame {
+        scene,
+        state,
+        tissue_from_image: state.image_from_tissue.inverse(),
+        knife: Shape::new(&state.knife, SHEATH, ELECTRODE, 0.035 * h),
+        grasper: Shape::new(&state.grasper, STEEL, STEEL, 0.0),
+    };
     let buffer: &mut [u8] = image;
-    std::thread::scope(|s| {
-        for (chunk, rows) in buffer.chunks_mut(rows_per * w * 3).enumerate() {
-            s.spawn(move || {
-                for (j, row) in rows.chunks_mut(w * 3).enumerate() {
-                    render_row(scene, state, chunk * rows_per + j, row);
-                }
-            });
-        }
-    });
+    for (y, row) in buffer.chunks_mut(w * 3).enumerate() {
+        render_row(&frame, y, row);
+    }
 }
 
-fn render_row(scene: &Scene, state: &SceneState, y: usize, row: &mut [u8]) {
+/// What every row of one frame shares.
+struct Frame<'a> {
+    scene: &'a Scene,
+    state: &'a SceneState,
+    tissue_from_image: Affine,
+    knife: Shape,
+    grasper: Shape,
+}
+
+fn render_row(frame: &Frame<'_>, y: usize, row: &mut [u8]) {
+    let Frame {
+        scene,
+        state,
+        tissue_from_image,
+        knife,
+        grasper,
+    } = frame;
     let (w, h) = (
         f64::from(scene.config.width),
         f64::from(scene.config.height),
     );
     let clip = &scene.clips[state.clip];
-    let tissue_from_image = state.image_from_tissue.inverse();
     let py = y as f64 + 0.5;
     let corner = 0.2 * h;
-    let knife = Shape::new(&state.knife, SHEATH, ELECTRODE, 0.035 * h);
-    let grasper = Shape::new(&state.grasper, STEEL, STEEL, 0.0);
     let shadow_offset = [0.02 * h, 0.03 * h];
     for (x, out) in row.chunks_exact_mut(3).enumerate() {
         let p = [x as f64 + 0.5, py];
@@ -239,8 +260,9 @@ fn render_row(scene: &Scene, state: &SceneState, y: usize, row: &mut [u8]) {
             continue;
         }
         let q = tissue_from_image.apply(p);
-        let mut colour = tissue(clip, state, q, h);
-
+        let f = &clip.fields;
+        let mottle = f.mottle.sample(q);
+        let mut colour = tissue(clip, state, q, h, f64::from(mottle));
         // Instruments' shadows on the tissue, then the instruments.
         let behind = [p[0] - shadow_offset[0], p[1] - shadow_offset[1]];
         if grasper.at(behind).is_some() || knife.at(behind).is_some() {
@@ -253,9 +275,7 @@ fn render_row(scene: &Scene, state: &SceneState, y: usize, row: &mut [u8]) {
         };
         colour = scale(colour, light);
         // Relief: light from the lens over the mottled surface, and wet specular highlights.
-        let f = &clip.fields;
-        let relief =
-            f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - f.mottle.sample(q));
+        let relief = f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - mottle);
         colour = scale(colour, 1.0 - 1.5 * relief);
         let gloss = f64::from(f.gloss.sample(q));
         let highlight = smoothstep(0.62, 0.8, gloss) * (light * light * light).min(1.0);
