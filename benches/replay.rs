@@ -88,7 +88,7 @@ fn stages_alone(
     for r in &results {
         sink.log_frame(r).unwrap();
     }
-    sink.finish("", &[]).unwrap();
+    sink.finish("", &[], &Default::default()).unwrap();
     let log_ms = (common::cpu_time_s() - cpu0) * 1e3 / n;
     let work_ms = (s.total_ns() + totals.pool.read_ns) as f64 / 1e6 / n;
     let breakdown = format!(

@@ -60,6 +60,15 @@ pub enum Error {
     Report { path: PathBuf, message: String },
     #[error("Rerun: {0}")]
     Rerun(String),
+    #[error(
+        "{}: model B's trajectory model takes frames every {b_interval_s} s, model A's every {a_interval_s} s; an A/B comparison needs the same frame interval",
+        .card.display()
+    )]
+    CompareContext {
+        card: PathBuf,
+        a_interval_s: f64,
+        b_interval_s: f64,
+    },
 }
 
 impl Error {

@@ -288,16 +288,19 @@ fn null_metrics_are_skipped_and_counted() {
     assert_exact(&dataset["metrics"], &all, "dataset");
 }
 
-/// Catches: event counts not added up over the recordings, or a non-count entry (episodes, a
-/// later issue) breaking the merge instead of passing through.
+/// Catches: event counts not added up over the recordings (an older report's counts in
+/// `events`, a newer one's in `event_frames`), or the episodes of `events` breaking the merge
+/// instead of passing through with their recording.
 #[test]
 fn events_are_added_per_kind_and_other_entries_pass_through() {
     let r = reports();
     let a = edited(&r.a, "a-events.json", |v| {
+        v.as_object_mut().unwrap().remove("event_frames");
         v["events"] = serde_json::json!({"TipLowConfidence": 2, "Model": 1});
     });
     let b = edited(&r.b, "b-events.json", |v| {
-        v["events"] = serde_json::json!({"TipLowConfidence": 3, "episodes": [{"kind": "x"}]});
+        v["event_frames"] = serde_json::json!({"TipLowConfidence": 3});
+        v["events"] = serde_json::json!([{"kind": "x"}]);
     });
     let (dataset, out) = merge(&[&a, &b], &[]);
     assert!(out.status.success());
@@ -306,7 +309,7 @@ fn events_are_added_per_kind_and_other_entries_pass_through() {
         serde_json::json!({"TipLowConfidence": 5, "Model": 1})
     );
     assert_eq!(
-        dataset["recordings"][1]["events"]["episodes"],
+        dataset["recordings"][1]["events"],
         serde_json::json!([{"kind": "x"}])
     );
 }

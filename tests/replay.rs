@@ -130,15 +130,21 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
         assert_eq!(rows(&contents, entity, archetype), annotated, "{entity}");
         assert_eq!(rows(&contents, entity, "Clear"), cleared, "{entity}");
     }
-    // Levels by type (the bug: levels from strings): no frame failed, so every event is a warning.
-    let events: u64 = r["events"]
+    // Levels by type (the bug: levels from strings): no frame failed, so every event is a
+    // warning; the log holds one row per episode (the bug: one per frame).
+    let frames_with_events: u64 = r["event_frames"]
         .as_object()
         .unwrap()
         .values()
         .map(|n| n.as_u64().unwrap())
         .sum();
-    assert!(events > 0, "the demo has events to log");
-    assert_eq!(contents["levels"]["events"]["WARN"].as_u64(), Some(events));
+    let episodes = r["events"].as_array().unwrap().len() as u64;
+    assert!(episodes > 0, "the demo has events to log");
+    assert!(episodes < frames_with_events, "episodes join frames");
+    assert_eq!(
+        contents["levels"]["events"]["WARN"].as_u64(),
+        Some(episodes)
+    );
     assert!(contents["levels"]["events"].get("ERROR").is_none());
     // No temporary file is left beside the output.
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
@@ -356,7 +362,7 @@ fn a_nan_model_makes_failed_frames_events_and_a_non_zero_exit() {
     let total = r["frames_total"].as_u64().unwrap();
     assert!(total > 0);
     assert_eq!(r["frames_failed"].as_u64().unwrap(), total);
-    assert_eq!(r["events"]["model"].as_u64().unwrap(), total);
+    assert_eq!(r["event_frames"]["model"].as_u64().unwrap(), total);
     assert!(
         r["frames"][0]["events"][0]["message"]
             .as_str()
@@ -366,9 +372,16 @@ fn a_nan_model_makes_failed_frames_events_and_a_non_zero_exit() {
     // A model failure fails the frame: its event is an error in the log (the bug: a level
     // mapped from strings).
     let contents = rrd_contents(&rrd, &[]);
+    let model_episodes = r["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "model")
+        .count() as u64;
+    assert!(model_episodes >= 1);
     assert_eq!(
         contents["levels"]["events"]["ERROR"].as_u64(),
-        Some(r["events"]["model"].as_u64().unwrap())
+        Some(model_episodes)
     );
     // The trajectory model still ran: its curves exist, and the recording is valid.
     assert!(

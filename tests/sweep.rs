@@ -195,9 +195,11 @@ const INPUT_FILES: &[&str] = &[
     "failures",
     "trajectory_model",
     "confidence_model",
+    "compare_trajectory_model",
+    "compare_confidence_model",
     "ort_lib",
 ];
-const INPUT_DIRS: &[&str] = &["models", "dir"];
+const INPUT_DIRS: &[&str] = &["models", "dir", "compare_models"];
 
 /// Valid edge values: these must work (exit 0), per option id.
 fn works(id: &str, value: &str) -> bool {
@@ -213,11 +215,23 @@ fn works(id: &str, value: &str) -> bool {
                 | "mock_delay_ms"
                 | "worst"
                 | "val_fraction"
+                | "episode_gap"
+                | "regression_ade"
+                | "regression_mae"
                 | "start"
                 | "end",
             "0"
         ) | (
-            "fail_ade" | "fail_mae" | "kappa" | "annotate_every" | "end" | "split" | "realtime",
+            "fail_ade"
+                | "fail_mae"
+                | "kappa"
+                | "annotate_every"
+                | "end"
+                | "split"
+                | "realtime"
+                | "episode_gap"
+                | "regression_ade"
+                | "regression_mae",
             "99999999999999999999"
         )
     )
@@ -251,7 +265,12 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
     let id = arg.id.as_str();
     // what the option needs around it
     match id {
-        "trajectory_model" | "confidence_model" | "models" => set(&mut base, "backend", "tract"),
+        "trajectory_model"
+        | "confidence_model"
+        | "models"
+        | "compare_trajectory_model"
+        | "compare_confidence_model"
+        | "compare_models" => set(&mut base, "backend", "tract"),
         "ort_lib" => base.retain(|(k, _)| k != "backend"),
         "connect" | "spawn" => base.retain(|(k, _)| k != "output"),
         _ => {}
@@ -279,7 +298,13 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
                 .map_or_else(|| value.clone(), |n| n.to_string_lossy().into_owned()),
         ];
         // a model is named by its card (NAME.json beside NAME.onnx) or its graph
-        if matches!(id, "trajectory_model" | "confidence_model") {
+        if matches!(
+            id,
+            "trajectory_model"
+                | "confidence_model"
+                | "compare_trajectory_model"
+                | "compare_confidence_model"
+        ) {
             names.push(path.with_extension("json").display().to_string());
         }
         // inspect describes a damaged file (its problems), it does not refuse it
@@ -329,7 +354,13 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
                 };
                 refuse_path(&mut add, v);
             }
-            if matches!(id, "trajectory_model" | "confidence_model") {
+            if matches!(
+                id,
+                "trajectory_model"
+                    | "confidence_model"
+                    | "compare_trajectory_model"
+                    | "compare_confidence_model"
+            ) {
                 refuse_path(&mut add, onnx_fixture("truncated.onnx"));
                 // a 56 x 56 card beside a 28 x 28 graph; a confidence card as the trajectory
                 refuse_path(&mut add, onnx_fixture("mismatch.onnx"));

@@ -6,12 +6,15 @@ use std::process::ExitCode;
 
 use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
 
+use super::review_args::ReviewArgs;
 use super::run_args::{RunArgs, config, finish, prepare, run_with_progress, setup, stop_flag};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
     run: RunArgs,
+    #[command(flatten)]
+    review: ReviewArgs,
     /// Write the report (per frame, per clip, run) as JSON (the same as --report).
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
@@ -24,13 +27,17 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let cfg = config(&args.run)?;
+    let mut cfg = config(&args.run)?;
+    args.review.apply(&mut cfg);
     super::check_output(args.json.as_deref())?;
     super::check_output(args.csv.as_deref())?;
     let prepared = prepare(cfg)?;
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |_| Ok(()))?;
-    let report = Report::new(setup(&prepared), &totals, frames, 1, None);
+    let report = args.review.compared(
+        &prepared,
+        Report::new(setup(&prepared), &totals, frames, 1, None),
+    );
     if args.per_frame {
         println!("{}", frames_table(&report));
     }

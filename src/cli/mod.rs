@@ -8,6 +8,7 @@ mod inspect;
 mod merge;
 mod options_json;
 mod replay;
+mod review_args;
 mod robustness;
 mod run_args;
 mod select;

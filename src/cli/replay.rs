@@ -10,6 +10,7 @@ use esd_replay::output::report::{Report, markdown_summary, terminal_tables};
 use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink, Split};
 
 use super::UsageError;
+use super::review_args::ReviewArgs;
 use super::run_args::{
     RunArgs, config, finish, parse_corruption, prepare, run_with_progress, setup, stop_flag,
 };
@@ -18,6 +19,8 @@ use super::run_args::{
 pub struct Args {
     #[command(flatten)]
     run: RunArgs,
+    #[command(flatten)]
+    review: ReviewArgs,
     /// The Rerun recording to write (default: beside the first recording, `REC.rrd`).
     #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect"])]
     output: Option<PathBuf>,
@@ -96,6 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .into());
     }
     let mut cfg = config(&args.run)?;
+    args.review.apply(&mut cfg);
     cfg.realtime = args.realtime;
     cfg.frame.keep_inputs = args.log_inputs;
     cfg.frame.corrupt = args.corrupt.map(|(c, s)| (c, s, args.seed));
@@ -111,7 +115,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_log_every(args.log_every)
         .with_log_scale(args.log_scale)
         .with_overlay_opacity(args.opacity)
-        .with_split(args.split);
+        .with_split(args.split)
+        .with_episode_gap_s(args.review.episode_gap)
+        .with_compare(cfg.compare.is_some());
     cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some();
 
     let prepared = prepare(cfg)?;
@@ -125,12 +131,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "replay", &stop, |r| sink.log_frame(r))?;
     let logged = sink.logged_frames();
-    let report = Report::new(
-        setup(&prepared),
-        &totals,
-        frames,
-        args.log_every,
-        Some(logged),
+    let report = args.review.compared(
+        &prepared,
+        Report::new(
+            setup(&prepared),
+            &totals,
+            frames,
+            args.log_every,
+            Some(logged),
+        ),
     );
     let problems: Vec<String> = totals
         .problems
@@ -138,7 +147,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|p| p.to_string())
         .collect();
-    let written = sink.finish(&markdown_summary(&report), &problems)?;
+    let written = sink.finish(&markdown_summary(&report), &problems, &report.worst_frames)?;
     println!("{}", terminal_tables(&report));
     for path in &written {
         eprintln!("wrote {}", path.display());

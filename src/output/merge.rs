@@ -143,6 +143,9 @@ struct ReportJson {
     frames_annotated: u64,
     #[serde(default)]
     events: serde_json::Value,
+    /// Frames with an event per kind (the counts; `events` lists the episodes since #13).
+    #[serde(default)]
+    event_frames: Option<BTreeMap<String, u64>>,
     #[serde(default)]
     problems: BTreeMap<String, u64>,
     frames: Vec<FrameJson>,
@@ -160,9 +163,12 @@ pub struct RecordingReport {
     pub frames_total: u64,
     pub frames_failed: u64,
     pub frames_annotated: u64,
-    /// The report's `events`, as written: counts per kind are added up over the dataset, any
-    /// other entry is passed through with its recording.
+    /// The report's `events`, as written (its episodes; counts per kind in older reports),
+    /// passed through with its recording.
     pub events: serde_json::Value,
+    /// Frames with an event per kind (`event_frames`, or the counts of an older report's
+    /// `events`), added up over the dataset.
+    pub event_frames: BTreeMap<String, u64>,
     /// Damage found while reading the recordings, by kind.
     pub problems: BTreeMap<String, u64>,
     /// The frames with at least one metric, in order.
@@ -207,6 +213,14 @@ impl RecordingReport {
             frames_total: r.frames_total,
             frames_failed: r.frames_failed,
             frames_annotated: r.frames_annotated,
+            event_frames: r.event_frames.unwrap_or_else(|| {
+                r.events
+                    .as_object()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|(kind, n)| Some((kind.clone(), n.as_u64()?)))
+                    .collect()
+            }),
             events: r.events,
             problems: r.problems,
             records: r
@@ -366,12 +380,8 @@ impl Dataset {
         let mut clips = Vec::new();
         for r in reports {
             *setups.entry(&r.setup).or_default() += 1;
-            if let Some(kinds) = r.events.as_object() {
-                for (kind, n) in kinds {
-                    if let Some(n) = n.as_u64() {
-                        *events.entry(kind.clone()).or_default() += n;
-                    }
-                }
+            for (kind, n) in &r.event_frames {
+                *events.entry(kind.clone()).or_default() += n;
             }
             for (kind, n) in &r.problems {
                 *problems.entry(kind.clone()).or_default() += n;

@@ -7,8 +7,14 @@ use std::fmt::Write as _;
 use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
 use serde::Serialize;
 
-use crate::metrics::{FrameRecord, Metric, RunSummary, Summary, summarize};
-use crate::pipeline::{Event, EventKind, FrameResult, RunTotals};
+use crate::metrics::{
+    ConfidenceErrors, FrameRecord, Metric, RunSummary, Summary, TrajectoryMetrics, summarize,
+    worst_k,
+};
+use crate::pipeline::compare::{
+    AB_METRICS, AbFrame, AbMeans, Comparison, FrameDelta, Thresholds, compare,
+};
+use crate::pipeline::{Episode, Event, EventKind, FrameResult, RunTotals};
 
 /// One frame in the report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -20,6 +26,21 @@ pub struct FrameReport {
     pub tip_confidence: Option<f64>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<Event>,
+    /// Model pair B's metrics and the deltas, in an A/B comparison.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compare: Option<FrameCompare>,
+}
+
+/// Model pair B on one frame: its metrics, and B − A.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameCompare {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryMetrics>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<ConfidenceErrors>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_confidence: Option<f64>,
+    pub delta: FrameDelta,
 }
 
 impl FrameReport {
@@ -29,7 +50,23 @@ impl FrameReport {
             log_time_ns: r.log_time_ns,
             tip_confidence: r.tip_confidence,
             events: r.events.clone(),
+            compare: r.compare.as_ref().map(|b| FrameCompare {
+                trajectory: b.record.trajectory.clone(),
+                confidence: b.record.confidence,
+                tip_confidence: b.tip_confidence,
+                delta: FrameDelta::of(&r.record, &b.record),
+            }),
         }
+    }
+
+    /// Model pair B's record of the frame, in an A/B comparison.
+    pub fn b_record(&self) -> Option<FrameRecord> {
+        self.compare.as_ref().map(|c| FrameRecord {
+            frame: self.record.frame,
+            clip: self.record.clip.clone(),
+            trajectory: c.trajectory.clone(),
+            confidence: c.confidence,
+        })
     }
 }
 
@@ -103,10 +140,18 @@ pub struct Report {
     /// The process's peak resident memory so far (Linux), MiB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peak_rss_mib: Option<f64>,
-    pub events: BTreeMap<EventKind, u64>,
+    /// The frames' events joined into episodes (consecutive frames of one condition), by start.
+    pub events: Vec<Episode>,
+    /// Frames with an event, per kind.
+    pub event_frames: BTreeMap<EventKind, u64>,
+    /// The worst frames of each of the paper's metrics (worst first), with their times.
+    pub worst_frames: BTreeMap<Metric, Vec<WorstAt>>,
     /// Damage found while reading the recordings, by kind.
     pub problems: BTreeMap<String, u64>,
     pub summary: RunSummary,
+    /// The A/B comparison (model pair B against A), when there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compare: Option<Comparison>,
     pub frames: Vec<FrameReport>,
 }
 
@@ -138,21 +183,92 @@ impl Report {
             stage_ms_per_frame: StageMs::of(totals),
             reorder_buffer_max: totals.pool.max_reordered,
             peak_rss_mib: peak_rss_mib(),
-            events: totals.events.clone(),
+            events: totals.episodes.clone(),
+            event_frames: totals.events.clone(),
+            worst_frames: worst_frames(&frames, WORST_K),
             problems: totals
                 .problems
                 .counts
                 .iter()
                 .map(|(k, v)| (format!("{k:?}"), *v))
                 .collect(),
-            summary: summarize(&with_metrics, Metric::Ade128, 5),
+            summary: summarize(&with_metrics, Metric::Ade128, WORST_K),
+            compare: None,
             frames,
         }
+    }
+
+    /// Adds the A/B comparison of the frames' model pair B (named `names`: trajectory,
+    /// confidence) against A.
+    pub fn with_comparison(mut self, thresholds: Thresholds, names: (String, String)) -> Report {
+        let b: Vec<Option<FrameRecord>> = self.frames.iter().map(FrameReport::b_record).collect();
+        let frames: Vec<AbFrame<'_>> = self
+            .frames
+            .iter()
+            .zip(&b)
+            .filter_map(|(f, b)| {
+                let b = b.as_ref()?;
+                Some(AbFrame {
+                    a: &f.record,
+                    b,
+                    log_time_ns: f.log_time_ns,
+                    delta: FrameDelta::of(&f.record, b),
+                })
+            })
+            .collect();
+        let comparison = compare(&frames, thresholds, names.0, names.1);
+        self.compare = Some(comparison);
+        self
     }
 
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("the report serialises")
     }
+}
+
+/// How many worst frames per metric the summary lists.
+pub const WORST_K: usize = 5;
+
+/// One of the worst frames of a metric, with its time.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorstAt {
+    pub frame: u64,
+    pub log_time_ns: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clip: Option<String>,
+    pub value: f64,
+}
+
+/// The `k` worst frames of each of the paper's six metrics (worst first).
+pub fn worst_frames(frames: &[FrameReport], k: usize) -> BTreeMap<Metric, Vec<WorstAt>> {
+    let records: Vec<FrameRecord> = frames.iter().map(|f| f.record.clone()).collect();
+    let time_of = |frame: u64| {
+        frames
+            .binary_search_by_key(&frame, |f| f.record.frame)
+            .map_or(0, |i| frames[i].log_time_ns)
+    };
+    TABLE_METRICS[..6]
+        .iter()
+        .map(|&m| {
+            let worst = worst_k(&records, m, k)
+                .into_iter()
+                .map(|w| WorstAt {
+                    frame: w.frame,
+                    log_time_ns: time_of(w.frame),
+                    clip: w.clip,
+                    value: w.value,
+                })
+                .collect::<Vec<_>>();
+            (m, worst)
+        })
+        .filter(|(_, w)| !w.is_empty())
+        .collect()
+}
+
+/// Seconds of `ns` since the run's first frame.
+pub fn run_time_s(report: &Report, ns: u64) -> f64 {
+    let t0 = report.frames.first().map_or(0, |f| f.log_time_ns);
+    ns.saturating_sub(t0) as f64 / 1e9
 }
 
 /// `VmHWM` of `/proc/self/status`, in MiB.
@@ -351,7 +467,134 @@ pub fn terminal_tables(report: &Report) -> String {
             worst.join(", ")
         );
     }
+    if !report.events.is_empty() {
+        let _ = writeln!(out, "Episodes:\n{}", episodes_table(report, EPISODE_ROWS));
+    }
+    if let Some(c) = &report.compare {
+        let _ = writeln!(out, "{}", ab_text(report, c));
+    }
     out
+}
+
+/// The A/B rows (per clip, then the run): for each metric A, B and B − A.
+fn ab_rows(c: &Comparison) -> Vec<(String, usize, Vec<String>)> {
+    let cells = |a: &AbMeans, b: &AbMeans, d: &AbMeans| {
+        AB_METRICS
+            .iter()
+            .flat_map(|m| [fmt(a.get(*m)), fmt(b.get(*m)), fmt(d.get(*m))])
+            .collect::<Vec<_>>()
+    };
+    c.clips
+        .iter()
+        .map(|r| {
+            (
+                r.clip.clone().unwrap_or_else(|| "(none)".into()),
+                r.frames,
+                cells(&r.a, &r.b, &r.delta),
+            )
+        })
+        .chain(std::iter::once((
+            "run".to_string(),
+            c.run.frames,
+            cells(&c.run.a, &c.run.b, &c.run.delta),
+        )))
+        .collect()
+}
+
+fn ab_header() -> Vec<String> {
+    let mut head = vec!["clip".to_string(), "frames".to_string()];
+    for m in AB_METRICS {
+        let h = header(m);
+        head.extend([format!("{h} A"), format!("{h} B"), format!("Δ{h}")]);
+    }
+    head
+}
+
+/// Regressions the terminal lists (the report has them all).
+const REGRESSION_ROWS: usize = 10;
+
+/// The A/B table, the regressions and the verdict.
+pub fn ab_text(report: &Report, c: &Comparison) -> String {
+    let mut t = Table::new();
+    t.load_preset(UTF8_FULL_CONDENSED);
+    t.set_header(ab_header());
+    for (name, n, cells) in ab_rows(c) {
+        let mut row = vec![name, n.to_string()];
+        row.extend(cells);
+        t.add_row(row);
+    }
+    let mut out = format!(
+        "A/B: B = {} + {} against A = {} + {} (B − A; lower ADE/FDE/MAE and higher IoU are better):\n{t}\n",
+        c.trajectory_model_b,
+        c.confidence_model_b,
+        report.setup.trajectory_model,
+        report.setup.confidence_model
+    );
+    let listed: Vec<String> = c
+        .regressions
+        .iter()
+        .take(REGRESSION_ROWS)
+        .map(|r| {
+            format!(
+                "frame {} ({:.1} s): ΔADE (128) {}, ΔMAE {}",
+                r.frame,
+                run_time_s(report, r.log_time_ns),
+                fmt(r.delta_ade_128),
+                fmt(r.delta_mae)
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        out,
+        "Regressions (B worse by more than {} px ADE (128) or {} MAE): {} frames{}{}",
+        c.thresholds.regression_ade,
+        c.thresholds.regression_mae,
+        c.regressions.len(),
+        if listed.is_empty() { "" } else { ": " },
+        listed.join("; ")
+    );
+    let _ = write!(out, "Verdict: {}", verdict_name(c));
+    out
+}
+
+fn verdict_name(c: &Comparison) -> &'static str {
+    match c.verdict {
+        crate::pipeline::compare::Verdict::Worse => "worse",
+        crate::pipeline::compare::Verdict::Better => "better",
+        crate::pipeline::compare::Verdict::Mixed => "mixed",
+    }
+}
+
+/// Episodes the terminal table shows (the report has them all).
+const EPISODE_ROWS: usize = 20;
+
+/// The episodes, first `rows` of them: kind, frames, time, frame count, worst value.
+pub fn episodes_table(report: &Report, rows: usize) -> String {
+    let mut t = Table::new();
+    t.load_preset(UTF8_FULL_CONDENSED);
+    t.set_header(["event", "frames", "time (s)", "count", "worst"]);
+    for e in report.events.iter().take(rows) {
+        t.add_row([
+            format!("{:?}", e.kind),
+            format!("{}-{}", e.start_frame, e.end_frame),
+            format!(
+                "{:.1}-{:.1}",
+                run_time_s(report, e.start_ns),
+                run_time_s(report, e.end_ns)
+            ),
+            e.frames.to_string(),
+            match e.worst {
+                Some(w) => format!("{} (frame {})", fmt(Some(w)), e.worst_frame),
+                None => "-".into(),
+            },
+        ]);
+    }
+    let more = report.events.len().saturating_sub(rows);
+    if more > 0 {
+        format!("{t}\n... and {more} more (all in the report)")
+    } else {
+        t.to_string()
+    }
 }
 
 /// The per-frame table (frames with a ground truth).
@@ -375,6 +618,9 @@ pub fn frames_table(report: &Report) -> String {
     }
     t.to_string()
 }
+
+/// Episodes the summary lists (the Events view has them all).
+const MARKDOWN_EPISODES: usize = 50;
 
 /// The markdown document logged as the recording's `summary`.
 pub fn markdown_summary(report: &Report) -> String {
@@ -431,10 +677,68 @@ pub fn markdown_summary(report: &Report) -> String {
             &sum.metrics,
         )));
     markdown_means(&mut md, "clip", rows);
+    if !report.worst_frames.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n## Worst frames\n\nClick a row of the *Worst frames* view to go to its frame.\n"
+        );
+        for (m, worst) in &report.worst_frames {
+            let list: Vec<String> = worst
+                .iter()
+                .map(|w| {
+                    format!(
+                        "frame {} ({:.1} s): {}",
+                        w.frame,
+                        run_time_s(report, w.log_time_ns),
+                        fmt(Some(w.value))
+                    )
+                })
+                .collect();
+            let _ = writeln!(md, "* **{}**: {}", header(*m), list.join(", "));
+        }
+    }
     if !report.events.is_empty() {
-        let _ = writeln!(md, "\n## Events\n");
-        for (kind, n) in &report.events {
-            let _ = writeln!(md, "* {kind:?}: {n}");
+        let _ = writeln!(
+            md,
+            "\n## Episodes\n\nEach is a row of the *Events* view at its start.\n"
+        );
+        let _ = writeln!(md, "| event | frames | time (s) | count | worst |");
+        let _ = writeln!(md, "|---|---|---|---|---|");
+        for e in report.events.iter().take(MARKDOWN_EPISODES) {
+            let _ = writeln!(
+                md,
+                "| {:?} | {}-{} | {:.1}-{:.1} | {} | {} |",
+                e.kind,
+                e.start_frame,
+                e.end_frame,
+                run_time_s(report, e.start_ns),
+                run_time_s(report, e.end_ns),
+                e.frames,
+                e.worst.map_or_else(
+                    || "-".into(),
+                    |w| format!("{} (frame {})", fmt(Some(w)), e.worst_frame)
+                )
+            );
+        }
+        let more = report.events.len().saturating_sub(MARKDOWN_EPISODES);
+        if more > 0 {
+            let _ = writeln!(md, "\n... and {more} more (all in the Events view).");
+        }
+    }
+    if let Some(c) = &report.compare {
+        let _ = writeln!(
+            md,
+            "\n## A/B: B = {} + {}\n\nB − A; verdict: **{}**, {} regression frames.\n",
+            c.trajectory_model_b,
+            c.confidence_model_b,
+            verdict_name(c),
+            c.regressions.len()
+        );
+        let head = ab_header();
+        let _ = writeln!(md, "| {} |", head.join(" | "));
+        let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
+        for (name, n, cells) in ab_rows(c) {
+            let _ = writeln!(md, "| {name} | {n} | {} |", cells.join(" | "));
         }
     }
     if !report.problems.is_empty() {

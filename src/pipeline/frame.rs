@@ -15,7 +15,7 @@ use crate::ground_truth::{ConfidenceMap, GtOptions, GtSource, RenderOn, frame_gr
 use crate::metrics::{
     ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
 };
-use crate::model::card::TrajectoryCard;
+use crate::model::card::{ConfidenceCard, TrajectoryCard};
 use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::assemble::Frame;
@@ -54,8 +54,9 @@ impl Default for FrameOptions {
 }
 
 /// What a frame's event is about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, strum::IntoStaticStr)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum EventKind {
     /// The image could not be decoded (the frame failed).
     Decode,
@@ -87,6 +88,24 @@ impl EventKind {
 pub struct Event {
     pub kind: EventKind,
     pub message: String,
+    /// The measured value of the condition (tip confidence, ADE px, MAE), when it has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+}
+
+impl Event {
+    pub fn new(kind: EventKind, message: String) -> Event {
+        Event {
+            kind,
+            message,
+            value: None,
+        }
+    }
+
+    pub fn with_value(mut self, value: f64) -> Event {
+        self.value = Some(value);
+        self
+    }
 }
 
 /// Per-stage time of one frame (nanoseconds of this worker's thread).
@@ -167,6 +186,26 @@ pub struct FrameResult {
     pub events: Vec<Event>,
     pub inputs: Option<ModelInputs>,
     pub times: StageTimes,
+    /// What model pair B gave, in an A/B comparison.
+    pub compare: Option<Box<CompareResult>>,
+}
+
+/// What model pair B of an A/B comparison gave on a frame.
+#[derive(Debug, Clone)]
+pub struct CompareResult {
+    /// B's metrics (the frame and clip are A's).
+    pub record: FrameRecord,
+    /// B's predicted trajectory in image pixels.
+    pub trajectory_px: Option<Vec<PointPx>>,
+    pub confidence: Option<PredictedMap>,
+    /// B's predicted confidence (0..1) at the knife tip.
+    pub tip_confidence: Option<f64>,
+}
+
+/// Model pair B of an A/B comparison, with its own cache of resized context frames.
+pub struct ComparePair {
+    pub models: ModelPair,
+    pub cache: Arc<ContextCache>,
 }
 
 impl FrameResult {
@@ -212,6 +251,8 @@ pub struct Processor {
     pub models: ModelPair,
     cache: Arc<ContextCache>,
     options: Arc<FrameOptions>,
+    /// Model pair B, run on the same frames (A/B comparison).
+    compare: Option<ComparePair>,
 }
 
 fn elapsed_ns(t: Instant) -> u64 {
@@ -273,7 +314,14 @@ impl Processor {
             models,
             cache,
             options,
+            compare: None,
         }
+    }
+
+    /// Runs model pair B on every frame too (A/B comparison).
+    pub fn with_compare(mut self, compare: Option<ComparePair>) -> Processor {
+        self.compare = compare;
+        self
     }
 
     /// The context offsets (seconds before the frame, oldest first) the trajectory model needs.
@@ -328,6 +376,7 @@ impl Processor {
             events: Vec::new(),
             inputs: None,
             times: StageTimes::default(),
+            compare: None,
         };
         let decoded = match self.decode(&frame, corruption, share_context) {
             Ok(d) => d,
@@ -337,10 +386,10 @@ impl Processor {
                 return result;
             }
         };
-        let confidence = self.confidence(&decoded.rgb);
-        let trajectory = self.trajectory(&decoded.trajectory_frames, &frame);
-        let gt = self.ground_truth(&frame);
-        let checks = self.check(&result, &confidence, &trajectory, &gt);
+        let confidence = run_confidence(&mut self.models, &decoded.rgb);
+        let trajectory = run_trajectory(&mut self.models, &decoded.trajectory_frames, &frame);
+        let gt = ground_truth(&frame, &self.models.confidence_card, &self.options.gt);
+        let checks = check(&self.options, &result, &confidence, &trajectory, &gt);
 
         result.times = StageTimes {
             decode_ns: decoded.decode_ns,
@@ -350,6 +399,45 @@ impl Processor {
             gt_ns: gt.gt_ns,
             metrics_ns: checks.metrics_ns,
         };
+        if let Some(b) = self.compare.as_mut() {
+            // B on the same decoded frame and ground truth (rendered again only when B's
+            // confidence model has another resolution); B's events are A's, not repeated.
+            let stack = trajectory_stack(
+                &b.models.trajectory_card,
+                &b.cache,
+                &decoded.rgb,
+                &frame,
+                corruption,
+                share_context,
+            );
+            let b_confidence = run_confidence(&mut b.models, &decoded.rgb);
+            let b_trajectory = run_trajectory(&mut b.models, &stack.frames, &frame);
+            let card = &b.models.confidence_card;
+            let a_card = &self.models.confidence_card;
+            let own_gt = ((card.width, card.height) != (a_card.width, a_card.height))
+                .then(|| ground_truth(&frame, card, &self.options.gt));
+            let b_gt = own_gt.as_ref().unwrap_or(&gt);
+            let b_checks = check(&self.options, &result, &b_confidence, &b_trajectory, b_gt);
+            let t = &mut result.times;
+            t.decode_ns += stack.decode_ns;
+            t.preprocess_ns +=
+                stack.resize_ns + b_confidence.preprocess_ns + b_trajectory.preprocess_ns;
+            t.trajectory_ns += b_trajectory.infer_ns;
+            t.confidence_ns += b_confidence.infer_ns;
+            t.gt_ns += own_gt.as_ref().map_or(0, |g| g.gt_ns);
+            t.metrics_ns += b_checks.metrics_ns;
+            result.compare = Some(Box::new(CompareResult {
+                record: FrameRecord {
+                    frame: result.record.frame,
+                    clip: result.record.clip.clone(),
+                    trajectory: b_checks.trajectory,
+                    confidence: b_checks.confidence,
+                },
+                trajectory_px: b_trajectory.points_px,
+                confidence: b_confidence.map,
+                tip_confidence: b_checks.tip_confidence,
+            }));
+        }
         result.events.extend(decoded.events);
         result.events.extend(confidence.event);
         result.events.extend(trajectory.event);
@@ -386,246 +474,272 @@ impl Processor {
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
         let rgb = decode_image(&frame.image, frame.log_time_ns, corruption).map_err(|e| {
-            let event = Event {
-                kind: EventKind::Decode,
-                message: format!("image not decoded: {e}"),
-            };
+            let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
             (event, elapsed_ns(t))
         })?;
-        let mut decode_ns = elapsed_ns(t);
-        let (w, h) = (
-            self.models.trajectory_card.width,
-            self.models.trajectory_card.height,
+        let decode_ns = elapsed_ns(t);
+        let stack = trajectory_stack(
+            &self.models.trajectory_card,
+            &self.cache,
+            &rgb,
+            frame,
+            corruption,
+            share_context,
         );
-        let t = Instant::now();
-        let current = Arc::new(resize_bilinear(&rgb, w, h));
-        let mut resize_ns = elapsed_ns(t);
-        if share_context {
-            self.cache.insert(frame.log_time_ns, Arc::clone(&current));
-        }
-        let frames = self.models.trajectory_card.frames;
-        let mut events = Vec::new();
-        let mut stack: Vec<Arc<RgbImage>> = Vec::with_capacity(frames);
-        for ctx in frame
-            .context
-            .iter()
-            .rev()
-            .take(frames.saturating_sub(1))
-            .rev()
-        {
-            if let Some(cached) = share_context
-                .then(|| self.cache.get(ctx.log_time_ns))
-                .flatten()
-            {
-                stack.push(cached);
-                continue;
-            }
-            let d = Instant::now();
-            let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
-            decode_ns += elapsed_ns(d);
-            match decoded {
-                Ok(img) => {
-                    let r = Instant::now();
-                    let resized = Arc::new(resize_bilinear(&img, w, h));
-                    resize_ns += elapsed_ns(r);
-                    if share_context {
-                        self.cache.insert(ctx.log_time_ns, Arc::clone(&resized));
-                    }
-                    stack.push(resized);
-                }
-                Err(e) => {
-                    events.push(Event {
-                        kind: EventKind::Decode,
-                        message: format!(
-                            "context frame at {} ns not decoded: {e}",
-                            ctx.log_time_ns
-                        ),
-                    });
-                    stack.push(Arc::clone(&current));
-                }
-            }
-        }
-        // Too few context frames: the earliest one is repeated.
-        while stack.len() + 1 < frames {
-            let earliest = stack.first().unwrap_or(&current).clone();
-            stack.insert(0, earliest);
-        }
-        stack.push(current);
         Ok(Decoded {
             rgb,
-            trajectory_frames: stack,
-            events,
-            decode_ns,
-            resize_ns,
+            trajectory_frames: stack.frames,
+            events: stack.events,
+            decode_ns: decode_ns + stack.decode_ns,
+            resize_ns: stack.resize_ns,
         })
     }
+}
 
-    /// Stage 2: the confidence model on the frame.
-    fn confidence(&mut self, rgb: &RgbImage) -> ConfidenceOut {
-        let card = &self.models.confidence_card;
-        let t = Instant::now();
-        let input = resize_bilinear(rgb, card.width, card.height);
-        let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
-        normalize_into(&input, &card.normalization, &mut tensor);
-        let preprocess_ns = elapsed_ns(t);
-        let t = Instant::now();
-        let (map, event) = match self.models.confidence.run(&tensor) {
-            Ok(values) => (
-                Some(PredictedMap {
-                    width: card.width,
-                    height: card.height,
-                    values,
-                    scale: card.scale,
-                }),
-                None,
-            ),
-            Err(e) => (None, Some(model_event("confidence", &e))),
-        };
-        ConfidenceOut {
-            map,
-            input,
-            event,
-            preprocess_ns,
-            infer_ns: elapsed_ns(t),
-        }
+/// A trajectory model's frames: the context and this frame resized to its card.
+struct Stack {
+    /// Oldest first, this frame last.
+    frames: Vec<Arc<RgbImage>>,
+    /// Context frames that could not be decoded (this frame stands in for them).
+    events: Vec<Event>,
+    decode_ns: u64,
+    resize_ns: u64,
+}
+
+/// The frames a trajectory model of `card` takes: `rgb` (the decoded frame) and its context,
+/// resized once and shared between workers through `cache` when `share_context`.
+fn trajectory_stack(
+    card: &TrajectoryCard,
+    cache: &ContextCache,
+    rgb: &RgbImage,
+    frame: &Frame,
+    corruption: Option<(Corruption, Severity, u64)>,
+    share_context: bool,
+) -> Stack {
+    let mut decode_ns = 0;
+    let (w, h) = (card.width, card.height);
+    let t = Instant::now();
+    let current = Arc::new(resize_bilinear(rgb, w, h));
+    let mut resize_ns = elapsed_ns(t);
+    if share_context {
+        cache.insert(frame.log_time_ns, Arc::clone(&current));
     }
-
-    /// Stage 3: the trajectory model on the stacked frames; the points mapped to image pixels.
-    fn trajectory(&mut self, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
-        let card = &self.models.trajectory_card;
-        let t = Instant::now();
-        let plane = 3 * (card.width * card.height) as usize;
-        let mut tensor = vec![0.0f32; plane * stack.len()];
-        for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
-            normalize_into(img, &card.normalization, chunk);
+    let frames = card.frames;
+    let mut events = Vec::new();
+    let mut stack: Vec<Arc<RgbImage>> = Vec::with_capacity(frames);
+    for ctx in frame
+        .context
+        .iter()
+        .rev()
+        .take(frames.saturating_sub(1))
+        .rev()
+    {
+        if let Some(cached) = share_context.then(|| cache.get(ctx.log_time_ns)).flatten() {
+            stack.push(cached);
+            continue;
         }
-        let preprocess_ns = elapsed_ns(t);
-        let t = Instant::now();
-        let (points_px, event) = match self.models.trajectory.run(&tensor) {
-            Ok(values) => {
-                let pts: Vec<PointPx> = values
-                    .chunks_exact(2)
-                    .map(|p| [f64::from(p[0]), f64::from(p[1])])
-                    .collect();
-                let px = to_image_px(&pts, card.width, card.height, frame.width, frame.height);
-                (Some(px), None)
-            }
-            Err(e) => (None, Some(model_event("trajectory", &e))),
-        };
-        TrajectoryOut {
-            points_px,
-            event,
-            preprocess_ns,
-            infer_ns: elapsed_ns(t),
-        }
-    }
-
-    /// Stage 4: the ground truth at the confidence model's resolution, and the annotation's
-    /// problems (found once, when the frame was assembled) as events.
-    fn ground_truth(&self, frame: &Frame) -> GroundTruthOut {
-        let card = &self.models.confidence_card;
-        let t = Instant::now();
-        let events = frame
-            .annotation_problems
-            .iter()
-            .map(|p| Event {
-                kind: EventKind::Annotation,
-                message: p.to_string(),
-            })
-            .collect();
-        let found = frame_ground_truth(
-            frame.annotation.as_deref(),
-            frame.gt_confidence.as_deref(),
-            card.width,
-            card.height,
-            &self.options.gt,
-            RenderOn::ThisThread,
-        );
-        let (map, source) = found.map_or((None, None), |(m, s)| (Some(m), Some(s)));
-        GroundTruthOut {
-            map,
-            source,
-            events,
-            gt_ns: elapsed_ns(t),
-        }
-    }
-
-    /// Stage 5: the metrics of both models against the ground truth, the confidence at the
-    /// knife tip, and the events of the thresholds.
-    fn check(
-        &self,
-        frame: &FrameResult,
-        confidence: &ConfidenceOut,
-        trajectory: &TrajectoryOut,
-        gt: &GroundTruthOut,
-    ) -> Checks {
-        let opts = &self.options;
-        let t = Instant::now();
-        let mut events = Vec::new();
-        let trajectory_metrics = match (&trajectory.points_px, &frame.annotation) {
-            (Some(pred), Some(ann)) => {
-                trajectory_metrics(pred, &ann.trajectories, frame.width, frame.height).ok()
-            }
-            _ => None,
-        };
-        if let (Some(m), Some(limit)) = (&trajectory_metrics, opts.fail_ade_px)
-            && m.image_px.ade > limit
-        {
-            events.push(Event {
-                kind: EventKind::AdeOverThreshold,
-                message: format!("ADE {:.1} px > {limit} px", m.image_px.ade),
-            });
-        }
-        let confidence_metrics = match (&confidence.map, &gt.map) {
-            (Some(pred), Some(gt)) => {
-                confidence_errors(&pred.values, pred.width, pred.height, pred.scale, gt).ok()
-            }
-            _ => None,
-        };
-        if let (Some(c), Some(limit)) = (&confidence_metrics, opts.fail_mae)
-            && c.mae > limit
-        {
-            events.push(Event {
-                kind: EventKind::MaeOverThreshold,
-                message: format!("MAE {:.1} > {limit}", c.mae),
-            });
-        }
-        let mut tip_confidence = None;
-        if let Some(tip) = frame.tip_right_px {
-            if let Some(pred) = &confidence.map {
-                tip_confidence = sample_map(pred, tip, frame.width, frame.height);
-                if let Some(c) = tip_confidence
-                    && c < opts.tip_min_confidence
-                {
-                    events.push(Event {
-                        kind: EventKind::TipLowConfidence,
-                        message: format!(
-                            "knife tip confidence {c:.2} < {}",
-                            opts.tip_min_confidence
-                        ),
-                    });
+        let d = Instant::now();
+        let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
+        decode_ns += elapsed_ns(d);
+        match decoded {
+            Ok(img) => {
+                let r = Instant::now();
+                let resized = Arc::new(resize_bilinear(&img, w, h));
+                resize_ns += elapsed_ns(r);
+                if share_context {
+                    cache.insert(ctx.log_time_ns, Arc::clone(&resized));
                 }
+                stack.push(resized);
             }
-            if let Some(ann) = &frame.annotation
-                && !ann.safety_margins.is_empty()
-                && !inside_any(tip, &ann.safety_margins)
+            Err(e) => {
+                events.push(Event::new(
+                    EventKind::Decode,
+                    format!("context frame at {} ns not decoded: {e}", ctx.log_time_ns),
+                ));
+                stack.push(Arc::clone(&current));
+            }
+        }
+    }
+    // Too few context frames: the earliest one is repeated.
+    while stack.len() + 1 < frames {
+        let earliest = stack.first().unwrap_or(&current).clone();
+        stack.insert(0, earliest);
+    }
+    stack.push(current);
+    Stack {
+        frames: stack,
+        events,
+        decode_ns,
+        resize_ns,
+    }
+}
+
+/// Stage 2: the confidence model on the frame.
+fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
+    let card = &models.confidence_card;
+    let t = Instant::now();
+    let input = resize_bilinear(rgb, card.width, card.height);
+    let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
+    normalize_into(&input, &card.normalization, &mut tensor);
+    let preprocess_ns = elapsed_ns(t);
+    let t = Instant::now();
+    let (map, event) = match models.confidence.run(&tensor) {
+        Ok(values) => (
+            Some(PredictedMap {
+                width: card.width,
+                height: card.height,
+                values,
+                scale: card.scale,
+            }),
+            None,
+        ),
+        Err(e) => (None, Some(model_event("confidence", &e))),
+    };
+    ConfidenceOut {
+        map,
+        input,
+        event,
+        preprocess_ns,
+        infer_ns: elapsed_ns(t),
+    }
+}
+
+/// Stage 3: the trajectory model on the stacked frames; the points mapped to image pixels.
+fn run_trajectory(models: &mut ModelPair, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
+    let card = &models.trajectory_card;
+    let t = Instant::now();
+    let plane = 3 * (card.width * card.height) as usize;
+    let mut tensor = vec![0.0f32; plane * stack.len()];
+    for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
+        normalize_into(img, &card.normalization, chunk);
+    }
+    let preprocess_ns = elapsed_ns(t);
+    let t = Instant::now();
+    let (points_px, event) = match models.trajectory.run(&tensor) {
+        Ok(values) => {
+            let pts: Vec<PointPx> = values
+                .chunks_exact(2)
+                .map(|p| [f64::from(p[0]), f64::from(p[1])])
+                .collect();
+            let px = to_image_px(&pts, card.width, card.height, frame.width, frame.height);
+            (Some(px), None)
+        }
+        Err(e) => (None, Some(model_event("trajectory", &e))),
+    };
+    TrajectoryOut {
+        points_px,
+        event,
+        preprocess_ns,
+        infer_ns: elapsed_ns(t),
+    }
+}
+
+/// Stage 4: the ground truth at the confidence model's resolution (`card`), and the
+/// annotation's problems (found once, when the frame was assembled) as events.
+fn ground_truth(frame: &Frame, card: &ConfidenceCard, gt: &GtOptions) -> GroundTruthOut {
+    let t = Instant::now();
+    let events = frame
+        .annotation_problems
+        .iter()
+        .map(|p| Event::new(EventKind::Annotation, p.to_string()))
+        .collect();
+    let found = frame_ground_truth(
+        frame.annotation.as_deref(),
+        frame.gt_confidence.as_deref(),
+        card.width,
+        card.height,
+        gt,
+        RenderOn::ThisThread,
+    );
+    let (map, source) = found.map_or((None, None), |(m, s)| (Some(m), Some(s)));
+    GroundTruthOut {
+        map,
+        source,
+        events,
+        gt_ns: elapsed_ns(t),
+    }
+}
+
+/// Stage 5: the metrics of both models against the ground truth, the confidence at the knife
+/// tip, and the events of the thresholds.
+fn check(
+    opts: &FrameOptions,
+    frame: &FrameResult,
+    confidence: &ConfidenceOut,
+    trajectory: &TrajectoryOut,
+    gt: &GroundTruthOut,
+) -> Checks {
+    let t = Instant::now();
+    let mut events = Vec::new();
+    let trajectory_metrics = match (&trajectory.points_px, &frame.annotation) {
+        (Some(pred), Some(ann)) => {
+            trajectory_metrics(pred, &ann.trajectories, frame.width, frame.height).ok()
+        }
+        _ => None,
+    };
+    if let (Some(m), Some(limit)) = (&trajectory_metrics, opts.fail_ade_px)
+        && m.image_px.ade > limit
+    {
+        events.push(
+            Event::new(
+                EventKind::AdeOverThreshold,
+                format!("ADE {:.1} px > {limit} px", m.image_px.ade),
+            )
+            .with_value(m.image_px.ade),
+        );
+    }
+    let confidence_metrics = match (&confidence.map, &gt.map) {
+        (Some(pred), Some(gt)) => {
+            confidence_errors(&pred.values, pred.width, pred.height, pred.scale, gt).ok()
+        }
+        _ => None,
+    };
+    if let (Some(c), Some(limit)) = (&confidence_metrics, opts.fail_mae)
+        && c.mae > limit
+    {
+        events.push(
+            Event::new(
+                EventKind::MaeOverThreshold,
+                format!("MAE {:.1} > {limit}", c.mae),
+            )
+            .with_value(c.mae),
+        );
+    }
+    let mut tip_confidence = None;
+    if let Some(tip) = frame.tip_right_px {
+        if let Some(pred) = &confidence.map {
+            tip_confidence = sample_map(pred, tip, frame.width, frame.height);
+            if let Some(c) = tip_confidence
+                && c < opts.tip_min_confidence
             {
-                events.push(Event {
-                    kind: EventKind::TipOutsideMargin,
-                    message: format!(
-                        "knife tip ({:.0}, {:.0}) is outside the safety margin",
-                        tip[0], tip[1]
-                    ),
-                });
+                events.push(
+                    Event::new(
+                        EventKind::TipLowConfidence,
+                        format!("knife tip confidence {c:.2} < {}", opts.tip_min_confidence),
+                    )
+                    .with_value(c),
+                );
             }
         }
-        Checks {
-            trajectory: trajectory_metrics,
-            confidence: confidence_metrics,
-            tip_confidence,
-            events,
-            metrics_ns: elapsed_ns(t),
+        if let Some(ann) = &frame.annotation
+            && !ann.safety_margins.is_empty()
+            && !inside_any(tip, &ann.safety_margins)
+        {
+            events.push(Event::new(
+                EventKind::TipOutsideMargin,
+                format!(
+                    "knife tip ({:.0}, {:.0}) is outside the safety margin",
+                    tip[0], tip[1]
+                ),
+            ));
         }
+    }
+    Checks {
+        trajectory: trajectory_metrics,
+        confidence: confidence_metrics,
+        tip_confidence,
+        events,
+        metrics_ns: elapsed_ns(t),
     }
 }
 
@@ -661,10 +775,7 @@ fn project_tips(frame: &Frame) -> (Option<PointPx>, Option<PointPx>) {
 }
 
 fn model_event(which: &str, e: &InferenceError) -> Event {
-    Event {
-        kind: EventKind::Model,
-        message: format!("{which} model: {e}"),
-    }
+    Event::new(EventKind::Model, format!("{which} model: {e}"))
 }
 
 /// The predicted confidence (0..1, clamped) at image pixel `p` (nearest model pixel); `None`

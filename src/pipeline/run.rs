@@ -7,7 +7,10 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use super::frame::{ContextCache, EventKind, FrameOptions, FrameResult, Processor, StageTimes};
+use super::episodes::{DEFAULT_EPISODE_GAP_S, Episode, EpisodeTracker, sort_episodes};
+use super::frame::{
+    ComparePair, ContextCache, EventKind, FrameOptions, FrameResult, Processor, StageTimes,
+};
 use super::pool::{PoolOptions, PoolStats, run_pool};
 use crate::error::{Error, Result};
 use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
@@ -26,6 +29,10 @@ pub struct RunConfig {
     pub frame: FrameOptions,
     /// Pace the delivery to the recorded time divided by this speed.
     pub realtime: Option<f64>,
+    /// Frames of a condition seen on every frame this close (seconds) join one episode.
+    pub episode_gap_s: f64,
+    /// Model pair B of an A/B comparison, run on every frame beside `models`.
+    pub compare: Option<ModelPaths>,
 }
 
 impl RunConfig {
@@ -38,6 +45,8 @@ impl RunConfig {
             workers: default_workers(),
             frame: FrameOptions::default(),
             realtime: None,
+            episode_gap_s: DEFAULT_EPISODE_GAP_S,
+            compare: None,
         }
     }
 }
@@ -55,6 +64,10 @@ pub struct Prepared {
     /// Every worker's models, loaded here: a bad model fails before any frame, and the run's
     /// clock does not count the loading.
     models: Mutex<Vec<ModelPair>>,
+    /// Model pair B of every worker (A/B comparison), loaded here like A's.
+    compare_models: Mutex<Vec<ModelPair>>,
+    /// B's model names (trajectory, confidence), when comparing.
+    pub compare_names: Option<(String, String)>,
     /// Said once on stderr by the caller: the backend fallback, CUDA unavailable.
     pub notes: Vec<String>,
     pub trajectory_name: String,
@@ -69,7 +82,10 @@ pub struct RunTotals {
     pub frames: u64,
     pub failed: u64,
     pub annotated: u64,
+    /// Frames with an event, per kind.
     pub events: std::collections::BTreeMap<EventKind, u64>,
+    /// The frames' events joined into episodes, by start frame.
+    pub episodes: Vec<Episode>,
     pub stages: StageTimes,
     pub pool: PoolStats,
     pub elapsed: Duration,
@@ -102,7 +118,32 @@ impl Prepared {
         for _ in 1..config.workers.max(1) {
             all.push(ModelPair::load(&config.models, &engine)?);
         }
+        let mut compare_models = Vec::new();
+        let mut compare_names = None;
+        if let Some(paths) = &config.compare {
+            for _ in 0..config.workers.max(1) {
+                compare_models.push(ModelPair::load(paths, &engine)?);
+            }
+            let b = &compare_models[0];
+            let (a_s, b_s) = (
+                trajectory_card.frame_interval_s,
+                b.trajectory_card.frame_interval_s,
+            );
+            if trajectory_card.frames > 1 && b.trajectory_card.frames > 1 && a_s != b_s {
+                return Err(Error::CompareContext {
+                    card: paths.trajectory.clone(),
+                    a_interval_s: a_s,
+                    b_interval_s: b_s,
+                });
+            }
+            compare_names = Some((
+                name(&b.trajectory_card.name, &b.trajectory),
+                name(&b.confidence_card.name, &b.confidence),
+            ));
+        }
         Ok(Prepared {
+            compare_models: Mutex::new(compare_models),
+            compare_names,
             trajectory_card,
             trajectory_name,
             confidence_name,
@@ -125,6 +166,7 @@ impl Prepared {
         let mut totals = RunTotals::default();
         let realtime = self.config.realtime;
         let mut pace: Option<(Instant, u64)> = None;
+        let mut episodes = EpisodeTracker::new(self.config.episode_gap_s);
         let outcome = self.run_frames(
             stop,
             on_start,
@@ -141,9 +183,12 @@ impl Prepared {
                     }
                 }
                 totals.count(&result);
+                totals.episodes.extend(episodes.push(&result));
                 on_frame(&result)
             },
         )?;
+        totals.episodes.extend(episodes.finish());
+        sort_episodes(&mut totals.episodes);
         totals.finish(outcome);
         Ok(totals)
     }
@@ -165,12 +210,25 @@ impl Prepared {
                 .lock()
                 .map_err(|_| Error::invalid("model lock poisoned"))?,
         );
+        let compare = std::mem::take(
+            &mut *self
+                .compare_models
+                .lock()
+                .map_err(|_| Error::invalid("model lock poisoned"))?,
+        );
+        // The context of the trajectory model of more frames (B's takes the same interval).
         let offsets = match models.first() {
-            Some(m) => Processor::context_offsets_s(&m.trajectory_card),
+            Some(m) => compare
+                .first()
+                .map(|b| Processor::context_offsets_s(&b.trajectory_card))
+                .filter(|b| b.len() > m.trajectory_card.frames.saturating_sub(1))
+                .unwrap_or_else(|| Processor::context_offsets_s(&m.trajectory_card)),
             None => return Err(Error::invalid("a prepared run runs once")),
         };
         let models = Mutex::new(models);
+        let compare = Mutex::new(compare);
         let cache = Arc::new(ContextCache::new(context_window_ns(&offsets)));
+        let compare_cache = Arc::new(ContextCache::new(context_window_ns(&offsets)));
         let options = Arc::new(cfg.frame.clone());
         let mut frames = Frames::new(
             &self.recording,
@@ -187,11 +245,18 @@ impl Prepared {
                 .ok()
                 .and_then(|mut m| m.pop())
                 .ok_or_else(|| Error::invalid("more workers than loaded models"))?;
-            Ok(Processor::new(
-                pair,
-                Arc::clone(&cache),
-                Arc::clone(&options),
-            ))
+            let b = match cfg.compare {
+                Some(_) => Some(ComparePair {
+                    models: compare
+                        .lock()
+                        .ok()
+                        .and_then(|mut m| m.pop())
+                        .ok_or_else(|| Error::invalid("more workers than loaded models"))?,
+                    cache: Arc::clone(&compare_cache),
+                }),
+                None => None,
+            };
+            Ok(Processor::new(pair, Arc::clone(&cache), Arc::clone(&options)).with_compare(b))
         };
         let mut on_result = on_result;
         let mut assembled = 0u64;

@@ -1,5 +1,5 @@
 //! The layouts the recordings open on: the replay's (endoscope view with overlays, kinematics,
-//! the model inputs when logged, error curves, events and summary) and the robustness
+//! the model inputs when logged, error curves, events, worst frames, episode curves and summary) and the robustness
 //! recording's (one tab per corruption, one view per severity).
 
 use rerun::blueprint::{
@@ -13,8 +13,26 @@ use crate::corrupt::{Corruption, Severity};
 /// The replay's layout: the endoscope view with its overlays and the kinematics on the left (and,
 /// with `inputs_frames` = the trajectory card's frame count, the model inputs); the error curves
 /// and the event log (with the summary) on the right.
-pub fn replay(inputs_frames: Option<usize>) -> Blueprint {
-    let endoscope = Spatial2DView::new("Endoscope").with_origin(layout::ENDOSCOPE);
+pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Blueprint {
+    let endoscope: ContainerLike = if compare {
+        // A's view and B's view of the same frame, ground truth, margin and tips.
+        let all = format!("+ /{}/**", layout::ENDOSCOPE);
+        let a = Spatial2DView::new("Endoscope (A)")
+            .with_origin(layout::ENDOSCOPE)
+            .with_contents([all.clone(), format!("- /{}/**", layout::COMPARE)]);
+        let b = Spatial2DView::new("Endoscope (B)")
+            .with_origin(layout::ENDOSCOPE)
+            .with_contents([
+                all,
+                format!("- /{}/**", layout::TRAJECTORY_PREDICTED),
+                format!("- /{}/**", layout::CONFIDENCE_PREDICTED),
+            ]);
+        Horizontal::new([a.into(), b.into()]).into()
+    } else {
+        Spatial2DView::new("Endoscope")
+            .with_origin(layout::ENDOSCOPE)
+            .into()
+    };
     let kinematics = TimeSeriesView::new("Kinematics").with_origin(layout::KINEMATICS);
     let trajectory =
         TimeSeriesView::new("Trajectory error (px)").with_origin(layout::METRICS_TRAJECTORY);
@@ -28,8 +46,14 @@ pub fn replay(inputs_frames: Option<usize>) -> Blueprint {
         TextLogView::new("Events")
             .with_origin(layout::EVENTS)
             .into(),
+        TextLogView::new("Worst frames")
+            .with_origin(layout::WORST)
+            .into(),
         TextDocumentView::new("Summary")
             .with_origin(layout::SUMMARY)
+            .into(),
+        TimeSeriesView::new("Episodes (1: in an episode)")
+            .with_origin(layout::EPISODES)
             .into(),
     ]);
     let left = match inputs_frames {
@@ -40,13 +64,24 @@ pub fn replay(inputs_frames: Option<usize>) -> Blueprint {
                     .chain([layout::INPUT_CONFIDENCE.to_string()])
                     .map(|origin| input_view(&origin)),
             );
-            Vertical::new([endoscope.into(), inputs.into(), kinematics.into()])
+            Vertical::new([endoscope, inputs.into(), kinematics.into()])
                 .with_row_shares([3.0, 1.0, 1.0])
         }
-        None => Vertical::new([endoscope.into(), kinematics.into()]).with_row_shares([3.0, 1.0]),
+        None => Vertical::new([endoscope, kinematics.into()]).with_row_shares([3.0, 1.0]),
     };
-    let right = Vertical::new([trajectory.into(), mae.into(), unit.into(), log.into()])
-        .with_row_shares([1.0, 1.0, 1.0, 1.2]);
+    let mut right: Vec<ContainerLike> = vec![trajectory.into(), mae.into(), unit.into()];
+    let mut shares = vec![1.0, 1.0, 1.0];
+    if compare {
+        right.push(
+            TimeSeriesView::new("A/B delta (B − A)")
+                .with_origin(layout::DELTA)
+                .into(),
+        );
+        shares.push(1.0);
+    }
+    right.push(log.into());
+    shares.push(1.2);
+    let right = Vertical::new(right).with_row_shares(shares);
     Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
         .with_auto_views(false)
 }

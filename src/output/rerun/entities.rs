@@ -1,8 +1,8 @@
 //! One small logger per entity kind (the frame, an overlay, trajectories, the safety margin, a
-//! tip, joints, the error curves, events, the model inputs), the one "log or clear" rule, and the
+//! tip, joints, the error curves, episodes, the worst frames, the model inputs), the one "log or clear" rule, and the
 //! frame views the replay and the robustness recording share.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use image::RgbImage;
 use rerun::{EntityPath, RecordingStream, TextLogLevel};
@@ -11,9 +11,11 @@ use super::layout::{self, GROUND_TRUTH_RGB, MARGIN_RGB, PREDICTED_RGB};
 use super::rerun_err;
 use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::error::{Error, Result};
+use crate::metrics::Metric;
 use crate::output::colormap::overlay_rgba;
+use crate::output::report::{self, WorstAt};
 use crate::pipeline::frame::ModelInputs;
-use crate::pipeline::{Event, EventKind, FrameResult};
+use crate::pipeline::{Episode, EventKind, FrameResult};
 use crate::recording::messages::{ImagePayload, JointStateMsg};
 
 fn color(rgb: [u8; 3]) -> rerun::Color {
@@ -296,6 +298,65 @@ pub fn metrics(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
     Ok(())
 }
 
+/// B − A of a frame on the delta curves (A/B comparison).
+pub fn deltas(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
+    let Some(b) = &r.compare else {
+        return Ok(());
+    };
+    let d = crate::pipeline::compare::FrameDelta::of(&r.record, &b.record);
+    for ((path, _, _), v) in layout::DELTA_SERIES
+        .iter()
+        .zip([d.ade_128, d.fde_128, d.mae, d.iou])
+    {
+        if let Some(v) = v {
+            scalar(rec, *path, v)?;
+        }
+    }
+    Ok(())
+}
+
+/// Model pair B's trajectory (blue, labelled B) and confidence overlay (logged by the same
+/// function as A's), each logged or cleared.
+pub fn compare_views(
+    rec: &RecordingStream,
+    shown: &mut Shown,
+    r: &FrameResult,
+    opacity: f32,
+) -> Result<()> {
+    let frame_px = [r.width, r.height];
+    let b = r.compare.as_deref();
+    shown.log_or_clear(
+        rec,
+        layout::CONFIDENCE_B,
+        b.and_then(|b| b.confidence.as_ref()),
+        |rec, p, m| {
+            overlay(
+                rec,
+                p,
+                &m.values,
+                m.scale,
+                [m.width, m.height],
+                frame_px,
+                opacity,
+            )
+        },
+    )?;
+    shown.log_or_clear(
+        rec,
+        layout::TRAJECTORY_B,
+        b.and_then(|b| b.trajectory_px.as_ref()),
+        |rec, p, pts| {
+            trajectories(
+                rec,
+                p,
+                std::slice::from_ref(pts),
+                layout::PREDICTED_B_RGB,
+                Some("B"),
+            )
+        },
+    )
+}
+
 /// One value of a curve, if finite.
 pub fn scalar(rec: &RecordingStream, path: impl Into<EntityPath>, value: f64) -> Result<()> {
     if value.is_finite() {
@@ -315,16 +376,72 @@ pub fn level(kind: EventKind) -> &'static str {
     }
 }
 
-/// A frame's events in the event log.
-pub fn events(rec: &RecordingStream, events: &[Event]) -> Result<()> {
-    for ev in events {
-        rec.log(
-            layout::EVENTS,
-            &rerun::TextLog::new(format!("[{:?}] {}", ev.kind, ev.message))
-                .with_level(level(ev.kind)),
-        )
-        .map_err(rerun_err)?;
+/// Sets the stream's time to a frame (both timelines).
+pub fn set_frame_time(rec: &RecordingStream, frame: u64, log_time_ns: u64) {
+    rec.set_time_sequence("frame", frame as i64);
+    rec.set_timestamp_nanos_since_epoch("capture_time", log_time_ns as i64);
+}
+
+/// An episode: one row of the event log at its start, and its span on its kind's 0/1 curve
+/// (0 just before, 1 from start to end, 0 just after). Leaves the stream's time at the
+/// episode's end: the caller sets it back.
+pub fn episode(rec: &RecordingStream, ep: &Episode) -> Result<()> {
+    set_frame_time(rec, ep.start_frame, ep.start_ns);
+    rec.log(
+        layout::EVENTS,
+        &rerun::TextLog::new(format!("[{:?}] {}", ep.kind, ep.message)).with_level(level(ep.kind)),
+    )
+    .map_err(rerun_err)?;
+    let path = layout::episodes(ep.kind);
+    rec.log_static(
+        path.as_str(),
+        &rerun::SeriesLines::new().with_names([ep.kind.describe()]),
+    )
+    .map_err(rerun_err)?;
+    let before = ep
+        .start_frame
+        .checked_sub(1)
+        .map(|f| (f, ep.start_ns.saturating_sub(1), 0.0));
+    let points = before.into_iter().chain([
+        (ep.start_frame, ep.start_ns, 1.0),
+        (ep.end_frame, ep.end_ns, 1.0),
+        (ep.end_frame + 1, ep.end_ns.saturating_add(1), 0.0),
+    ]);
+    for (frame, ns, v) in points {
+        set_frame_time(rec, frame, ns);
+        rec.log(path.as_str(), &rerun::Scalars::single(v))
+            .map_err(rerun_err)?;
     }
+    Ok(())
+}
+
+/// The worst frames of each metric: one row each at its frame, ranked by severity on the
+/// `worst` timeline (metric by metric). Leaves the stream's time at the last row.
+pub fn worst_frames(rec: &RecordingStream, worst: &BTreeMap<Metric, Vec<WorstAt>>) -> Result<()> {
+    let mut step = 0i64;
+    for (metric, frames) in worst {
+        for (rank, w) in frames.iter().enumerate() {
+            set_frame_time(rec, w.frame, w.log_time_ns);
+            rec.set_time_sequence(layout::WORST_TIMELINE, step);
+            step += 1;
+            rec.log(
+                layout::WORST,
+                &rerun::TextLog::new(format!(
+                    "{} #{}: {:.3} at frame {}{}",
+                    report::header(*metric),
+                    rank + 1,
+                    w.value,
+                    w.frame,
+                    w.clip
+                        .as_ref()
+                        .map_or_else(String::new, |c| format!(" ({c})"))
+                ))
+                .with_level(TextLogLevel::INFO),
+            )
+            .map_err(rerun_err)?;
+        }
+    }
+    rec.disable_timeline(layout::WORST_TIMELINE);
     Ok(())
 }
 

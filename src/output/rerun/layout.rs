@@ -13,6 +13,10 @@ pub const TRAJECTORY_GT: &str = "endoscope/trajectory/ground_truth";
 pub const SAFETY_MARGIN: &str = "endoscope/safety_margin";
 pub const CONFIDENCE_PREDICTED: &str = "endoscope/confidence/predicted";
 pub const CONFIDENCE_GT: &str = "endoscope/confidence/ground_truth";
+/// Model pair B's overlays (A/B comparison).
+pub const COMPARE: &str = "endoscope/compare";
+pub const TRAJECTORY_B: &str = "endoscope/compare/trajectory";
+pub const CONFIDENCE_B: &str = "endoscope/compare/confidence";
 pub const TIP_LEFT: &str = "endoscope/tip/left";
 pub const TIP_RIGHT: &str = "endoscope/tip/right";
 pub const KINEMATICS: &str = "kinematics";
@@ -25,9 +29,20 @@ pub const MSE: &str = "metrics/confidence/mse";
 pub const IOU: &str = "metrics/confidence/iou";
 pub const TIP_CONFIDENCE: &str = "metrics/tip_confidence";
 pub const EVENTS: &str = "events";
+/// One 0/1 curve per kind of event: 1 over its episodes.
+pub const EPISODES: &str = "episodes";
+/// The worst frames of each metric (TextLog rows at their frames, ranked on `WORST_TIMELINE`).
+pub const WORST: &str = "worst";
+/// The sequence that steps through the worst frames in order of severity, metric by metric.
+pub const WORST_TIMELINE: &str = "worst";
 pub const SUMMARY: &str = "summary";
 pub const INPUTS: &str = "inputs";
 pub const INPUT_CONFIDENCE: &str = "inputs/confidence";
+
+/// An event kind's episode curve, `episodes/<kind>`.
+pub fn episodes(kind: crate::pipeline::EventKind) -> String {
+    format!("{EPISODES}/{}", <&str>::from(kind))
+}
 
 /// The error curves with their series names and colours.
 pub const SERIES: [(&str, &str, [u8; 3]); 7] = [
@@ -40,8 +55,19 @@ pub const SERIES: [(&str, &str, [u8; 3]); 7] = [
     (TIP_CONFIDENCE, "knife-tip confidence", [220, 60, 160]),
 ];
 
+/// The A/B delta curves (B − A) with their names and colours.
+pub const DELTA: &str = "metrics/delta";
+pub const DELTA_SERIES: [(&str, &str, [u8; 3]); 4] = [
+    ("metrics/delta/ade_128", "ΔADE (128) B−A", [230, 80, 60]),
+    ("metrics/delta/fde_128", "ΔFDE (128) B−A", [240, 170, 40]),
+    ("metrics/delta/mae", "ΔMAE B−A", [40, 150, 230]),
+    ("metrics/delta/iou", "ΔIoU B−A", [60, 180, 90]),
+];
+
 /// Colours of the drawn geometry.
 pub const PREDICTED_RGB: [u8; 3] = [235, 50, 40];
+/// Model pair B's predicted trajectory.
+pub const PREDICTED_B_RGB: [u8; 3] = [60, 140, 255];
 pub const GROUND_TRUTH_RGB: [u8; 3] = [40, 220, 80];
 pub const MARGIN_RGB: [u8; 3] = [250, 220, 40];
 pub const GRASPER_RGB: [u8; 3] = [80, 200, 255];

@@ -1,8 +1,9 @@
 //! The replay's sink: every frame's views, curves and events in frame order into one recording,
 //! or with `--split` into one segment per clip or time window beside an index of the whole run's
-//! curves and events; the summary and the reading problems at the end.
+//! curves and events; the events joined into episodes as they close; the summary, the worst
+//! frames and the reading problems at the end.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use super::destination::{Destination, Stream};
@@ -10,8 +11,10 @@ use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
+use crate::metrics::Metric;
 use crate::output::file_name;
-use crate::pipeline::FrameResult;
+use crate::output::report::WorstAt;
+use crate::pipeline::{DEFAULT_EPISODE_GAP_S, EpisodeTracker, FrameResult};
 
 /// How `--split` cuts a run into several recordings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,6 +61,10 @@ pub struct RerunOptions {
     /// Opacity of the confidence overlays.
     pub overlay_opacity: f32,
     pub split: Option<Split>,
+    /// The `--episode-gap` (seconds) the event log's episodes are joined with.
+    pub episode_gap_s: f64,
+    /// Log model pair B's overlays and the delta curves (A/B comparison).
+    pub compare: bool,
 }
 
 impl RerunOptions {
@@ -71,7 +78,19 @@ impl RerunOptions {
             log_inputs: None,
             overlay_opacity: 0.55,
             split: None,
+            episode_gap_s: DEFAULT_EPISODE_GAP_S,
+            compare: false,
         }
+    }
+
+    pub fn with_compare(mut self, compare: bool) -> Self {
+        self.compare = compare;
+        self
+    }
+
+    pub fn with_episode_gap_s(mut self, gap_s: f64) -> Self {
+        self.episode_gap_s = gap_s;
+        self
     }
 
     pub fn with_recording_name(mut self, name: impl Into<String>) -> Self {
@@ -114,10 +133,15 @@ impl RerunOptions {
         let s = Stream::open(
             self.application_id,
             name,
-            blueprint::replay(self.log_inputs),
+            blueprint::replay(self.log_inputs, self.compare),
             destination,
         )?;
-        for (path, name, color) in layout::SERIES {
+        let delta = if self.compare {
+            &layout::DELTA_SERIES[..]
+        } else {
+            &[]
+        };
+        for &(path, name, color) in layout::SERIES.iter().chain(delta) {
             s.rec
                 .log_static(
                     path,
@@ -157,6 +181,8 @@ pub struct RerunSink {
     trajectory_inputs: Vec<String>,
     written: Vec<PathBuf>,
     logged_frames: u64,
+    /// The frames' events joined into the episodes the event log lists.
+    episodes: EpisodeTracker,
 }
 
 /// `OUT.rrd` + `key` → `OUT-key.rrd` (the key made a safe file name), or `OUT-key-2.rrd`, ...
@@ -203,6 +229,7 @@ impl RerunSink {
             }
         };
         Ok(RerunSink {
+            episodes: EpisodeTracker::new(opts.episode_gap_s),
             trajectory_inputs: opts
                 .log_inputs
                 .map_or_else(Vec::new, layout::trajectory_inputs),
@@ -289,9 +316,7 @@ impl RerunSink {
         self.current.frames += 1;
         let frame = r.record.frame;
         for s in self.streams() {
-            s.rec.set_time_sequence("frame", frame as i64);
-            s.rec
-                .set_timestamp_nanos_since_epoch("capture_time", r.log_time_ns as i64);
+            entities::set_frame_time(&s.rec, frame, r.log_time_ns);
         }
         if frame.is_multiple_of(u64::from(self.opts.log_every.max(1))) {
             self.log_views(r)?;
@@ -306,7 +331,17 @@ impl RerunSink {
         }
         for s in self.streams() {
             entities::metrics(&s.rec, r)?;
-            entities::events(&s.rec, &r.events)?;
+            entities::deltas(&s.rec, r)?;
+        }
+        // The episodes this frame closes, each at its start; then back to this frame's time.
+        let closed = self.episodes.push(r);
+        if !closed.is_empty() {
+            for s in self.streams() {
+                for ep in &closed {
+                    entities::episode(&s.rec, ep)?;
+                }
+                entities::set_frame_time(&s.rec, frame, r.log_time_ns);
+            }
         }
         Ok(())
     }
@@ -323,6 +358,9 @@ impl RerunSink {
             trajectory_gt: layout::TRAJECTORY_GT,
         };
         entities::frame_views(rec, shown, &paths, r, image, self.opts.overlay_opacity)?;
+        if self.opts.compare {
+            entities::compare_views(rec, shown, r, self.opts.overlay_opacity)?;
+        }
         let frame_px = [r.width, r.height];
         shown.log_or_clear(
             rec,
@@ -365,13 +403,23 @@ impl RerunSink {
         Ok(())
     }
 
-    /// Logs the run's summary (static) and the recording's problems, and closes every stream.
-    /// Returns the files written.
-    pub fn finish(mut self, summary_markdown: &str, problems: &[String]) -> Result<Vec<PathBuf>> {
+    /// Logs the recording's problems, the episodes still open, the worst frames, the run's
+    /// summary (static), and closes every stream. Returns the files written.
+    pub fn finish(
+        mut self,
+        summary_markdown: &str,
+        problems: &[String],
+        worst: &BTreeMap<Metric, Vec<WorstAt>>,
+    ) -> Result<Vec<PathBuf>> {
+        let open = self.episodes.finish();
         for s in self.streams() {
             for p in problems {
                 entities::recording_problem(&s.rec, p)?;
             }
+            for ep in &open {
+                entities::episode(&s.rec, ep)?;
+            }
+            entities::worst_frames(&s.rec, worst)?;
             s.rec
                 .log_static(
                     layout::SUMMARY,
