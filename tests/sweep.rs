@@ -200,6 +200,13 @@ const INPUT_FILES: &[&str] = &[
     "ort_lib",
 ];
 const INPUT_DIRS: &[&str] = &["models", "dir", "compare_models"];
+/// The model options (a model is named by its card `NAME.json` beside `NAME.onnx`).
+const MODEL_FILES: &[&str] = &[
+    "trajectory_model",
+    "confidence_model",
+    "compare_trajectory_model",
+    "compare_confidence_model",
+];
 
 /// Valid edge values: these must work (exit 0), per option id.
 fn works(id: &str, value: &str) -> bool {
@@ -298,13 +305,7 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
                 .map_or_else(|| value.clone(), |n| n.to_string_lossy().into_owned()),
         ];
         // a model is named by its card (NAME.json beside NAME.onnx) or its graph
-        if matches!(
-            id,
-            "trajectory_model"
-                | "confidence_model"
-                | "compare_trajectory_model"
-                | "compare_confidence_model"
-        ) {
+        if MODEL_FILES.contains(&id) {
             names.push(path.with_extension("json").display().to_string());
         }
         // inspect describes a damaged file (its problems), it does not refuse it
@@ -354,13 +355,7 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
                 };
                 refuse_path(&mut add, v);
             }
-            if matches!(
-                id,
-                "trajectory_model"
-                    | "confidence_model"
-                    | "compare_trajectory_model"
-                    | "compare_confidence_model"
-            ) {
+            if MODEL_FILES.contains(&id) {
                 refuse_path(&mut add, onnx_fixture("truncated.onnx"));
                 // a 56 x 56 card beside a 28 x 28 graph; a confidence card as the trajectory
                 refuse_path(&mut add, onnx_fixture("mismatch.onnx"));

@@ -10,50 +10,39 @@ use crate::metrics::{FrameRecord, Metric};
 /// The metrics an A/B comparison reports, in order.
 pub const AB_METRICS: [Metric; 4] = [Metric::Ade128, Metric::Fde128, Metric::Mae, Metric::Iou];
 
-/// B − A of one frame, per metric (`None` where either lacks it or it is not finite).
+/// The A/B metrics of a frame (B − A) or of a set of frames (means); `None` where a value is
+/// missing or not finite.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct FrameDelta {
+pub struct AbValues {
     pub ade_128: Option<f64>,
     pub fde_128: Option<f64>,
     pub mae: Option<f64>,
     pub iou: Option<f64>,
 }
 
-impl FrameDelta {
-    pub fn of(a: &FrameRecord, b: &FrameRecord) -> FrameDelta {
-        let d = |m: Metric| match (m.of(a), m.of(b)) {
+/// B − A of one frame.
+pub type FrameDelta = AbValues;
+/// Means over frames.
+pub type AbMeans = AbValues;
+
+impl AbValues {
+    fn from_fn(f: impl Fn(Metric) -> Option<f64>) -> AbValues {
+        AbValues {
+            ade_128: f(Metric::Ade128),
+            fde_128: f(Metric::Fde128),
+            mae: f(Metric::Mae),
+            iou: f(Metric::Iou),
+        }
+    }
+
+    /// B − A of one frame.
+    pub fn of(a: &FrameRecord, b: &FrameRecord) -> AbValues {
+        AbValues::from_fn(|m| match (m.of(a), m.of(b)) {
             (Some(x), Some(y)) if x.is_finite() && y.is_finite() => Some(y - x),
             _ => None,
-        };
-        FrameDelta {
-            ade_128: d(Metric::Ade128),
-            fde_128: d(Metric::Fde128),
-            mae: d(Metric::Mae),
-            iou: d(Metric::Iou),
-        }
+        })
     }
 
-    pub fn get(&self, m: Metric) -> Option<f64> {
-        match m {
-            Metric::Ade128 => self.ade_128,
-            Metric::Fde128 => self.fde_128,
-            Metric::Mae => self.mae,
-            Metric::Iou => self.iou,
-            _ => None,
-        }
-    }
-}
-
-/// Means of the A/B metrics over a set of frames.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct AbMeans {
-    pub ade_128: Option<f64>,
-    pub fde_128: Option<f64>,
-    pub mae: Option<f64>,
-    pub iou: Option<f64>,
-}
-
-impl AbMeans {
     pub fn get(&self, m: Metric) -> Option<f64> {
         match m {
             Metric::Ade128 => self.ade_128,
@@ -65,11 +54,11 @@ impl AbMeans {
     }
 
     /// The means of `value(frame, metric)` over the frames (finite values only).
-    fn of<'a>(
+    fn mean_of<'a>(
         frames: &[&'a AbFrame<'a>],
         value: impl Fn(&AbFrame<'a>, Metric) -> Option<f64>,
     ) -> AbMeans {
-        let mean = |m: Metric| {
+        AbValues::from_fn(|m: Metric| {
             let v: Vec<f64> = frames
                 .iter()
                 .filter(|f| f.delta.get(m).is_some())
@@ -77,13 +66,7 @@ impl AbMeans {
                 .filter(|x| x.is_finite())
                 .collect();
             (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-        };
-        AbMeans {
-            ade_128: mean(Metric::Ade128),
-            fde_128: mean(Metric::Fde128),
-            mae: mean(Metric::Mae),
-            iou: mean(Metric::Iou),
-        }
+        })
     }
 }
 
@@ -160,9 +143,9 @@ fn row(clip: Option<String>, frames: &[&AbFrame<'_>]) -> AbRow {
     AbRow {
         clip,
         frames: with_delta.len(),
-        a: AbMeans::of(&with_delta, |f, m| m.of(f.a)),
-        b: AbMeans::of(&with_delta, |f, m| m.of(f.b)),
-        delta: AbMeans::of(&with_delta, |f, m| f.delta.get(m)),
+        a: AbMeans::mean_of(&with_delta, |f, m| m.of(f.a)),
+        b: AbMeans::mean_of(&with_delta, |f, m| m.of(f.b)),
+        delta: AbMeans::mean_of(&with_delta, |f, m| f.delta.get(m)),
     }
 }
 

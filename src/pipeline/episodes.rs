@@ -58,6 +58,16 @@ impl EventKind {
     }
 }
 
+/// Whether `value` is worse than `worst` for `kind` (a value is worse than none).
+fn is_worse(kind: EventKind, value: Option<f64>, worst: Option<f64>) -> bool {
+    match (value, worst) {
+        (Some(v), Some(w)) if kind.lower_is_worse() => v < w,
+        (Some(v), Some(w)) => v > w,
+        (Some(_), None) => true,
+        _ => false,
+    }
+}
+
 /// Consecutive frames of one condition, as one event.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Episode {
@@ -98,18 +108,7 @@ impl Episode {
         self.end_frame = frame;
         self.end_ns = ns;
         self.frames += 1;
-        let worse = match (value, self.worst) {
-            (Some(v), Some(w)) => {
-                if self.kind.lower_is_worse() {
-                    v < w
-                } else {
-                    v > w
-                }
-            }
-            (Some(_), None) => true,
-            _ => false,
-        };
-        if worse {
+        if is_worse(self.kind, value, self.worst) {
             self.worst = value;
             self.worst_frame = frame;
         }
@@ -199,18 +198,7 @@ impl EpisodeTracker {
                     here.insert(kind, (value, message));
                 }
                 Some(seen) => {
-                    let worse = match (value, seen.0) {
-                        (Some(v), Some(w)) => {
-                            if kind.lower_is_worse() {
-                                v < w
-                            } else {
-                                v > w
-                            }
-                        }
-                        (Some(_), None) => true,
-                        _ => false,
-                    };
-                    if worse {
+                    if is_worse(kind, value, seen.0) {
                         *seen = (value, message);
                     }
                 }

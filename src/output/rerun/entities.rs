@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::metrics::Metric;
 use crate::output::colormap::overlay_rgba;
 use crate::output::report::{self, WorstAt};
-use crate::pipeline::frame::ModelInputs;
+use crate::pipeline::frame::{ModelInputs, PredictedMap};
 use crate::pipeline::{Episode, EventKind, FrameResult};
 use crate::recording::messages::{ImagePayload, JointStateMsg};
 
@@ -323,38 +323,46 @@ pub fn compare_views(
     r: &FrameResult,
     opacity: f32,
 ) -> Result<()> {
-    let frame_px = [r.width, r.height];
     let b = r.compare.as_deref();
-    shown.log_or_clear(
+    predictions(
         rec,
-        layout::CONFIDENCE_B,
+        shown,
+        (layout::CONFIDENCE_B, layout::TRAJECTORY_B),
         b.and_then(|b| b.confidence.as_ref()),
-        |rec, p, m| {
-            overlay(
-                rec,
-                p,
-                &m.values,
-                m.scale,
-                [m.width, m.height],
-                frame_px,
-                opacity,
-            )
-        },
-    )?;
-    shown.log_or_clear(
-        rec,
-        layout::TRAJECTORY_B,
         b.and_then(|b| b.trajectory_px.as_ref()),
-        |rec, p, pts| {
-            trajectories(
-                rec,
-                p,
-                std::slice::from_ref(pts),
-                layout::PREDICTED_B_RGB,
-                Some("B"),
-            )
-        },
+        (layout::PREDICTED_B_RGB, "B"),
+        [r.width, r.height],
+        opacity,
     )
+}
+
+/// A model pair's predictions on `paths` (confidence overlay, trajectory), each logged or
+/// cleared: the one code path of A's and B's overlays.
+#[allow(clippy::too_many_arguments)]
+fn predictions(
+    rec: &RecordingStream,
+    shown: &mut Shown,
+    paths: (&str, &str),
+    confidence: Option<&PredictedMap>,
+    trajectory_px: Option<&Vec<PointPx>>,
+    (rgb, label): ([u8; 3], &str),
+    frame_px: [u32; 2],
+    opacity: f32,
+) -> Result<()> {
+    shown.log_or_clear(rec, paths.0, confidence, |rec, p, m| {
+        overlay(
+            rec,
+            p,
+            &m.values,
+            m.scale,
+            [m.width, m.height],
+            frame_px,
+            opacity,
+        )
+    })?;
+    shown.log_or_clear(rec, paths.1, trajectory_px, |rec, p, pts| {
+        trajectories(rec, p, std::slice::from_ref(pts), rgb, Some(label))
+    })
 }
 
 /// One value of a curve, if finite.
@@ -505,30 +513,15 @@ pub fn frame_views(
     shown.log_or_clear(rec, paths.image, image, |rec, p, img| {
         self::image(rec, p, img, frame_px)
     })?;
-    shown.log_or_clear(rec, paths.confidence, r.confidence.as_ref(), |rec, p, m| {
-        overlay(
-            rec,
-            p,
-            &m.values,
-            m.scale,
-            [m.width, m.height],
-            frame_px,
-            opacity,
-        )
-    })?;
-    shown.log_or_clear(
+    predictions(
         rec,
-        paths.trajectory_predicted,
+        shown,
+        (paths.confidence, paths.trajectory_predicted),
+        r.confidence.as_ref(),
         r.trajectory_px.as_ref(),
-        |rec, p, pts| {
-            trajectories(
-                rec,
-                p,
-                std::slice::from_ref(pts),
-                PREDICTED_RGB,
-                Some("predicted"),
-            )
-        },
+        (PREDICTED_RGB, "predicted"),
+        frame_px,
+        opacity,
     )?;
     shown.log_or_clear(
         rec,
