@@ -24,6 +24,8 @@ const CASE_TIMEOUT: Duration = Duration::from_secs(20);
 /// whole case took over 20 s once.
 const CLOSED_PORT_TIMEOUT: Duration = Duration::from_secs(60);
 const CLOSED_PORT: &str = "rerun+http://127.0.0.1:1/proxy";
+/// What `serve` and `replay --serve-web` say once everything is served.
+const SERVING: &str = "serving until Ctrl-C";
 /// Cases run in parallel, each its own process.
 const THREADS: usize = 4;
 
@@ -103,6 +105,11 @@ impl Fixtures {
             .args(["--backend", "mock", "--json"])
             .arg(d.join("report.json")));
         ok(bin()
+            .arg("replay")
+            .arg(d.join("rec.mcap"))
+            .args(["--backend", "mock", "-o"])
+            .arg(d.join("rec.rrd")));
+        ok(bin()
             .arg("export")
             .arg(d.join("rec.mcap"))
             .arg("--out")
@@ -177,6 +184,14 @@ fn base(command: &str, fx: &Fixtures) -> Args {
         "export" => vec![("recordings", rec), ("out", "mmseg".into())],
         "merge" => vec![("reports", fx.path("report.json"))],
         "import etsm" => vec![("dir", fx.path("etsm")), ("output", "out.mcap".into())],
+        "clip" => vec![
+            ("recording", rec),
+            ("start", "0".into()),
+            ("end", "0.3".into()),
+            ("output", "out.mcap".into()),
+        ],
+        // (the ports: `run_case` gives every serving case its own)
+        "serve" => vec![("recordings", fx.path("rec.rrd"))],
         other => panic!("a new command {other:?}: give it a base invocation in tests/sweep.rs"),
     };
     v.into_iter()
@@ -214,10 +229,19 @@ fn works(id: &str, value: &str) -> bool {
                 | "worst"
                 | "val_fraction"
                 | "start"
-                | "end",
+                | "end"
+                | "context"
+                | "port",
             "0"
         ) | (
-            "fail_ade" | "fail_mae" | "kappa" | "annotate_every" | "end" | "split" | "realtime",
+            "fail_ade"
+                | "fail_mae"
+                | "kappa"
+                | "annotate_every"
+                | "end"
+                | "split"
+                | "realtime"
+                | "context",
             "99999999999999999999"
         )
     )
@@ -251,9 +275,16 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
     let id = arg.id.as_str();
     // what the option needs around it
     match id {
-        "trajectory_model" | "confidence_model" | "models" => set(&mut base, "backend", "tract"),
+        "trajectory_model" | "confidence_model" | "models" if command != "clip" => {
+            set(&mut base, "backend", "tract")
+        }
         "ort_lib" => base.retain(|(k, _)| k != "backend"),
-        "connect" | "spawn" => base.retain(|(k, _)| k != "output"),
+        "connect" | "spawn" | "serve_web" => base.retain(|(k, _)| k != "output"),
+        // the web viewer's options set up --serve-web
+        "port" | "grpc_port" | "bind" | "memory_limit" if command == "replay" => {
+            base.retain(|(k, _)| k != "output");
+            base.push(("serve_web".into(), None));
+        }
         _ => {}
     }
     let mut out = Vec::new();
@@ -343,7 +374,8 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
                 };
                 refuse_path(&mut add, v);
             }
-            if id == "models" {
+            // (clip reads only the trajectory card, which that folder has)
+            if id == "models" && command != "clip" {
                 refuse_path(&mut add, fx.path("models_missing_one"));
             }
         } else if OUTPUT_FILES.contains(&id) {
@@ -449,6 +481,21 @@ fn run_case(case: &Case, infos: &[ArgInfo]) -> Result<(), String> {
             _ => panic!("{k}: cannot render"),
         }
     }
+    // A web viewer serves until stopped: each case its own ports; it works when it serves.
+    let serving = case.command == "serve" || case.args.iter().any(|(k, _)| k == "serve_web");
+    if serving {
+        if !case.args.iter().any(|(k, _)| k == "port") {
+            argv.push("--port=0".into());
+        }
+        if !case.args.iter().any(|(k, _)| k == "grpc_port") {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .unwrap()
+                .local_addr()
+                .unwrap()
+                .port();
+            argv.push(format!("--grpc-port={port}").into());
+        }
+    }
     cmd.args(&argv);
     let before = listing(work.path());
     let stderr_path = logs.path().join("stderr");
@@ -471,6 +518,18 @@ fn run_case(case: &Case, infos: &[ArgInfo]) -> Result<(), String> {
     let status = loop {
         if let Some(s) = child.try_wait().unwrap() {
             break s;
+        }
+        if serving
+            && std::fs::read_to_string(&stderr_path)
+                .unwrap_or_default()
+                .contains(SERVING)
+        {
+            let _ = child.kill();
+            let _ = child.wait();
+            return match case.expect {
+                Expect::Works => Ok(()),
+                Expect::Refused => Err(format!("served a hostile value: {argv:?}")),
+            };
         }
         if started.elapsed() > timeout {
             let _ = child.kill();

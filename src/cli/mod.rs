@@ -1,5 +1,6 @@
 //! The command line: clap definitions and dispatch, one module per subcommand.
 
+mod clip;
 mod eval;
 mod export;
 mod gt;
@@ -11,6 +12,8 @@ mod replay;
 mod robustness;
 mod run_args;
 mod select;
+#[cfg(feature = "web")]
+mod serve;
 mod synth;
 
 use std::process::ExitCode;
@@ -48,6 +51,12 @@ enum Command {
     Gt(gt::Args),
     /// Frames and ground-truth maps in the mmseg layout the paper's code trains on.
     Export(export::Args),
+    /// The Rerun web viewer with recordings (`.rrd`), for a room of trainees with browsers.
+    #[cfg(feature = "web")]
+    Serve(serve::Args),
+    /// A teaching clip: a window of a recording with its context and annotations, as a valid
+    /// recording (optionally de-identified).
+    Clip(clip::Args),
     /// The dataset view of many reports: per recording, per clip and overall, exact.
     Merge(merge::Args),
     /// Datasets on disk into a recording.
@@ -82,6 +91,9 @@ pub fn main() -> ExitCode {
         Command::Export(args) => export::run(args),
         Command::Import(format) => import::run(format),
         Command::Merge(args) => merge::run(args),
+        Command::Clip(args) => clip::run(args),
+        #[cfg(feature = "web")]
+        Command::Serve(args) => serve::run(args),
         Command::OptionsJson => options_json::run(),
     };
     match result {

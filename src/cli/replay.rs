@@ -19,14 +19,22 @@ pub struct Args {
     #[command(flatten)]
     run: RunArgs,
     /// The Rerun recording to write (default: beside the first recording, `REC.rrd`).
-    #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect"])]
+    #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect", "serve_web"])]
     output: Option<PathBuf>,
     /// Start a viewer and stream to it (`rerun` on the PATH: `pip install rerun-sdk==0.36.3`).
-    #[arg(long, conflicts_with = "connect")]
+    #[arg(long, conflicts_with_all = ["connect", "serve_web"])]
     spawn: bool,
     /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
-    #[arg(long, value_name = "URL")]
+    #[arg(long, value_name = "URL", conflicts_with = "serve_web")]
     connect: Option<String>,
+    /// Serve the Rerun web viewer and stream the replay into it, for browsers (see `serve`;
+    /// --port, --grpc-port, --bind, --memory-limit); it keeps serving until Ctrl-C.
+    #[cfg(feature = "web")]
+    #[arg(long)]
+    serve_web: bool,
+    #[cfg(feature = "web")]
+    #[command(flatten)]
+    serve: super::serve::ServeArgs,
     /// Pace to the recorded time (optionally faster or slower: --realtime=2), for live sessions.
     #[arg(long, value_name = "SPEED", num_args = 0..=1, default_missing_value = "1", value_parser = super::parse_positive)]
     realtime: Option<f64>,
@@ -78,7 +86,16 @@ fn default_output(first: &Path) -> PathBuf {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let destination = match (&args.output, args.spawn, &args.connect) {
+    #[cfg(feature = "web")]
+    let web = serve_web(&args)?;
+    #[cfg(feature = "web")]
+    let connect = web
+        .as_ref()
+        .map(|viewer| viewer.grpc_url().to_owned())
+        .or(args.connect.clone());
+    #[cfg(not(feature = "web"))]
+    let connect = args.connect.clone();
+    let destination = match (&args.output, args.spawn, &connect) {
         (Some(p), _, _) => Destination::File(p.clone()),
         (None, true, _) => Destination::Spawn,
         (None, false, Some(url)) => Destination::Connect(url.clone()),
@@ -149,5 +166,36 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             written.last().expect("not empty").display()
         );
     }
-    finish(&report, args.run.checks.report.as_deref(), &totals)
+    let code = finish(&report, args.run.checks.report.as_deref(), &totals)?;
+    #[cfg(feature = "web")]
+    if web.is_some() {
+        stop.store(false, std::sync::atomic::Ordering::SeqCst);
+        super::serve::wait_for_stop(&stop);
+    }
+    Ok(code)
+}
+
+/// With `--serve-web`: the web viewer started (and announced) before the run, for a replay
+/// whose logged data a browser can hold.
+#[cfg(feature = "web")]
+fn serve_web(args: &Args) -> anyhow::Result<Option<esd_replay::output::serve::WebViewer>> {
+    let options = args.serve.options();
+    if !args.serve_web {
+        if options != esd_replay::output::serve::ServeOptions::default() {
+            return Err(UsageError(
+                "--port, --grpc-port, --bind and --memory-limit set up --serve-web; add it".into(),
+            )
+            .into());
+        }
+        return Ok(None);
+    }
+    // What the viewer will hold, at most: the recordings' bytes, for the frames logged, at the
+    // logged scale (an upper estimate: the logged JPEGs are no larger than the recorded images).
+    let recorded_bytes = esd_replay::output::serve::file_bytes(&args.run.select.recordings)?;
+    let scale = f64::from(args.log_scale);
+    let estimate = (recorded_bytes as f64 * scale * scale / f64::from(args.log_every)) as u64;
+    options.check_size(estimate, "the replay (an estimate of what it logs)")?;
+    let viewer = esd_replay::output::serve::WebViewer::start(&options)?;
+    super::serve::announce(&viewer, &options);
+    Ok(Some(viewer))
 }

@@ -74,7 +74,7 @@ impl ModelArgs {
 }
 
 /// `models/` in the working folder, else the one of this checkout.
-fn default_models_dir() -> PathBuf {
+pub fn default_models_dir() -> PathBuf {
     let here = PathBuf::from("models");
     if here.join("trajectory.json").is_file() {
         return here;

@@ -27,7 +27,7 @@ pub struct Selection {
     pub topics: Vec<(Role, String)>,
 }
 
-fn parse_topic(s: &str) -> Result<(Role, String), String> {
+pub fn parse_topic(s: &str) -> Result<(Role, String), String> {
     let (role, topic) = s
         .split_once('=')
         .ok_or_else(|| format!("expected ROLE=TOPIC, got {s:?}"))?;

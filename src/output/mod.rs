@@ -8,3 +8,5 @@ pub mod file_name;
 pub mod merge;
 pub mod report;
 pub mod rerun;
+#[cfg(feature = "web")]
+pub mod serve;

@@ -43,7 +43,8 @@ impl TimeBound {
         }
     }
 
-    fn resolve(self, start_ns: u64) -> u64 {
+    /// The absolute log time, for a recording that starts at `start_ns`.
+    pub fn resolve(self, start_ns: u64) -> u64 {
         match self {
             TimeBound::AbsoluteNs(ns) => ns,
             TimeBound::SecondsFromStart(s) => start_ns.saturating_add((s * 1e9).round() as u64),

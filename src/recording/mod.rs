@@ -2,6 +2,7 @@
 //! synthetic writer.
 
 pub mod assemble;
+pub mod clip;
 pub mod codec;
 pub mod inspect;
 pub mod messages;

@@ -1,0 +1,115 @@
+//! `esd-replay clip`: arguments, the context from the trajectory card, and dispatch to
+//! `recording::clip`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use strum::VariantArray as _;
+
+use esd_replay::model::ModelPaths;
+use esd_replay::model::card::ModelCard;
+use esd_replay::pipeline::Processor;
+use esd_replay::recording::assemble::TimeBound;
+use esd_replay::recording::clip::{ClipOptions, write_clip};
+use esd_replay::recording::profile::Role;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recording to cut the clip from.
+    recording: PathBuf,
+    /// The clip's first frame: seconds from the recording start, or absolute nanoseconds.
+    #[arg(long, value_parser = TimeBound::parse)]
+    start: TimeBound,
+    /// The clip's last frame: seconds from the recording start, or absolute nanoseconds.
+    #[arg(long, value_parser = TimeBound::parse)]
+    end: TimeBound,
+    /// The clip to write (MCAP).
+    #[arg(short, long, value_name = "CLIP.mcap")]
+    output: PathBuf,
+    /// Seconds of recording kept before --start for the trajectory model's context (default:
+    /// what the trajectory card of --models looks back).
+    #[arg(long, value_name = "S", value_parser = super::parse_non_negative)]
+    context: Option<f64>,
+    /// Folder whose `trajectory.json` card gives the default --context (default: `models/`).
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// Leave out metadata and attachment records and every channel that plays no role.
+    #[arg(long)]
+    deidentify: bool,
+    /// Topic overrides, ROLE=TOPIC (which channels play the roles; see `replay --help`).
+    #[arg(long, value_delimiter = ',', value_parser = super::select::parse_topic)]
+    topics: Vec<(Role, String)>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    super::check_output(Some(&args.output))?;
+    let context_s = match args.context {
+        Some(s) => s,
+        None => {
+            let dir = args
+                .models
+                .clone()
+                .unwrap_or_else(super::run_args::default_models_dir);
+            let card_path = ModelPaths::in_dir(&dir).trajectory;
+            match ModelCard::load(&card_path)? {
+                ModelCard::Trajectory(card) => Processor::context_offsets_s(&card)
+                    .into_iter()
+                    .fold(0.0, f64::max),
+                ModelCard::Confidence(_) => {
+                    return Err(super::UsageError(format!(
+                        "--models {}: {} is a confidence card, not a trajectory card",
+                        dir.display(),
+                        card_path.display()
+                    ))
+                    .into());
+                }
+            }
+        }
+    };
+    let options = ClipOptions::new(args.start, args.end)
+        .with_context_s(context_s)
+        .with_topics(args.topics.iter().cloned().collect::<BTreeMap<_, _>>())
+        .with_deidentify(args.deidentify);
+    let clip = write_clip(&args.recording, &args.output, &options)?;
+    super::print_problems(&clip.problems);
+    eprintln!(
+        "wrote {}: {} messages from {:.3} s before --start ({} ns) to --end ({} ns); {} \
+         annotations",
+        clip.path.display(),
+        clip.messages,
+        clip.start_ns.saturating_sub(clip.clip_start_ns) as f64 / 1e9,
+        clip.start_ns,
+        clip.end_ns,
+        clip.annotations,
+    );
+    if !clip.carried.is_empty() {
+        eprintln!(
+            "carried to the clip's start: the latest message of {}",
+            clip.carried.join(", ")
+        );
+    }
+    if args.deidentify {
+        let kept: Vec<&str> = Role::VARIANTS.iter().map(|r| r.name()).collect();
+        eprintln!(
+            "de-identified: no metadata or attachment records; channels kept: those playing a \
+             role ({}); left out: {}",
+            kept.join(", "),
+            if clip.dropped_channels.is_empty() {
+                "none".to_owned()
+            } else {
+                clip.dropped_channels.join(", ")
+            }
+        );
+    } else {
+        eprintln!(
+            "copied {} metadata and {} attachment records",
+            clip.metadata, clip.attachments
+        );
+    }
+    eprintln!(
+        "replay its frames from --start {} (absolute ns): the clip's first {:.3} s is context",
+        clip.start_ns,
+        clip.start_ns.saturating_sub(clip.clip_start_ns) as f64 / 1e9
+    );
+    Ok(ExitCode::SUCCESS)
+}

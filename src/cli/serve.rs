@@ -1,0 +1,101 @@
+//! `esd-replay serve` and the options `replay --serve-web` shares with it: the Rerun web viewer
+//! with `.rrd` recordings, for a room of trainees with browsers.
+
+use std::net::IpAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use esd_replay::output::serve::{
+    ServeOptions, WebViewer, check_rrd, file_bytes, parse_memory_limit,
+};
+
+/// Where the web viewer listens.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ServeArgs {
+    /// The HTTP port of the viewer's page and Wasm.
+    #[arg(long, value_name = "PORT", default_value_t = 9090)]
+    pub port: u16,
+    /// The port of the gRPC server the page loads the recordings from.
+    #[arg(long, value_name = "PORT", default_value_t = 9876, value_parser = clap::value_parser!(u16).range(1..))]
+    pub grpc_port: u16,
+    /// The address to listen on: 127.0.0.1 (this machine only) unless told otherwise, e.g.
+    /// 0.0.0.0 for every machine on the network.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
+    pub bind: IpAddr,
+    /// What the server keeps for viewers (e.g. 2GB, 500MiB, 25%); larger recordings are refused.
+    #[arg(long, value_name = "SIZE", default_value = "2GiB", value_parser = parse_memory_limit)]
+    pub memory_limit: u64,
+}
+
+impl ServeArgs {
+    pub fn options(&self) -> ServeOptions {
+        ServeOptions::default()
+            .with_bind_ip(self.bind)
+            .with_web_port(self.port)
+            .with_grpc_port(self.grpc_port)
+            .with_memory_limit_bytes(self.memory_limit)
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The Rerun recordings to show (written by `replay`), each with its blueprint.
+    #[arg(required = true, value_name = "OUT.rrd")]
+    recordings: Vec<PathBuf>,
+    #[command(flatten)]
+    serve: ServeArgs,
+}
+
+/// Says where the viewer is (stdout: the URL, one line, for scripts) and how far it reaches.
+pub fn announce(viewer: &WebViewer, options: &ServeOptions) {
+    if options.bind_ip.is_loopback() {
+        eprintln!(
+            "serving on {} only: this machine's browsers (--bind 0.0.0.0 for the network)",
+            viewer.listening()
+        );
+    } else if options.bind_ip.is_unspecified() {
+        eprintln!(
+            "serving on {}: every machine that reaches this one; from another machine, put this \
+             machine's address in place of 127.0.0.1 (both places in the URL)",
+            viewer.listening()
+        );
+    } else {
+        eprintln!("serving on {}", viewer.listening());
+    }
+    println!("{}", viewer.viewer_url());
+}
+
+/// Blocks until Ctrl-C (`stop` set), keeping the servers up.
+pub fn wait_for_stop(stop: &AtomicBool) {
+    eprintln!("serving until Ctrl-C");
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let options = args.serve.options();
+    let bytes = file_bytes(&args.recordings)?;
+    let names: Vec<String> = args
+        .recordings
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    options.check_size(bytes, &names.join(", "))?;
+    for path in &args.recordings {
+        check_rrd(path)?;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    let viewer = WebViewer::start(&options)?;
+    for path in &args.recordings {
+        let messages = viewer.forward_rrd(path)?;
+        eprintln!("loaded {} ({messages} messages)", path.display());
+    }
+    announce(&viewer, &options);
+    wait_for_stop(&stop);
+    Ok(ExitCode::SUCCESS)
+}
