@@ -404,8 +404,8 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
             .map_or(0, Vec::len)
     };
     let n = frames.len();
-    assert_eq!(rows("endoscope/confidence/predicted", "Image"), n);
-    assert_eq!(rows("endoscope/compare/confidence", "Image"), n);
+    assert_eq!(rows("endoscope/confidence/predicted", "EncodedImage"), n);
+    assert_eq!(rows("endoscope/compare/confidence", "EncodedImage"), n);
     assert_eq!(rows("endoscope/trajectory/predicted", "LineStrips2D"), n);
     assert_eq!(rows("endoscope/compare/trajectory", "LineStrips2D"), n);
     let with_delta = frames
