@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from check_rrd import entity_batches
+
 SIZE = 224
 FRAMES = 4
 FRAME_W, FRAME_H = 320, 256
@@ -124,20 +126,13 @@ def recorded_gt(path):
     return out
 
 
-def strip(path):
-    return path[1:] if path.startswith("/") else path
-
-
 def rows(chunks, entity, columns):
     """(frame, capture_time, {column: cell}) of every non-static row of `entity` with data in
     the first of `columns`."""
     import pyarrow as pa
 
     out = []
-    for c in chunks:
-        if strip(c.entity_path) != entity or c.is_static:
-            continue
-        batch = c.to_record_batch()
+    for batch in entity_batches(chunks, entity):
         names = batch.schema.names
         if columns[0] not in names:
             continue

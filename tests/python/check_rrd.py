@@ -118,6 +118,13 @@ def describe_diff(want, got, limit=8):
     return "; ".join(parts)
 
 
+def entity_batches(chunks, entity):
+    """The record batches of the non-static chunks of `entity`."""
+    for c in chunks:
+        if strip(c.entity_path) == entity and not c.is_static:
+            yield c.to_record_batch()
+
+
 def raw_rows(chunks, entity, timeline, archetypes):
     """The values on `timeline` (None where a row has none) of every non-static row of `entity` that
     holds data of one of `archetypes` (e.g. `Scalars`: a column `Scalars:scalars` not null; rows of
@@ -125,10 +132,7 @@ def raw_rows(chunks, entity, timeline, archetypes):
     from the chunks themselves: the dataframe reader folds rows of the same index value into one."""
     prefixes = tuple(f"{a}:" for a in archetypes)
     values = []
-    for c in chunks:
-        if strip(c.entity_path) != entity or c.is_static:
-            continue
-        batch = c.to_record_batch()
+    for batch in entity_batches(chunks, entity):
         names = batch.schema.names
         data_cols = [n for n in names if n.startswith(prefixes)]
         if not data_cols:
