@@ -184,7 +184,8 @@ fn private_records(path: &Path) -> Value {
 
 /// Bugs caught: `--deidentify` that keeps a metadata record (the patient's name), an attachment
 /// (a consent form) or a channel outside the profile (the operator's notes); and, without it, a
-/// clip that silently drops them.
+/// clip that silently drops them; a clip that drops the channels' own metadata (a ROS 2 bag's
+/// QoS), with or without `--deidentify`.
 #[test]
 fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     let dir = tempfile::tempdir().unwrap();
@@ -205,6 +206,12 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     assert_eq!(kept["metadata"], before["metadata"]);
     assert_eq!(kept["attachments"], before["attachments"]);
     assert!(kept["topics"].get("/operator/notes").is_some(), "{kept}");
+    let image_metadata = &before["channel_metadata"]["/endoscope/image/compressed"];
+    assert!(
+        image_metadata.get("offered_qos_profiles").is_some(),
+        "{before}"
+    );
+    assert_eq!(kept["channel_metadata"], before["channel_metadata"]);
 
     let clean = dir.path().join("clean.mcap");
     clip(&private, &clean, "4", "6", &["--deidentify"]);
@@ -213,6 +220,10 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     assert_eq!(clean["attachments"], Value::Array(vec![]), "{clean}");
     let topics = clean["topics"].as_object().unwrap();
     assert!(topics.get("/operator/notes").is_none(), "{clean}");
+    assert_eq!(
+        &clean["channel_metadata"]["/endoscope/image/compressed"],
+        image_metadata
+    );
     assert!(
         topics.contains_key("/endoscope/image/compressed"),
         "{clean}"

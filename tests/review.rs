@@ -62,6 +62,7 @@ fn recording_with_dark_frames(dir: &Path, dark: &[u64]) -> PathBuf {
             schema_encoding: schema.map_or_else(String::new, |s| s.encoding.clone()),
             schema_data: schema.map_or_else(|| Vec::new().into(), |s| s.data.to_vec().into()),
             message_encoding: msg.channel.message_encoding.clone(),
+            metadata: msg.channel.metadata.clone(),
         };
         let decoded = match registry.decoder(&channel) {
             Ok(d) => Some(d.decode(&msg.data).unwrap()),

@@ -271,6 +271,14 @@ fn chromium_shows_the_endoscope_view_with_its_overlays() {
     let tissue = stats["tissue_fraction"].as_f64().unwrap();
     assert!(tissue > 0.02, "no endoscope image on screen: {stats}");
     assert!(jet > 0.0003, "no JET confidence overlay on screen: {stats}");
+    // Bug caught: the overlays not drawn over the frame (not logged, wrong entity, hidden by the
+    // blueprint). The recorded frames hold no JET-coloured pixel at all; the committed screenshot
+    // holds 310 inside the endoscope view (the trajectory's margin band).
+    let jet_in_view = stats["jet_in_endoscope_px"].as_u64().unwrap();
+    assert!(
+        jet_in_view >= 100,
+        "no JET overlay inside the endoscope view: {stats}"
+    );
     assert!(stats["distinct_colours"].as_u64().unwrap() > 500, "{stats}");
     drop(server);
 }

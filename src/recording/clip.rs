@@ -17,6 +17,7 @@ use crate::recording::source::{
     ChannelInfo, ChannelMeta, McapFile, RawMessage, ReadMode, ReadOptions, SchemaRegistry, Source,
     resolve_roles,
 };
+use crate::recording::writer::write_message;
 
 /// How far before `start - context` a clip begins, as the replay reads before its `--start`: the
 /// frame nearest to `t - context` may lie a little before it.
@@ -369,26 +370,14 @@ impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
                         id
                     }
                 };
-                let id = self.mcap.add_channel(
-                    schema_id,
-                    &c.topic,
-                    &c.message_encoding,
-                    &BTreeMap::new(),
-                )?;
+                let id =
+                    self.mcap
+                        .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)?;
                 self.channels.insert(c.id, (id, 1));
                 (id, 1)
             }
         };
-        self.mcap.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id,
-                sequence,
-                log_time: log_time_ns,
-                publish_time: log_time_ns,
-            },
-            &m.data,
-        )?;
-        Ok(())
+        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, &m.data)
     }
 
     /// Writes the latest message of each kinematics and camera channel at the clip's start; their

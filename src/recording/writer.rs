@@ -100,16 +100,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
                 topic: topic.to_owned(),
                 source,
             })?;
-        self.mcap.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id,
-                sequence,
-                log_time: log_time_ns,
-                publish_time: log_time_ns,
-            },
-            &data,
-        )?;
-        Ok(())
+        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, &data)
     }
 
     /// Writes the summary and index and returns the sink.
@@ -117,4 +108,24 @@ impl<W: Write + Seek> RecordingWriter<W> {
         self.mcap.finish()?;
         Ok(self.mcap.into_inner())
     }
+}
+
+/// Writes one message on a declared channel, published when it was logged.
+pub(crate) fn write_message<W: Write + Seek>(
+    mcap: &mut mcap::Writer<W>,
+    channel_id: u16,
+    sequence: u32,
+    log_time_ns: u64,
+    data: &[u8],
+) -> Result<()> {
+    mcap.write_to_known_channel(
+        &mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        },
+        data,
+    )?;
+    Ok(())
 }

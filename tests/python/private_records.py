@@ -3,9 +3,11 @@
     python tests/python/private_records.py add IN.mcap OUT.mcap
         copies IN (schemas, channels, messages as recorded) and adds what a de-identified clip must
         not keep: a metadata record (the patient and operator), an attachment (a consent form) and
-        a channel outside the profile (the operator's notes, JSON).
+        a channel outside the profile (the operator's notes, JSON); the image channel gets the
+        channel metadata a ROS 2 bag carries (its QoS), which a clip keeps.
     python tests/python/private_records.py list F.mcap
-        prints {"metadata": [names], "attachments": [names], "topics": {topic: count}} as JSON,
+        prints {"metadata": [names], "attachments": [names], "topics": {topic: count},
+        "channel_metadata": {topic: {key: value}}} as JSON,
         read record by record (not through the summary, so records the summary omits count too).
 """
 
@@ -18,6 +20,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 NOTES_TOPIC = "/operator/notes"
+IMAGE_TOPIC = "/endoscope/image/compressed"
+IMAGE_QOS = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
 
 
 def add(src, dst):
@@ -32,9 +36,12 @@ def add(src, dst):
             if schema is not None and schema.id not in schema_ids:
                 schema_ids[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channel_ids:
+                metadata = dict(channel.metadata)
+                if channel.topic == IMAGE_TOPIC:
+                    metadata["offered_qos_profiles"] = IMAGE_QOS
                 channel_ids[channel.id] = writer.register_channel(
                     channel.topic, channel.message_encoding,
-                    schema_ids[schema.id] if schema is not None else 0, channel.metadata)
+                    schema_ids[schema.id] if schema is not None else 0, metadata)
             writer.add_message(channel_ids[channel.id], message.log_time, message.data, message.publish_time)
             first_ns = message.log_time if first_ns is None else min(first_ns, message.log_time)
             last_ns = max(last_ns, message.log_time)
@@ -53,7 +60,7 @@ def add(src, dst):
 
 
 def list_records(path):
-    metadata, attachments, topics = [], [], {}
+    metadata, attachments, topics, channel_metadata = [], [], {}, {}
     with open(path, "rb") as f:
         for record in StreamReader(f, skip_magic=False).records:
             if isinstance(record, Metadata):
@@ -64,7 +71,9 @@ def list_records(path):
         reader = make_reader(f)
         for _schema, channel, _message in reader.iter_messages():
             topics[channel.topic] = topics.get(channel.topic, 0) + 1
-    print(json.dumps({"metadata": metadata, "attachments": attachments, "topics": topics}))
+            channel_metadata[channel.topic] = dict(channel.metadata)
+    print(json.dumps({"metadata": metadata, "attachments": attachments, "topics": topics,
+                      "channel_metadata": channel_metadata}))
 
 
 if __name__ == "__main__":

@@ -3,9 +3,11 @@ the recording to show, takes a screenshot and measures its pixels.
 
     python tests/python/web_viewer.py URL OUT.png [--chromium /usr/bin/chromium] [--wait-s 40]
 
-Prints JSON: {"width", "height", "jet_fraction", "tissue_fraction", "distinct_colours",
-"console_errors"}: the JET overlay's cyan-to-yellow pixels (colours neither the viewer's grey UI
-nor the red tissue has), the tissue's red pixels, and how many colours the screenshot holds.
+Prints JSON: {"width", "height", "jet_fraction", "tissue_fraction", "jet_in_endoscope_px",
+"distinct_colours", "console_errors"}: the JET overlay's cyan-to-yellow pixels (colours neither the
+viewer's grey UI nor the synthetic scene has: the demo's recorded frames hold none), the tissue's
+red pixels, the JET pixels inside the endoscope view (the box the tissue spans, so the plots'
+legend dots do not count), and how many colours the screenshot holds.
 """
 
 import argparse
@@ -36,7 +38,14 @@ def measure(path):
     tissue = (r >= 120) & (r >= g + 40) & (r >= b + 30)
     n = r.size
     colours = len(np.unique(rgb.reshape(-1, 3) // 8, axis=0))
+    ys, xs = np.nonzero(tissue)
+    jet_in_endoscope = 0
+    if len(ys):
+        y0, y1 = np.percentile(ys, [1, 99]).astype(int)
+        x0, x1 = np.percentile(xs, [1, 99]).astype(int)
+        jet_in_endoscope = int(jet[y0 : y1 + 1, x0 : x1 + 1].sum())
     return {
+        "jet_in_endoscope_px": jet_in_endoscope,
         "width": int(rgb.shape[1]),
         "height": int(rgb.shape[0]),
         "jet_fraction": float(jet.sum()) / n,

@@ -82,6 +82,8 @@ pub struct ChannelMeta {
     pub schema_encoding: String,
     pub schema_data: Arc<[u8]>,
     pub message_encoding: String,
+    /// The channel record's metadata (e.g. ROS 2's `offered_qos_profiles`).
+    pub metadata: BTreeMap<String, String>,
 }
 
 /// One message as stored: its channel, log time, payload and where it was found.

@@ -60,6 +60,7 @@ impl Catalog {
                 schema_encoding,
                 schema_data,
                 message_encoding: c.message_encoding.clone(),
+                metadata: c.metadata.clone(),
             }),
         );
     }
