@@ -3,8 +3,8 @@
     python tests/python/read_mcap.py REC.mcap
 
 Output: {"profile", "topics": {topic: {"schema", "schema_encoding", "message_encoding", "count",
-"errors", "messages": [normalised message, ...]}}}. Images are reduced to their format, size in
-bytes and sha256, so the output stays small; every other field is kept.
+"errors", "messages": [normalised message, ...]}}}. Images and video samples are reduced to their
+format, size in bytes and sha256, so the output stays small; every other field is kept.
 """
 
 import base64
@@ -30,6 +30,9 @@ def from_protobuf(schema, m):
     if schema == "foxglove.CompressedImage":
         return {"stamp_ns": stamp_ns(m.timestamp.seconds, m.timestamp.nanos), "frame_id": m.frame_id,
                 "format": m.format, **image_digest(m.data)}
+    if schema == "foxglove.CompressedVideo":
+        return {"stamp_ns": stamp_ns(m.timestamp.seconds, m.timestamp.nanos), "frame_id": m.frame_id,
+                "format": m.format, **image_digest(m.data)}
     if schema == "foxglove.RawImage":
         return {"stamp_ns": stamp_ns(m.timestamp.seconds, m.timestamp.nanos), "frame_id": m.frame_id,
                 "width": m.width, "height": m.height, "encoding": m.encoding, "step": m.step, **image_digest(m.data)}
@@ -45,6 +48,9 @@ def from_protobuf(schema, m):
 
 
 def from_ros2(schema, m):
+    if schema == "foxglove_msgs/msg/CompressedVideo":
+        return {"stamp_ns": stamp_ns(m.timestamp.sec, m.timestamp.nanosec), "frame_id": m.frame_id,
+                "format": m.format, **image_digest(m.data)}
     stamp = stamp_ns(m.header.stamp.sec, m.header.stamp.nanosec)
     if schema == "sensor_msgs/msg/CompressedImage":
         return {"stamp_ns": stamp, "frame_id": m.header.frame_id, "format": m.format, **image_digest(m.data)}
@@ -96,7 +102,7 @@ def from_json(schema, d):
                 "name": d["name"], "position": d["position"], "velocity": d["velocity"], "effort": d["effort"]}
     t = d["timestamp"]
     stamp = stamp_ns(t["sec"], t["nsec"])
-    if schema == "foxglove.CompressedImage":
+    if schema in ("foxglove.CompressedImage", "foxglove.CompressedVideo"):
         return {"stamp_ns": stamp, "frame_id": d["frame_id"], "format": d["format"],
                 **image_digest(base64.b64decode(d["data"]))}
     if schema == "foxglove.PoseInFrame":

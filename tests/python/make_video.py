@@ -1,0 +1,178 @@
+"""Video fixtures written by an outside encoder: the frames of a JPEG recording encoded by FFmpeg's
+libx264 / libx265 (PyAV), written as `foxglove.CompressedVideo` with mcap-protobuf-support, the
+recording's other channels copied as they are; and the reference decode of the same samples by
+FFmpeg's decoder.
+
+    python tests/python/make_video.py SRC.mcap OUT.mcap --reference REF.rgb [options]
+
+* `--codec h264|h265`, `--gop N` (a keyframe every N frames), `--bframes N` (0: none, and the
+  High profile either way for h264), SPS/PPS (and VPS) repeated on every keyframe;
+* `--damage K`: sample K's slice data overwritten with garbage (its NAL header kept);
+* `--start-at K`: the samples before K left out (a recording that starts mid-GOP).
+
+The reference is every decoded frame as raw RGB, concatenated, decoded by FFmpeg from the samples
+as written (after the damage and the cut). Prints JSON: per sample its log time, keyframe flag,
+byte length; the frame size; per reference frame the log time of its sample.
+"""
+
+import argparse
+import io
+import json
+import sys
+from fractions import Fraction
+
+import av
+import numpy as np
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
+from mcap.reader import make_reader
+from mcap_protobuf.writer import Writer
+from PIL import Image
+
+VIDEO_TOPIC = "/endoscope/video"
+IMAGE_TOPIC = "/endoscope/image/compressed"
+
+
+def encode(frames, codec, gop, bframes, fps):
+    """The frames as (packet bytes, keyframe) in decode order, one packet per frame."""
+    h, w = frames[0].shape[:2]
+    ctx = av.CodecContext.create("libx264" if codec == "h264" else "libx265", "w")
+    ctx.width, ctx.height = w, h
+    ctx.pix_fmt = "yuv420p"
+    ctx.time_base = Fraction(1, 1000)
+    ctx.framerate = Fraction(fps).limit_denominator(1000)
+    if codec == "h264":
+        ctx.profile = "high"
+        ctx.options = {
+            "x264-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}:min-keyint={gop}"
+                           ":scenecut=0",
+            "crf": "18",
+        }
+    else:
+        ctx.options = {
+            "x265-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}:min-keyint={gop}"
+                           ":scenecut=0:log-level=error",
+            "crf": "18",
+        }
+    packets = []
+    for i, rgb in enumerate(frames):
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format="yuv420p")
+        frame.pts = int(i * 1000 / fps)
+        packets.extend(ctx.encode(frame))
+    packets.extend(ctx.encode(None))
+    assert len(packets) == len(frames), (len(packets), len(frames))
+    return [(bytes(p), bool(p.is_keyframe)) for p in packets]
+
+
+def damage(sample):
+    """Garbage in place of the slice data of every slice NAL (headers and start codes kept)."""
+    out = bytearray(sample)
+    rng = np.random.default_rng(7)
+    i = 0
+    while True:
+        j = out.find(b"\x00\x00\x01", i)
+        if j < 0:
+            break
+        start = j + 3
+        end = out.find(b"\x00\x00\x01", start)
+        end = len(out) if end < 0 else end
+        if (out[start] & 0x1F) in (1, 5) and end - start > 8:
+            garbage = rng.integers(1, 255, end - start - 4, dtype=np.uint8).tobytes()
+            out[start + 2:end - 2] = garbage
+        i = start
+    return bytes(out)
+
+
+def reference(samples, codec):
+    """FFmpeg's decode of the samples in order: (frames as RGB arrays, index of each frame's sample)."""
+    ctx = av.CodecContext.create("h264" if codec == "h264" else "hevc", "r")
+    frames, owners = [], []
+    for i, data in enumerate(samples):
+        try:
+            decoded = ctx.decode(av.Packet(data))
+        except av.error.InvalidDataError:
+            decoded = []
+        for f in decoded:
+            frames.append(f.to_ndarray(format="rgb24"))
+            owners.append(i)
+    for f in ctx.decode(None):
+        frames.append(f.to_ndarray(format="rgb24"))
+        owners.append(len(samples) - 1)
+    return frames, owners
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("src")
+    ap.add_argument("out")
+    ap.add_argument("--reference", required=True)
+    ap.add_argument("--codec", choices=["h264", "h265"], default="h264")
+    ap.add_argument("--gop", type=int, default=10)
+    ap.add_argument("--bframes", type=int, default=0)
+    ap.add_argument("--damage", type=int)
+    ap.add_argument("--start-at", type=int, default=0)
+    args = ap.parse_args()
+
+    with open(args.src, "rb") as f:
+        reader = make_reader(f)
+        images, others = [], []
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            if channel.topic == IMAGE_TOPIC:
+                images.append(message)
+            else:
+                others.append((schema, channel, message))
+    frames, stamps, frame_id = [], [], ""
+    for m in images:
+        img = CompressedImage()
+        img.ParseFromString(m.data)
+        frames.append(np.asarray(Image.open(io.BytesIO(img.data)).convert("RGB")))
+        stamps.append(m.log_time)
+        frame_id = img.frame_id
+    fps = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
+    packets = encode(frames, args.codec, args.gop, args.bframes, fps)
+    samples = [p for p, _ in packets]
+    keyframes = [k for _, k in packets]
+    if args.damage is not None:
+        samples[args.damage] = damage(samples[args.damage])
+    kept = range(args.start_at, len(samples))
+
+    ref_frames, owners = reference([samples[i] for i in kept], args.codec)
+    with open(args.reference, "wb") as f:
+        for rgb in ref_frames:
+            f.write(np.ascontiguousarray(rgb).tobytes())
+
+    writer = Writer(open(args.out, "wb"))
+    raw = writer._writer  # the mcap writer under it: the other channels are copied unchanged
+    schema_ids, channel_ids = {}, {}
+    records = [(stamps[i], "video", i) for i in kept]
+    records += [(m.log_time, "copy", k) for k, (_, _, m) in enumerate(others)]
+    records.sort(key=lambda r: (r[0], r[1] != "copy"))
+    for log_time, what, k in records:
+        if what == "video":
+            msg = CompressedVideo(frame_id=frame_id, data=samples[k], format=args.codec)
+            msg.timestamp.FromNanoseconds(stamps[k])
+            writer.write_message(VIDEO_TOPIC, msg, log_time=log_time, publish_time=log_time)
+            continue
+        schema, channel, message = others[k]
+        if schema.id not in schema_ids:
+            schema_ids[schema.id] = raw.register_schema(schema.name, schema.encoding, schema.data)
+        if channel.id not in channel_ids:
+            channel_ids[channel.id] = raw.register_channel(
+                channel.topic, channel.message_encoding, schema_ids[schema.id], channel.metadata)
+        raw.add_message(channel_ids[channel.id], message.log_time, message.data,
+                        message.publish_time, message.sequence)
+    writer.finish()
+
+    h, w = frames[0].shape[:2]
+    print(json.dumps({
+        "width": w,
+        "height": h,
+        "samples": [{"log_time_ns": stamps[i], "keyframe": keyframes[i], "bytes": len(samples[i])}
+                    for i in kept],
+        "reference_log_time_ns": [stamps[kept[o]] for o in owners],
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
