@@ -217,7 +217,14 @@ fn works(id: &str, value: &str) -> bool {
                 | "end",
             "0"
         ) | (
-            "fail_ade" | "fail_mae" | "kappa" | "annotate_every" | "end" | "split" | "realtime",
+            "fail_ade"
+                | "fail_mae"
+                | "kappa"
+                | "annotate_every"
+                | "end"
+                | "split"
+                | "realtime"
+                | "keyframe_every",
             "99999999999999999999"
         )
     )

@@ -13,6 +13,7 @@ from google.protobuf import descriptor_pb2
 from foxglove_schemas_protobuf import (
     CameraCalibration_pb2,
     CompressedImage_pb2,
+    CompressedVideo_pb2,
     PoseInFrame_pb2,
     RawImage_pb2,
 )
@@ -32,7 +33,7 @@ def add_file(fd, fds, seen):
 def main():
     fds = descriptor_pb2.FileDescriptorSet()
     seen = set()
-    for module in (CompressedImage_pb2, RawImage_pb2, PoseInFrame_pb2, CameraCalibration_pb2):
+    for module in (CompressedImage_pb2, CompressedVideo_pb2, RawImage_pb2, PoseInFrame_pb2, CameraCalibration_pb2):
         add_file(module.DESCRIPTOR, fds, seen)
     with open(sys.argv[1], "wb") as f:
         f.write(fds.SerializeToString(deterministic=True))

@@ -12,6 +12,7 @@ mod robustness;
 mod run_args;
 mod select;
 mod synth;
+mod video;
 
 use std::process::ExitCode;
 

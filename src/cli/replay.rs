@@ -7,7 +7,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 
 use esd_replay::output::report::{Report, markdown_summary, terminal_tables};
-use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink, Split};
+use esd_replay::output::rerun::{
+    Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOutput,
+};
 
 use super::UsageError;
 use super::run_args::{
@@ -56,6 +58,13 @@ pub struct Args {
     /// Seed of the corruption's randomness.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// How the endoscope view is logged: as recorded (H.264 video as a VideoStream, its samples
+    /// passed through; JPEG/PNG/raw as images), always H.264 video (compact; what cannot be
+    /// passed through is encoded), or always JPEG images.
+    #[arg(long, value_enum, default_value_t = VideoMode::Auto)]
+    video: VideoMode,
+    #[command(flatten)]
+    encode: super::video::EncodeArgs,
 }
 
 fn parse_scale(s: &str) -> Result<f32, String> {
@@ -111,8 +120,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_log_every(args.log_every)
         .with_log_scale(args.log_scale)
         .with_overlay_opacity(args.opacity)
-        .with_split(args.split);
-    cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some();
+        .with_split(args.split)
+        .with_video(VideoOutput {
+            mode: args.video,
+            encode: args.encode.options(),
+            // Recorded samples pass through only when every recorded frame reaches the sink as
+            // recorded.
+            passthrough_allowed: args.run.select.every == 1
+                && args.corrupt.is_none()
+                && args.log_scale == 1.0,
+        });
+    // Encoding H.264 from images: the workers keep the decoded frame (not decoded twice).
+    cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some() || args.video == VideoMode::H264;
 
     let prepared = prepare(cfg)?;
     if args.log_inputs {

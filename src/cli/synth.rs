@@ -33,9 +33,21 @@ pub struct Args {
     /// JPEG quality of the frames (1-100).
     #[arg(long, default_value_t = 75, value_parser = clap::value_parser!(u8).range(1..=100))]
     jpeg_quality: u8,
+    /// How the frames are written: JPEG images, or one H.264 video stream (`CompressedVideo` on
+    /// /endoscope/video; not with --encoding ros1).
+    #[arg(long, value_enum, default_value_t = FramesFormat::Jpeg)]
+    video: FramesFormat,
+    #[command(flatten)]
+    encode: super::video::EncodeArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FramesFormat {
+    Jpeg,
+    H264,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -46,7 +58,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_size(args.size.0, args.size.1)
         .with_encoding(args.encoding)
         .with_annotate_every_s(args.annotate_every)
-        .with_jpeg_quality(args.jpeg_quality);
+        .with_jpeg_quality(args.jpeg_quality)
+        .with_video((args.video == FramesFormat::H264).then(|| args.encode.options()));
     options.validate()?;
     let out = AtomicFile::create(&args.output)?;
     let bar = super::progress_bar(u64::from(args.frames), "synth");

@@ -127,7 +127,8 @@ pub struct TrajectoryEntry {
     pub resampled: Vec<Vec<PointPx>>,
 }
 
-/// The recorded image as a file: JPEG and PNG bytes unchanged, raw pixels as PNG.
+/// The recorded image as a file: JPEG and PNG bytes unchanged, raw pixels and decoded video
+/// frames as PNG.
 fn image_file(frame: &Frame) -> Result<(&'static str, Vec<u8>)> {
     match &frame.image.payload {
         ImagePayload::Compressed { format, data } => {
@@ -143,8 +144,11 @@ fn image_file(frame: &Frame) -> Result<(&'static str, Vec<u8>)> {
             };
             Ok((ext, data.clone()))
         }
-        ImagePayload::Raw { .. } => {
-            let rgb = frame.image.to_rgb()?;
+        ImagePayload::Raw { .. } | ImagePayload::Video { .. } => {
+            let rgb = match &frame.pixels {
+                Some(p) => (**p).clone(),
+                None => frame.image.to_rgb()?,
+            };
             let mut png = Vec::new();
             rgb.write_to(&mut Cursor::new(&mut png), image::ImageFormat::Png)?;
             Ok(("png", png))

@@ -147,6 +147,8 @@ pub struct FrameResult {
     pub width: u32,
     pub height: u32,
     pub image: Arc<ImageMsg>,
+    /// A video frame's decoded pixels (shared with the reader, not copied).
+    pub pixels: Option<Arc<RgbImage>>,
     /// The decoded (and corrupted) frame, when kept.
     pub rgb: Option<RgbImage>,
     /// The predicted trajectory in image pixels.
@@ -311,6 +313,7 @@ impl Processor {
             width: frame.width,
             height: frame.height,
             image: Arc::clone(&frame.image),
+            pixels: frame.pixels.clone(),
             rgb: None,
             trajectory_px: None,
             confidence: None,
@@ -385,7 +388,13 @@ impl Processor {
         share_context: bool,
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption).map_err(|e| {
+        let rgb = decode_image(
+            &frame.image,
+            frame.pixels.as_deref(),
+            frame.log_time_ns,
+            corruption,
+        )
+        .map_err(|e| {
             let event = Event {
                 kind: EventKind::Decode,
                 message: format!("image not decoded: {e}"),
@@ -420,8 +429,26 @@ impl Processor {
                 stack.push(cached);
                 continue;
             }
+            // A video context frame decoded by the reader at the model's size: used as it is.
+            // (Under a corruption it is corrupted at that size, not at the frame's.)
+            if let Some(pixels) = ctx
+                .pixels
+                .as_ref()
+                .filter(|p| corruption.is_none() && p.dimensions() == (w, h))
+            {
+                if share_context {
+                    self.cache.insert(ctx.log_time_ns, Arc::clone(pixels));
+                }
+                stack.push(Arc::clone(pixels));
+                continue;
+            }
             let d = Instant::now();
-            let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
+            let decoded = decode_image(
+                &ctx.image,
+                ctx.pixels.as_deref(),
+                ctx.log_time_ns,
+                corruption,
+            );
             decode_ns += elapsed_ns(d);
             match decoded {
                 Ok(img) => {
@@ -631,12 +658,17 @@ impl Processor {
 
 /// Decodes an image and applies the corruption, seeded by the image's own log time (so a frame
 /// gets the same noise as the current frame and as another frame's context).
+/// The frame's pixels (`pixels` when the reader decoded them, a video frame's), corrupted.
 fn decode_image(
     image: &ImageMsg,
+    pixels: Option<&RgbImage>,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
 ) -> Result<RgbImage, PixelError> {
-    let rgb = image.to_rgb()?;
+    let rgb = match pixels {
+        Some(p) => p.clone(),
+        None => image.to_rgb()?,
+    };
     Ok(match corruption {
         Some((c, s, seed)) => corrupt(
             &rgb,

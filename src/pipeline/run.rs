@@ -12,7 +12,7 @@ use super::pool::{PoolOptions, PoolStats, run_pool};
 use crate::error::{Error, Result};
 use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
 use crate::recording::assemble::{AssembleOptions, Frame, Frames, context_window_ns};
-use crate::recording::source::problems::ProblemLog;
+use crate::recording::source::problems::{ProblemKind, ProblemLog};
 use crate::recording::stream::Recording;
 
 /// A validated run configuration (what `replay`, `eval` and `robustness` share).
@@ -165,8 +165,11 @@ impl Prepared {
                 .lock()
                 .map_err(|_| Error::invalid("model lock poisoned"))?,
         );
-        let offsets = match models.first() {
-            Some(m) => Processor::context_offsets_s(&m.trajectory_card),
+        let (offsets, context_size_px) = match models.first() {
+            Some(m) => (
+                Processor::context_offsets_s(&m.trajectory_card),
+                (m.trajectory_card.width, m.trajectory_card.height),
+            ),
             None => return Err(Error::invalid("a prepared run runs once")),
         };
         let models = Mutex::new(models);
@@ -174,10 +177,12 @@ impl Prepared {
         let options = Arc::new(cfg.frame.clone());
         let mut frames = Frames::new(
             &self.recording,
-            cfg.assemble.clone().with_context_offsets_s(offsets),
+            cfg.assemble
+                .clone()
+                .with_context_offsets_s(offsets)
+                .with_context_size_px(Some(context_size_px)),
         );
         frames.check_selection()?;
-        let nothing_read = frames.no_frames("the selection holds no image frame");
         on_start(frames.expected_frames());
         let started = Instant::now();
         let make_worker = |_w: usize| -> Result<Processor> {
@@ -204,7 +209,20 @@ impl Prepared {
             stop,
         )?;
         if assembled == 0 && !pool.stopped {
-            return Err(nothing_read);
+            // Images read but none usable (e.g. a video format with no decoder): say why.
+            let problems = frames.problems();
+            let why = problems.first.iter().find(|p| {
+                matches!(
+                    p.kind,
+                    ProblemKind::BadImage
+                        | ProblemKind::UnsupportedVideo
+                        | ProblemKind::BeforeKeyframe
+                )
+            });
+            return Err(frames.no_frames(&match why {
+                Some(p) => format!("the selection holds no usable image frame ({})", p.detail),
+                None => "the selection holds no image frame".to_owned(),
+            }));
         }
         Ok(RunOutcome {
             pool,

@@ -1,13 +1,18 @@
 //! Frame assembly: each endoscope image with the latest kinematics and camera model at or before it,
 //! its expert annotation, an imported GT map, and the context frames the trajectory model needs.
+//! Video samples are decoded here, in stream order (see [`crate::recording::video`]): a frame of
+//! video carries its pixels, its context frames their pixels at the trajectory model's size.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::io::Cursor;
 use std::sync::Arc;
+
+use image::RgbImage;
 use strum::VariantArray as _;
 
 use crate::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use crate::error::Error;
+use crate::model::preprocess::resize_bilinear;
 use crate::recording::messages::{
     CameraModelMsg, ImageMsg, ImagePayload, JointStateMsg, Message, PixelError, TipPoseMsg,
     check_raw_layout,
@@ -18,6 +23,7 @@ use crate::recording::source::{
     ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles,
 };
 use crate::recording::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
+use crate::recording::video::{self, StreamDecoder};
 
 /// A time given on the command line: seconds from the recording's start, or absolute nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +70,9 @@ pub struct AssembleOptions {
     pub context_offsets_s: Vec<f64>,
     /// Read (and count) every channel, not only those that play a role (`inspect`).
     pub all_channels: bool,
+    /// The size the trajectory model takes its frames at: decoded video context frames are kept
+    /// at this size (not the full frame) while they wait to be context.
+    pub context_size_px: Option<(u32, u32)>,
 }
 
 impl Default for AssembleOptions {
@@ -75,6 +84,7 @@ impl Default for AssembleOptions {
             every: 1,
             context_offsets_s: vec![2.0, 1.0],
             all_channels: false,
+            context_size_px: None,
         }
     }
 }
@@ -101,6 +111,10 @@ impl AssembleOptions {
         self.context_offsets_s = offsets;
         self
     }
+    pub fn with_context_size_px(mut self, size: Option<(u32, u32)>) -> Self {
+        self.context_size_px = size;
+        self
+    }
 }
 
 /// How far back context frames are kept (by the assembler, and in the workers' cache of resized
@@ -118,6 +132,8 @@ pub fn context_window_ns(context_offsets_s: &[f64]) -> u64 {
 pub struct ContextFrame {
     pub log_time_ns: u64,
     pub image: Arc<ImageMsg>,
+    /// A video frame's decoded pixels (at `AssembleOptions::context_size_px` when set).
+    pub pixels: Option<Arc<RgbImage>>,
 }
 
 /// Everything the workers need for one frame.
@@ -128,7 +144,9 @@ pub struct Frame {
     pub file: usize,
     pub log_time_ns: u64,
     pub image: Arc<ImageMsg>,
-    /// Image size from its header (or raw fields).
+    /// A video frame's decoded pixels (its sample, in `image`, has none of its own).
+    pub pixels: Option<Arc<RgbImage>>,
+    /// Image size from its header (or raw fields, or the decoded video frame).
     pub width: u32,
     pub height: u32,
     /// One per context offset, oldest first; the earliest frame repeated at the start.
@@ -179,6 +197,11 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), PixelError> {
             check_raw_layout(*width, *height, encoding, *step, data.len())?;
             (*width, *height)
         }
+        ImagePayload::Video { format, .. } => {
+            return Err(PixelError::VideoSample {
+                format: format.clone(),
+            });
+        }
     };
     if w == 0 || h == 0 {
         return Err(PixelError::ZeroSized {
@@ -187,6 +210,13 @@ pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), PixelError> {
         });
     }
     Ok((w, h))
+}
+
+/// Whether the channel on `topic` carries video.
+fn is_video_topic(channels: &[ChannelInfo], topic: &str) -> bool {
+    channels.iter().any(|c| {
+        c.topic == topic && c.kind == Some(crate::recording::codec::MessageKind::CompressedVideo)
+    })
 }
 
 /// What was read in the first pass: channels, start time, and which image timestamps are annotated
@@ -226,6 +256,8 @@ pub struct Frames<'a> {
     latest_camera: Option<Arc<CameraModelMsg>>,
     gt_maps: BTreeMap<u64, Arc<ImageMsg>>,
     history: VecDeque<ContextFrame>,
+    /// The image channel's video decoder (when it carries video).
+    video: StreamDecoder,
     /// The newest image, held until the next one shows whether an annotation is nearer to it.
     pending: Option<Frame>,
     previous_image_ns: Option<u64>,
@@ -278,8 +310,25 @@ impl<'a> Frames<'a> {
             .map(|(_, log)| *log);
         let (first_annotation, last_annotation) =
             annotation_times.fold((u64::MAX, 0), |(lo, hi), t| (lo.min(t), hi.max(t)));
+        // Video decodes from the keyframe at or before the first frame it must give.
+        let video_from_ns = match roles.get(&Role::Image) {
+            Some(topic) if range.0 > 0 && is_video_topic(&pre.channels, topic) => {
+                let want = range.0.saturating_sub(lead_ns);
+                Some(
+                    video::keyframe_at_or_before(recording, topic, want, pre.start_ns)
+                        .unwrap_or(pre.start_ns),
+                )
+            }
+            _ => None,
+        };
         let read = ReadOptions {
-            start_ns: (range.0 > 0).then(|| range.0.saturating_sub(lead_ns).min(first_annotation)),
+            start_ns: (range.0 > 0).then(|| {
+                range
+                    .0
+                    .saturating_sub(lead_ns)
+                    .min(first_annotation)
+                    .min(video_from_ns.unwrap_or(u64::MAX))
+            }),
             end_ns: (range.1 < u64::MAX).then_some(range.1.max(last_annotation)),
             topics: (!options.all_channels).then(|| roles.values().cloned().collect()),
         };
@@ -314,6 +363,7 @@ impl<'a> Frames<'a> {
             latest_camera: None,
             gt_maps: BTreeMap::new(),
             history: VecDeque::new(),
+            video: StreamDecoder::default(),
             pending: None,
             previous_image_ns: None,
             ready: VecDeque::new(),
@@ -473,6 +523,19 @@ impl<'a> Frames<'a> {
             }
             (Role::Image, Message::Image(img)) => {
                 let location = location(self);
+                // Every video sample goes through the decoder, a duplicate too (the samples
+                // after it need it).
+                let pixels = match &img.payload {
+                    ImagePayload::Video { format, data } => match self.video.decode(format, data) {
+                        Ok(rgb) => Some(Arc::new(rgb)),
+                        Err(why) => {
+                            self.problems
+                                .report(why.problem_kind(), location, why.to_string());
+                            return;
+                        }
+                    },
+                    _ => None,
+                };
                 if self.previous_image_ns == Some(m.log_time_ns) {
                     self.problems.report(
                         ProblemKind::DuplicateFrame,
@@ -481,15 +544,16 @@ impl<'a> Frames<'a> {
                     );
                     return;
                 }
-                let (width, height) = match image_size(&img) {
-                    Ok(size) => size,
-                    Err(why) => {
+                let (width, height) = match (&pixels, image_size(&img)) {
+                    (Some(p), _) => p.dimensions(),
+                    (None, Ok(size)) => size,
+                    (None, Err(why)) => {
                         self.problems
                             .report(ProblemKind::BadImage, location, why.to_string());
                         return;
                     }
                 };
-                self.on_image(file, m.log_time_ns, Arc::new(img), width, height);
+                self.on_image(file, m.log_time_ns, Arc::new(img), pixels, (width, height));
             }
             (Role::Annotation, Message::Annotation(a)) => {
                 let problems = validate(&a);
@@ -512,14 +576,26 @@ impl<'a> Frames<'a> {
         }
     }
 
-    fn on_image(&mut self, file: usize, t: u64, image: Arc<ImageMsg>, width: u32, height: u32) {
+    fn on_image(
+        &mut self,
+        file: usize,
+        t: u64,
+        image: Arc<ImageMsg>,
+        pixels: Option<Arc<RgbImage>>,
+        (width, height): (u32, u32),
+    ) {
         let previous = self.previous_image_ns.replace(t);
         if let Some(p) = self.pending.take() {
             self.release(p, previous.map(|_| t));
         }
+        let context_pixels = match (&pixels, self.options.context_size_px) {
+            (Some(p), Some((w, h))) => Some(Arc::new(resize_bilinear(p, w, h))),
+            (p, _) => p.clone(),
+        };
         self.history.push_back(ContextFrame {
             log_time_ns: t,
             image: image.clone(),
+            pixels: context_pixels.clone(),
         });
         let keep_ns = context_window_ns(&self.options.context_offsets_s);
         while self
@@ -542,6 +618,7 @@ impl<'a> Frames<'a> {
                     .unwrap_or(ContextFrame {
                         log_time_ns: t,
                         image: image.clone(),
+                        pixels: context_pixels.clone(),
                     })
             })
             .collect();
@@ -564,6 +641,7 @@ impl<'a> Frames<'a> {
             annotation_problems: Arc::from([]),
             gt_confidence: self.gt_maps.get(&t).cloned(),
             image,
+            pixels,
         });
     }
 

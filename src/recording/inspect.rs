@@ -101,7 +101,9 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport> {
                 (i.width, i.height) = (frame.width, frame.height);
             }
             i.formats.insert(match &frame.image.payload {
-                ImagePayload::Compressed { format, .. } => format.clone(),
+                ImagePayload::Compressed { format, .. } | ImagePayload::Video { format, .. } => {
+                    format.clone()
+                }
                 ImagePayload::Raw { encoding, .. } => encoding.clone(),
             });
             let complete = frame.joints_left.is_some()

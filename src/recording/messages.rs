@@ -50,6 +50,10 @@ impl PixelEncoding {
 pub enum ImagePayload {
     /// Encoded bytes (`format` is `jpeg` or `png`), kept as recorded so they can be logged unchanged.
     Compressed { format: String, data: Vec<u8> },
+    /// One sample of a compressed video stream (`format` is `h264`, `h265`, `vp9`, `av1`; H.264 in
+    /// Annex B), kept as recorded; its pixels come from the stream's decoder
+    /// ([`crate::recording::video`]), which needs the samples before it.
+    Video { format: String, data: Vec<u8> },
     /// Uncompressed rows; `encoding` is the recorded name (`rgb8`, `bgr8`, ...).
     Raw {
         width: u32,
@@ -81,6 +85,8 @@ pub enum PixelError {
     UnknownFormat { format: String, len: usize },
     #[error("{format} image: {message}")]
     Compressed { format: String, message: String },
+    #[error("a {format} video sample has no pixels of its own (its stream's decoder gives them)")]
+    VideoSample { format: String },
 }
 
 /// Checks that raw rows of `width` x `height` pixels in `encoding`, `step` bytes apart, fit in
@@ -132,6 +138,9 @@ impl ImageMsg {
                     format: format.clone(),
                     message: e.to_string(),
                 }),
+            ImagePayload::Video { format, .. } => Err(PixelError::VideoSample {
+                format: format.clone(),
+            }),
             ImagePayload::Raw {
                 width,
                 height,

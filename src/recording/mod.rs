@@ -9,4 +9,5 @@ pub mod profile;
 pub mod source;
 pub mod stream;
 pub mod synth;
+pub mod video;
 pub mod writer;

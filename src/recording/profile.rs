@@ -53,7 +53,11 @@ impl Role {
     /// The topics this role is found on when no `--topics` override names one.
     pub fn default_topics(self) -> &'static [&'static str] {
         match self {
-            Role::Image => &[topics::IMAGE_COMPRESSED, topics::IMAGE_RAW],
+            Role::Image => &[
+                topics::IMAGE_COMPRESSED,
+                topics::IMAGE_VIDEO,
+                topics::IMAGE_RAW,
+            ],
             Role::JointsLeft => &[topics::JOINTS_LEFT],
             Role::JointsRight => &[topics::JOINTS_RIGHT],
             Role::TipLeft => &[topics::TIP_LEFT],
@@ -69,6 +73,7 @@ impl Role {
 pub mod topics {
     pub const IMAGE_COMPRESSED: &str = "/endoscope/image/compressed";
     pub const IMAGE_RAW: &str = "/endoscope/image";
+    pub const IMAGE_VIDEO: &str = "/endoscope/video";
     pub const JOINTS_LEFT: &str = "/robot/left/joint_states";
     pub const JOINTS_RIGHT: &str = "/robot/right/joint_states";
     pub const TIP_LEFT: &str = "/robot/left/tip";
@@ -82,6 +87,9 @@ pub mod topics {
 pub mod schemas {
     pub const FOXGLOVE_COMPRESSED_IMAGE: &str = "foxglove.CompressedImage";
     pub const FOXGLOVE_RAW_IMAGE: &str = "foxglove.RawImage";
+    pub const FOXGLOVE_COMPRESSED_VIDEO: &str = "foxglove.CompressedVideo";
+    /// The ROS 2 form of `foxglove.CompressedVideo` (package `foxglove_msgs`).
+    pub const ROS_COMPRESSED_VIDEO: &str = "foxglove_msgs/msg/CompressedVideo";
     pub const FOXGLOVE_POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
     pub const FOXGLOVE_CAMERA_CALIBRATION: &str = "foxglove.CameraCalibration";
     pub const ROS_COMPRESSED_IMAGE: &str = "sensor_msgs/msg/CompressedImage";

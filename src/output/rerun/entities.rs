@@ -105,11 +105,19 @@ pub enum FrameImage {
     Jpeg(Jpeg),
     /// Raw pixels (a raw recorded frame).
     Rgb(RgbImage),
+    /// One H.264 sample of the view's `VideoStream` (its codec logged when the stream began),
+    /// of frames at `size_px`.
+    Video {
+        sample: Vec<u8>,
+        keyframe: bool,
+        size_px: [u32; 2],
+    },
 }
 
 impl FrameImage {
-    /// What the replay logs of a frame: the decoded frame re-encoded at `scale` when the workers
-    /// kept it, else the recorded bytes, else the raw pixels (`None` when they do not decode).
+    /// What the replay logs of a frame as an image: the decoded frame re-encoded at `scale` when
+    /// the workers kept it, else the recorded bytes, else the raw pixels, else a decoded video
+    /// frame as JPEG (`None` when they do not decode).
     pub fn of(r: &FrameResult, scale: f32) -> Result<Option<FrameImage>> {
         Ok(match (&r.rgb, &r.image.payload) {
             (Some(rgb), _) => Some(FrameImage::Jpeg(Jpeg::encode(rgb, scale)?)),
@@ -117,6 +125,10 @@ impl FrameImage {
                 Some(FrameImage::Recorded(data.clone()))
             }
             (None, ImagePayload::Raw { .. }) => r.image.to_rgb().ok().map(FrameImage::Rgb),
+            (None, ImagePayload::Video { .. }) => match &r.pixels {
+                Some(p) => Some(FrameImage::Jpeg(Jpeg::encode(p, scale)?)),
+                None => None,
+            },
         })
     }
 }
@@ -147,6 +159,24 @@ pub fn image(
                 &rerun::Image::from_rgb24(rgb.into_raw(), size).with_draw_order(0.0),
             )
         }
+        FrameImage::Video {
+            sample,
+            keyframe,
+            size_px,
+        } => rec
+            .log(
+                path.clone(),
+                &rerun::VideoStream::update_fields()
+                    .with_sample(sample)
+                    .with_is_keyframe(keyframe),
+            )
+            .and_then(|()| {
+                if size_px == frame_px {
+                    Ok(())
+                } else {
+                    rec.log(path.clone(), &scale_onto(size_px, frame_px))
+                }
+            }),
     }
     .map_err(rerun_err)
 }

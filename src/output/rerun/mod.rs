@@ -1,6 +1,7 @@
 //! Rerun output: the recording layout of DESIGN §8 (`layout`: every entity path), its blueprints,
 //! the per-entity loggers, the destinations (an `.rrd` written atomically, a spawned viewer, a
-//! running one), the replay's sink with `--split`, and the robustness recording.
+//! running one), the replay's sink with `--split`, the endoscope view as video (`video`), and the
+//! robustness recording.
 
 mod blueprint;
 mod destination;
@@ -8,11 +9,13 @@ mod entities;
 pub mod layout;
 mod robustness;
 mod sink;
+mod video;
 
 pub use destination::Destination;
 pub use entities::Jpeg;
 pub use robustness::RobustnessRecording;
 pub use sink::{RerunOptions, RerunSink, Split};
+pub use video::{VideoMode, VideoOutput};
 
 use crate::error::Error;
 

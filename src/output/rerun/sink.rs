@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use super::destination::{Destination, Stream};
 use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
+use super::video::{SegmentVideo, VideoOutput};
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
 use crate::output::file_name;
@@ -58,6 +59,8 @@ pub struct RerunOptions {
     /// Opacity of the confidence overlays.
     pub overlay_opacity: f32,
     pub split: Option<Split>,
+    /// How the endoscope view is logged (video stream or images).
+    pub video: VideoOutput,
 }
 
 impl RerunOptions {
@@ -71,7 +74,13 @@ impl RerunOptions {
             log_inputs: None,
             overlay_opacity: 0.55,
             split: None,
+            video: VideoOutput::default(),
         }
+    }
+
+    pub fn with_video(mut self, video: VideoOutput) -> Self {
+        self.video = video;
+        self
     }
 
     pub fn with_recording_name(mut self, name: impl Into<String>) -> Self {
@@ -143,6 +152,8 @@ struct Segment {
     /// Its file with `--split`.
     path: Option<PathBuf>,
     frames: u64,
+    /// Its view's stream (video or images).
+    video: SegmentVideo,
 }
 
 /// The ordered sink's Rerun side.
@@ -213,6 +224,7 @@ impl RerunSink {
                 key,
                 path,
                 frames: 0,
+                video: SegmentVideo::default(),
             },
             index,
             taken,
@@ -257,7 +269,8 @@ impl RerunSink {
         let Destination::File(base) = &self.opts.destination else {
             return Ok(());
         };
-        if self.current.key == key {
+        // A passed-through video stream is cut at its next keyframe.
+        if self.current.key == key || !self.current.video.may_cut_before(r) {
             return Ok(());
         }
         let path = segment_path(base, &key, &self.taken);
@@ -272,6 +285,7 @@ impl RerunSink {
             key,
             path: Some(path),
             frames: 0,
+            video: SegmentVideo::default(),
         };
         let done = std::mem::replace(&mut self.current, next);
         if done.frames > 0 {
@@ -293,15 +307,32 @@ impl RerunSink {
             s.rec
                 .set_timestamp_nanos_since_epoch("capture_time", r.log_time_ns as i64);
         }
-        if frame.is_multiple_of(u64::from(self.opts.log_every.max(1))) {
-            self.log_views(r)?;
+        let views = frame.is_multiple_of(u64::from(self.opts.log_every.max(1)));
+        // A video stream gets every frame; `--log-every` thins the rest.
+        let image = if views || self.current.video.wants_every_frame() {
+            let Segment { stream, video, .. } = &mut self.current;
+            video.frame_image(&self.opts.video, r, &stream.rec, self.opts.log_scale)?
+        } else {
+            None
+        };
+        // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for it
+        // now and then keeps memory flat however long the recording is.
+        let flush = if views {
+            self.log_views(r, image)?;
             self.logged_frames += 1;
-            // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for
-            // it now and then keeps memory flat however long the recording is.
-            if self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES) {
-                for s in self.streams() {
-                    s.rec.flush_blocking().map_err(rerun_err)?;
-                }
+            self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES)
+        } else if self.current.video.is_video() {
+            let Segment { stream, shown, .. } = &mut self.current;
+            shown.log_or_clear(&stream.rec, layout::IMAGE, image, |rec, p, img| {
+                entities::image(rec, p, img, [r.width, r.height])
+            })?;
+            frame.is_multiple_of(FLUSH_EVERY_FRAMES)
+        } else {
+            false
+        };
+        if flush {
+            for s in self.streams() {
+                s.rec.flush_blocking().map_err(rerun_err)?;
             }
         }
         for s in self.streams() {
@@ -312,8 +343,7 @@ impl RerunSink {
     }
 
     /// The views of a logged frame, each entity logged or cleared.
-    fn log_views(&mut self, r: &FrameResult) -> Result<()> {
-        let image = FrameImage::of(r, self.opts.log_scale)?;
+    fn log_views(&mut self, r: &FrameResult, image: Option<FrameImage>) -> Result<()> {
         let Segment { stream, shown, .. } = &mut self.current;
         let rec = &stream.rec;
         let paths = FramePaths {

@@ -9,6 +9,7 @@ mod image;
 mod joints;
 mod pose;
 mod table;
+mod video;
 mod wire;
 
 use std::str::FromStr as _;
@@ -25,6 +26,7 @@ use table::{Codec, SchemaSource};
 )]
 pub enum MessageKind {
     CompressedImage,
+    CompressedVideo,
     RawImage,
     JointState,
     TipPose,
@@ -37,6 +39,7 @@ impl MessageKind {
         match message {
             Message::Image(img) => match img.payload {
                 ImagePayload::Compressed { .. } => MessageKind::CompressedImage,
+                ImagePayload::Video { .. } => MessageKind::CompressedVideo,
                 ImagePayload::Raw { .. } => MessageKind::RawImage,
             },
             Message::JointState(_) => MessageKind::JointState,

@@ -13,7 +13,7 @@ use super::wire::ros::Ros2Header;
 use super::wire::ros1::Ros1Header;
 use super::wire::{cdr, json, protobuf, ros1};
 use super::{DecodeError, EncodeError, MessageEncoding, MessageKind, SchemaEncoding};
-use super::{camera, image, joints, pose};
+use super::{camera, image, joints, pose, video};
 use crate::annotation::DissectionAnnotation;
 use WireEncoding::{Json, Protobuf, Ros1, Ros2};
 
@@ -133,6 +133,10 @@ pub(super) static FORMS: &[Form] = &[
     json::<image::JsonCompressedImage>(schemas::FOXGLOVE_COMPRESSED_IMAGE, &[Json]),
     cdr::<image::RosCompressedImage<Ros2Header>>(schemas::ROS_COMPRESSED_IMAGE, &[Ros2]),
     ros1::<image::RosCompressedImage<Ros1Header>>(schemas::ROS1_COMPRESSED_IMAGE, &[Ros1]),
+    // Endoscope video (no ROS 1 form: `foxglove_msgs/CompressedVideo` is a ROS 2 type here).
+    protobuf::<video::FoxgloveCompressedVideo>(schemas::FOXGLOVE_COMPRESSED_VIDEO, &[Protobuf]),
+    json::<video::JsonCompressedVideo>(schemas::FOXGLOVE_COMPRESSED_VIDEO, &[Json]),
+    cdr::<video::RosCompressedVideo>(schemas::ROS_COMPRESSED_VIDEO, &[Ros2]),
     // Endoscope images, raw.
     protobuf::<image::FoxgloveRawImage>(schemas::FOXGLOVE_RAW_IMAGE, &[Protobuf]),
     json::<image::JsonRawImage>(schemas::FOXGLOVE_RAW_IMAGE, &[Json]),
@@ -206,6 +210,14 @@ mod tests {
             Message::Image(ImageMsg {
                 stamp_ns,
                 frame_id: frame_id.clone(),
+                payload: ImagePayload::Video {
+                    format: "h264".into(),
+                    data: vec![0, 0, 0, 1, 0x67, 0x42, 0, 0, 1, 0x65, 0x88],
+                },
+            }),
+            Message::Image(ImageMsg {
+                stamp_ns,
+                frame_id: frame_id.clone(),
                 payload: ImagePayload::Raw {
                     width: 2,
                     height: 3,
@@ -252,7 +264,8 @@ mod tests {
         ]
     }
 
-    /// Catches a recording encoding that writes a kind in two forms, or in none.
+    /// Catches a recording encoding that writes a kind in two forms, or in none (ROS 1 has no
+    /// video form, and says so).
     #[test]
     fn every_recording_encoding_writes_each_kind_in_exactly_one_form() {
         for &encoding in <WireEncoding as clap::ValueEnum>::value_variants() {
@@ -261,6 +274,14 @@ mod tests {
                     .iter()
                     .filter(|f| f.kind == kind && f.written_by.contains(&encoding))
                     .count();
+                if (kind, encoding) == (MessageKind::CompressedVideo, Ros1) {
+                    assert_eq!(writers, 0);
+                    assert!(matches!(
+                        channel_spec(kind, encoding),
+                        Err(EncodeError::NoForm { .. })
+                    ));
+                    continue;
+                }
                 assert_eq!(writers, 1, "{kind:?} in {encoding:?} recordings");
             }
         }
@@ -310,7 +331,7 @@ mod tests {
     /// Catches a form handed a message of another kind encoding it anyway.
     #[test]
     fn a_form_refuses_a_message_of_another_kind() {
-        let joints = samples().remove(2);
+        let joints = samples().remove(3);
         for form in FORMS.iter().filter(|f| f.kind != MessageKind::JointState) {
             let err = match form.codec {
                 Codec::Bytes { encode, .. } => encode(&joints).unwrap_err(),

@@ -26,8 +26,13 @@ pub enum ProblemKind {
     UnknownChannel,
     /// A message payload that does not decode (invalid protobuf/CDR/JSON).
     DecodeFailed,
-    /// An image that cannot be used (undecodable, zero-sized, size not matching its data).
+    /// An image that cannot be used (undecodable, zero-sized, size not matching its data; a
+    /// damaged video sample and the samples after it up to the next keyframe).
     BadImage,
+    /// A video sample before the stream's first keyframe (counted; decoding starts there).
+    BeforeKeyframe,
+    /// A video stream that cannot be decoded: a format with no decoder built in, H.264 B-frames.
+    UnsupportedVideo,
     /// An annotation with unusable geometry (fewer than 2 trajectory points, degenerate or
     /// self-intersecting polygon, outside the image).
     BadAnnotation,

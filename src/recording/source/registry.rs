@@ -60,7 +60,11 @@ impl ChannelInfo {
 
 fn kind_fits(role: Role, kind: MessageKind) -> bool {
     match role {
-        Role::Image | Role::GtConfidence => {
+        Role::Image => matches!(
+            kind,
+            MessageKind::CompressedImage | MessageKind::CompressedVideo | MessageKind::RawImage
+        ),
+        Role::GtConfidence => {
             matches!(kind, MessageKind::CompressedImage | MessageKind::RawImage)
         }
         Role::JointsLeft | Role::JointsRight => kind == MessageKind::JointState,

@@ -1,6 +1,7 @@
 //! `synth`: a synthetic but realistic robot-assisted ESD recording in the profile's MCAP layout.
 
 mod field;
+mod frames_out;
 pub mod render;
 pub mod scene;
 
@@ -10,8 +11,9 @@ use image::RgbImage;
 use image::codecs::jpeg::JpegEncoder;
 
 use crate::error::{Error, Result};
-use crate::recording::messages::{ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg};
+use crate::recording::messages::{JointStateMsg, Message, TipPoseMsg};
 use crate::recording::profile::{WireEncoding, topics};
+use crate::recording::video::EncodeOptions;
 use crate::recording::writer::{RecordingWriter, WriterOptions};
 
 pub use scene::{Scene, SceneConfig, SceneState};
@@ -32,6 +34,9 @@ pub struct SynthOptions {
     pub annotate_every_s: f64,
     pub clip_duration_s: f64,
     pub jpeg_quality: u8,
+    /// Write the frames as one H.264 video stream (`CompressedVideo` on `/endoscope/video`)
+    /// instead of JPEG images.
+    pub video: Option<EncodeOptions>,
 }
 
 impl Default for SynthOptions {
@@ -46,6 +51,7 @@ impl Default for SynthOptions {
             annotate_every_s: 1.0,
             clip_duration_s: 10.0,
             jpeg_quality: 75,
+            video: None,
         }
     }
 }
@@ -80,6 +86,11 @@ impl SynthOptions {
         self.annotate_every_s = seconds;
         self
     }
+    /// H.264 video frames (at the recording's frame rate) instead of JPEG.
+    pub fn with_video(mut self, video: Option<EncodeOptions>) -> Self {
+        self.video = video;
+        self
+    }
 
     /// Checks the options before anything is written.
     pub fn validate(&self) -> Result<()> {
@@ -110,6 +121,27 @@ impl SynthOptions {
         }
         if !(self.clip_duration_s.is_finite() && self.clip_duration_s > 0.0) {
             return bad("clip duration must be positive".into());
+        }
+        if let Some(video) = &self.video {
+            if self.encoding == WireEncoding::Ros1 {
+                return bad(
+                    "--video h264 writes foxglove CompressedVideo, which has no ROS 1 form here; \
+                     use --encoding protobuf, json or ros2"
+                        .into(),
+                );
+            }
+            if self.width % 2 == 1 || self.height % 2 == 1 {
+                return bad(format!(
+                    "--video h264 needs an even --size (4:2:0), got {}x{}",
+                    self.width, self.height
+                ));
+            }
+            if !(video.keyframe_every_s.is_finite() && video.keyframe_every_s > 0.0) {
+                return bad(format!(
+                    "--keyframe-every must be a positive number of seconds, got {}",
+                    video.keyframe_every_s
+                ));
+            }
         }
         Ok(())
     }
@@ -226,6 +258,8 @@ pub fn synthesize<W: Write + Seek>(
     };
     let camera_every_frames = (options.fps.round() as u32).max(1);
     let mut image = RgbImage::new(options.width, options.height);
+    let video = options.video.map(|v| v.with_fps(options.fps as f32));
+    let mut frames_out = frames_out::FramesOut::new(video, options.jpeg_quality)?;
     let mut previous_joints: Option<(f64, [[f64; 5]; 2])> = None;
     for frame in 0..options.frames {
         let t_frame = f64::from(frame) * frame_period_s;
@@ -278,16 +312,8 @@ pub fn synthesize<W: Write + Seek>(
         let stamp = ns_at(t_frame);
         let state = scene.state_at(t_frame);
         render::render(&scene, &state, &mut image);
-        let data = encode_jpeg(&image, options.jpeg_quality)?;
-        let img = ImageMsg {
-            stamp_ns: stamp,
-            frame_id: scene.camera.frame_id.clone(),
-            payload: ImagePayload::Compressed {
-                format: "jpeg".into(),
-                data,
-            },
-        };
-        writer.write(topics::IMAGE_COMPRESSED, stamp, &Message::Image(img))?;
+        let (topic, img) = frames_out.message(&image, stamp, &scene.camera.frame_id)?;
+        writer.write(topic, stamp, &Message::Image(img))?;
         summary.frames += 1;
         if annotate_every_frames.is_some_and(|n| frame % n == 0) {
             let annotation = scene.annotation(&state, stamp);

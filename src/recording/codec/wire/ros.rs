@@ -82,3 +82,9 @@ pub fn ros2_definition(body: &str, extra: &[&str]) -> String {
         .collect();
     concatenate(body, &deps)
 }
+
+/// A `ros2msg` definition of a type that carries its own `builtin_interfaces/Time` (no header, as
+/// `foxglove_msgs` types do): its text, then the Time definition.
+pub fn ros2_timestamped_definition(body: &str) -> String {
+    concatenate(body, &[ROS2_TIME_MSG])
+}
