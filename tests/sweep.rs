@@ -256,7 +256,8 @@ fn works(id: &str, value: &str) -> bool {
                 | "episode_gap"
                 | "regression_ade"
                 | "regression_mae"
-                | "context",
+                | "context"
+                | "keyframe_every",
             "99999999999999999999"
         )
     )

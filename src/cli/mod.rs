@@ -16,6 +16,7 @@ mod select;
 #[cfg(feature = "web")]
 mod serve;
 mod synth;
+mod video;
 
 use std::process::ExitCode;
 

@@ -37,9 +37,21 @@ pub struct Args {
     /// Threads rendering frames (default: one per core); the file is the same for any number.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     workers: Option<u16>,
+    /// How the frames are written: JPEG images, or one H.264 video stream (`CompressedVideo` on
+    /// /endoscope/video; not with --encoding ros1).
+    #[arg(long, value_enum, default_value_t = FramesFormat::Jpeg)]
+    video: FramesFormat,
+    #[command(flatten)]
+    encode: super::video::EncodeArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FramesFormat {
+    Jpeg,
+    H264,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -51,7 +63,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_encoding(args.encoding)
         .with_annotate_every_s(args.annotate_every)
         .with_jpeg_quality(args.jpeg_quality)
-        .with_workers(args.workers.map_or_else(default_workers, usize::from));
+        .with_workers(args.workers.map_or_else(default_workers, usize::from))
+        .with_video((args.video == FramesFormat::H264).then(|| args.encode.options()));
     options.validate()?;
     let out = AtomicFile::create(&args.output)?;
     let bar = super::progress_bar(u64::from(args.frames), "synth");

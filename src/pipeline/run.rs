@@ -15,7 +15,7 @@ use super::pool::{PoolOptions, PoolStats, run_pool};
 use crate::error::{Error, Result};
 use crate::model::{Engine, EngineOptions, ModelPair, ModelPaths};
 use crate::recording::assemble::{AssembleOptions, Frame, Frames, context_window_ns};
-use crate::recording::source::problems::ProblemLog;
+use crate::recording::source::problems::{ProblemKind, ProblemLog};
 use crate::recording::stream::Recording;
 
 /// A validated run configuration (what `replay`, `eval` and `robustness` share).
@@ -216,13 +216,24 @@ impl Prepared {
                 .lock()
                 .map_err(|_| Error::invalid("model lock poisoned"))?,
         );
-        // The context of the trajectory model of more frames (B's takes the same interval).
-        let offsets = match models.first() {
-            Some(m) => compare
-                .first()
-                .map(|b| Processor::context_offsets_s(&b.trajectory_card))
-                .filter(|b| b.len() > m.trajectory_card.frames.saturating_sub(1))
-                .unwrap_or_else(|| Processor::context_offsets_s(&m.trajectory_card)),
+        // The context of the trajectory model of more frames (B's takes the same interval);
+        // decoded video context frames are kept at the models' size when both take one size.
+        let (offsets, context_size_px) = match models.first() {
+            Some(m) => {
+                let a = &m.trajectory_card;
+                let offsets = compare
+                    .first()
+                    .map(|b| Processor::context_offsets_s(&b.trajectory_card))
+                    .filter(|b| b.len() > a.frames.saturating_sub(1))
+                    .unwrap_or_else(|| Processor::context_offsets_s(a));
+                let size_px = compare
+                    .first()
+                    .is_none_or(|b| {
+                        (b.trajectory_card.width, b.trajectory_card.height) == (a.width, a.height)
+                    })
+                    .then_some((a.width, a.height));
+                (offsets, size_px)
+            }
             None => return Err(Error::invalid("a prepared run runs once")),
         };
         let models = Mutex::new(models);
@@ -232,10 +243,12 @@ impl Prepared {
         let options = Arc::new(cfg.frame.clone());
         let mut frames = Frames::new(
             &self.recording,
-            cfg.assemble.clone().with_context_offsets_s(offsets),
+            cfg.assemble
+                .clone()
+                .with_context_offsets_s(offsets)
+                .with_context_size_px(context_size_px),
         );
         frames.check_selection()?;
-        let nothing_read = frames.no_frames("the selection holds no image frame");
         on_start(frames.expected_frames());
         let started = Instant::now();
         let make_worker = |_w: usize| -> Result<Processor> {
@@ -269,7 +282,20 @@ impl Prepared {
             stop,
         )?;
         if assembled == 0 && !pool.stopped {
-            return Err(nothing_read);
+            // Images read but none usable (e.g. a video format with no decoder): say why.
+            let problems = frames.problems();
+            let why = problems.first.iter().find(|p| {
+                matches!(
+                    p.kind,
+                    ProblemKind::BadImage
+                        | ProblemKind::UnsupportedVideo
+                        | ProblemKind::BeforeKeyframe
+                )
+            });
+            return Err(frames.no_frames(&match why {
+                Some(p) => format!("the selection holds no usable image frame ({})", p.detail),
+                None => "the selection holds no image frame".to_owned(),
+            }));
         }
         Ok(RunOutcome {
             pool,

@@ -11,7 +11,7 @@ use crate::output::atomic::AtomicFile;
 use crate::recording::assemble::TimeBound;
 use crate::recording::codec::MessageKind;
 use crate::recording::messages::Message;
-use crate::recording::profile::Role;
+use crate::recording::profile::{Role, schemas};
 use crate::recording::source::problems::{Location, ProblemKind, ProblemLog};
 use crate::recording::source::{
     ChannelInfo, ChannelMeta, McapFile, RawMessage, ReadMode, ReadOptions, SchemaRegistry, Source,
@@ -23,7 +23,10 @@ use crate::recording::source::{
 pub const CONTEXT_MARGIN_S: f64 = 0.5;
 
 /// Schemas of video channels, which a clip cannot cut yet (it would have to start at a keyframe).
-const VIDEO_SCHEMAS: &[&str] = &["foxglove.CompressedVideo"];
+const VIDEO_SCHEMAS: &[&str] = &[
+    schemas::FOXGLOVE_COMPRESSED_VIDEO,
+    schemas::ROS_COMPRESSED_VIDEO,
+];
 
 /// Which window, and what the clip keeps.
 #[derive(Debug, Clone)]

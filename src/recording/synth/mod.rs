@@ -1,6 +1,7 @@
 //! `synth`: a synthetic but realistic robot-assisted ESD recording in the profile's MCAP layout.
 
 mod field;
+mod frames_out;
 pub mod render;
 pub mod scene;
 
@@ -12,9 +13,11 @@ use image::codecs::jpeg::JpegEncoder;
 
 use crate::error::{Error, Result};
 use crate::pipeline::{PoolOptions, default_workers, run_pool};
-use crate::recording::messages::{ImageMsg, ImagePayload, JointStateMsg, Message, TipPoseMsg};
+use crate::recording::messages::{JointStateMsg, Message, TipPoseMsg};
 use crate::recording::profile::{WireEncoding, topics};
+use crate::recording::video::EncodeOptions;
 use crate::recording::writer::{RecordingWriter, WriterOptions};
+use frames_out::FramesOut;
 
 pub use scene::{Scene, SceneConfig, SceneState};
 
@@ -36,6 +39,9 @@ pub struct SynthOptions {
     pub jpeg_quality: u8,
     /// Threads rendering and encoding frames (the file does not depend on it).
     pub workers: usize,
+    /// Write the frames as one H.264 video stream (`CompressedVideo` on `/endoscope/video`)
+    /// instead of JPEG images.
+    pub video: Option<EncodeOptions>,
 }
 
 impl Default for SynthOptions {
@@ -51,6 +57,7 @@ impl Default for SynthOptions {
             clip_duration_s: 10.0,
             jpeg_quality: 75,
             workers: default_workers(),
+            video: None,
         }
     }
 }
@@ -89,6 +96,11 @@ impl SynthOptions {
         self.workers = workers.max(1);
         self
     }
+    /// H.264 video frames (at the recording's frame rate) instead of JPEG.
+    pub fn with_video(mut self, video: Option<EncodeOptions>) -> Self {
+        self.video = video;
+        self
+    }
 
     /// Checks the options before anything is written.
     pub fn validate(&self) -> Result<()> {
@@ -119,6 +131,27 @@ impl SynthOptions {
         }
         if !(self.clip_duration_s.is_finite() && self.clip_duration_s > 0.0) {
             return bad("clip duration must be positive".into());
+        }
+        if let Some(video) = &self.video {
+            if self.encoding == WireEncoding::Ros1 {
+                return bad(
+                    "--video h264 writes foxglove CompressedVideo, which has no ROS 1 form here; \
+                     use --encoding protobuf, json or ros2"
+                        .into(),
+                );
+            }
+            if self.width % 2 == 1 || self.height % 2 == 1 {
+                return bad(format!(
+                    "--video h264 needs an even --size (4:2:0), got {}x{}",
+                    self.width, self.height
+                ));
+            }
+            if !(video.keyframe_every_s.is_finite() && video.keyframe_every_s > 0.0) {
+                return bad(format!(
+                    "--keyframe-every must be a positive number of seconds, got {}",
+                    video.keyframe_every_s
+                ));
+            }
         }
         Ok(())
     }
@@ -234,9 +267,12 @@ pub fn synthesize<W: Write + Seek>(
         None
     };
     let camera_every_frames = (options.fps.round() as u32).max(1);
+    let video = options.video.map(|v| v.with_fps(options.fps as f32));
+    let mut frames_out = FramesOut::new(video, options.jpeg_quality)?;
     let mut previous_joints: Option<(f64, [[f64; 5]; 2])> = None;
-    // Frames are rendered and encoded in parallel (each by one worker) and written in order,
-    // with the kinematics, camera models and annotations around them, by this thread.
+    // Frames are rendered (and JPEG-encoded) in parallel, each by one worker, and written in
+    // order, with the kinematics, camera models and annotations around them, by this thread
+    // (which encodes H.264, a stream of frames in order).
     let never_stop = AtomicBool::new(false);
     run_pool(
         0..options.frames,
@@ -245,9 +281,11 @@ pub fn synthesize<W: Write + Seek>(
         |image, _, frame| {
             let state = scene.state_at(f64::from(frame) * frame_period_s);
             render::render(&scene, &state, image);
-            (frame, encode_jpeg(image, options.jpeg_quality))
+            let rendered =
+                FramesOut::worker_side(options.video.is_some(), image, options.jpeg_quality);
+            (frame, rendered)
         },
-        |_, (frame, jpeg)| {
+        |_, (frame, rendered)| {
             let t_frame = f64::from(frame) * frame_period_s;
             if frame % camera_every_frames == 0 {
                 let stamp = ns_at(t_frame);
@@ -296,15 +334,8 @@ pub fn synthesize<W: Write + Seek>(
             }
 
             let stamp = ns_at(t_frame);
-            let img = ImageMsg {
-                stamp_ns: stamp,
-                frame_id: scene.camera.frame_id.clone(),
-                payload: ImagePayload::Compressed {
-                    format: "jpeg".into(),
-                    data: jpeg?,
-                },
-            };
-            writer.write(topics::IMAGE_COMPRESSED, stamp, &Message::Image(img))?;
+            let (topic, img) = frames_out.message(rendered?, stamp, &scene.camera.frame_id)?;
+            writer.write(topic, stamp, &Message::Image(img))?;
             summary.frames += 1;
             if annotate_every_frames.is_some_and(|n| frame % n == 0) {
                 let state = scene.state_at(t_frame);
