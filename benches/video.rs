@@ -119,7 +119,7 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map_or(3600, |n| n.parse().expect("--frames N"));
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let data = common::demo_x10(&root).parent().unwrap().to_path_buf();
+    let data = common::data_dir(&root);
     let h264 = recording(&data, "video_h264", frames, &["--video", "h264"]);
     let jpeg = recording(&data, "video_jpeg", frames, &[]);
     let out = tempfile::tempdir().unwrap();

@@ -16,7 +16,7 @@ use image::RgbImage;
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
-use common::{bin, decode_all, metrics_of, python_script, run_ok};
+use common::{bin, decode_all, metrics_of, python_script, run_ok, synth};
 
 /// A JPEG recording of `frames` frames at 10 fps, 160x128, annotated every second.
 fn jpeg_recording(dir: &Path, frames: u32) -> PathBuf {
@@ -470,17 +470,8 @@ fn synth_video_writes_the_same_scene_as_compressed_video_the_official_readers_re
     for encoding in ["protobuf", "json", "ros2"] {
         let jpeg = dir.path().join(format!("{encoding}-jpeg.mcap"));
         let video = dir.path().join(format!("{encoding}-video.mcap"));
-        for (path, extra) in [(&jpeg, &[][..]), (&video, &["--video", "h264"][..])] {
-            run_ok(
-                bin()
-                    .arg("synth")
-                    .arg("-o")
-                    .arg(path)
-                    .args(["--frames", "12", "--size", "160x128", "--seed", "3"])
-                    .args(["--encoding", encoding])
-                    .args(extra),
-            );
-        }
+        synth(&jpeg, &["--encoding", encoding]);
+        synth(&video, &["--encoding", encoding, "--video", "h264"]);
         let official: Value =
             serde_json::from_str(&python_script("read_mcap.py", &[video.as_os_str()])).unwrap();
         let topic = &official["topics"]["/endoscope/video"];
@@ -513,14 +504,7 @@ fn synth_video_writes_the_same_scene_as_compressed_video_the_official_readers_re
     // The stream is encoded in frame order whatever the number of rendering threads.
     let with_workers = |n: &str| {
         let path = dir.path().join(format!("workers{n}.mcap"));
-        run_ok(
-            bin()
-                .arg("synth")
-                .arg("-o")
-                .arg(&path)
-                .args(["--frames", "12", "--size", "160x128", "--seed", "3"])
-                .args(["--video", "h264", "--workers", n]),
-        );
+        synth(&path, &["--video", "h264", "--workers", n]);
         std::fs::read(path).unwrap()
     };
     assert!(with_workers("1") == with_workers("4"), "1 vs 4 workers");

@@ -1,5 +1,5 @@
-//! Shared by the benchmarks: the demo repeated ten times, the release binary, a model's
-//! throughput on its own.
+//! Shared by the benchmarks: their data folder, the demo repeated ten times, the release
+//! binary, a model's throughput on its own.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -54,15 +54,20 @@ fn repeat(demo: &Path, out: &Path, times: u64) {
     w.finish().unwrap();
 }
 
-/// `target/bench-data/demo_x10.mcap`: the demo ten times on one timeline (made once).
-pub fn demo_x10(root: &Path) -> PathBuf {
+/// `target/bench-data/`: the recordings the benchmarks make once (created if missing).
+pub fn data_dir(root: &Path) -> PathBuf {
     let dir = PathBuf::from(
         std::env::var("CARGO_TARGET_DIR")
             .unwrap_or_else(|_| root.join("target").display().to_string()),
     )
     .join("bench-data");
     std::fs::create_dir_all(&dir).unwrap();
-    let long = dir.join("demo_x10.mcap");
+    dir
+}
+
+/// `target/bench-data/demo_x10.mcap`: the demo ten times on one timeline (made once).
+pub fn demo_x10(root: &Path) -> PathBuf {
+    let long = data_dir(root).join("demo_x10.mcap");
     if !long.exists() {
         repeat(&root.join("recordings/demo.mcap"), &long, 10);
     }
