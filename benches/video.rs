@@ -54,11 +54,13 @@ fn viewer_store_bytes(root: &Path, rrd: &Path) -> f64 {
         .expect("rerun from .venv (bash tests/python/setup.sh)");
     let text =
         String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    // The section's header, then `ipc_size_bytes_total = 824 KiB` among its lines.
     let line = text
         .lines()
-        .find(|l| l.contains("Size (schema + data, uncompressed)"))
+        .skip_while(|l| !l.contains("Size (schema + data, uncompressed)"))
+        .find(|l| l.trim_start().starts_with("ipc_size_bytes_total"))
         .unwrap_or_else(|| panic!("no store size in `rerun rrd stats`:\n{text}"));
-    parse_size(line.split(':').next_back().unwrap().trim())
+    parse_size(line.split('=').next_back().unwrap().trim())
         .unwrap_or_else(|| panic!("unreadable size in {line:?}"))
 }
 
