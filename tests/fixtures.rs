@@ -153,6 +153,10 @@ fn assert_message(e: &Value, kind: &str, got: &Message, at: &str) {
                         "{at}: pixel size"
                     );
                 }
+                ImagePayload::Video { format, data } => {
+                    assert_eq!(format, str_of(&e["format"], at), "{at}: format");
+                    assert_bytes(e, data, at);
+                }
                 ImagePayload::Raw {
                     width,
                     height,

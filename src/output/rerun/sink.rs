@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use super::destination::{Destination, Stream};
 use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
+use super::video::{SegmentVideo, VideoOutput};
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
 use crate::metrics::Metric;
@@ -65,6 +66,8 @@ pub struct RerunOptions {
     pub episode_gap_s: f64,
     /// Log model pair B's overlays and the delta curves (A/B comparison).
     pub compare: bool,
+    /// How the endoscope view is logged (video stream or images).
+    pub video: VideoOutput,
 }
 
 impl RerunOptions {
@@ -80,6 +83,7 @@ impl RerunOptions {
             split: None,
             episode_gap_s: DEFAULT_EPISODE_GAP_S,
             compare: false,
+            video: VideoOutput::default(),
         }
     }
 
@@ -90,6 +94,11 @@ impl RerunOptions {
 
     pub fn with_episode_gap_s(mut self, gap_s: f64) -> Self {
         self.episode_gap_s = gap_s;
+        self
+    }
+
+    pub fn with_video(mut self, video: VideoOutput) -> Self {
+        self.video = video;
         self
     }
 
@@ -167,6 +176,8 @@ struct Segment {
     /// Its file with `--split`.
     path: Option<PathBuf>,
     frames: u64,
+    /// Its view's stream (video or images).
+    video: SegmentVideo,
 }
 
 /// The ordered sink's Rerun side.
@@ -240,6 +251,7 @@ impl RerunSink {
                 key,
                 path,
                 frames: 0,
+                video: SegmentVideo::default(),
             },
             index,
             taken,
@@ -284,7 +296,8 @@ impl RerunSink {
         let Destination::File(base) = &self.opts.destination else {
             return Ok(());
         };
-        if self.current.key == key {
+        // A passed-through video stream is cut at its next keyframe.
+        if self.current.key == key || !self.current.video.may_cut_before(r) {
             return Ok(());
         }
         let path = segment_path(base, &key, &self.taken);
@@ -299,6 +312,7 @@ impl RerunSink {
             key,
             path: Some(path),
             frames: 0,
+            video: SegmentVideo::default(),
         };
         let done = std::mem::replace(&mut self.current, next);
         if done.frames > 0 {
@@ -318,15 +332,32 @@ impl RerunSink {
         for s in self.streams() {
             entities::set_frame_time(&s.rec, frame, r.log_time_ns);
         }
-        if frame.is_multiple_of(u64::from(self.opts.log_every.max(1))) {
-            self.log_views(r)?;
+        let views = frame.is_multiple_of(u64::from(self.opts.log_every.max(1)));
+        // A video stream gets every frame; `--log-every` thins the rest.
+        let image = if views || self.current.video.wants_every_frame() {
+            let Segment { stream, video, .. } = &mut self.current;
+            video.frame_image(&self.opts.video, r, &stream.rec, self.opts.log_scale)?
+        } else {
+            None
+        };
+        // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for it
+        // now and then keeps memory flat however long the recording is.
+        let flush = if views {
+            self.log_views(r, image)?;
             self.logged_frames += 1;
-            // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for
-            // it now and then keeps memory flat however long the recording is.
-            if self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES) {
-                for s in self.streams() {
-                    s.rec.flush_blocking().map_err(rerun_err)?;
-                }
+            self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES)
+        } else if self.current.video.is_video() {
+            let Segment { stream, shown, .. } = &mut self.current;
+            shown.log_or_clear(&stream.rec, layout::IMAGE, image, |rec, p, img| {
+                entities::image(rec, p, img, [r.width, r.height])
+            })?;
+            frame.is_multiple_of(FLUSH_EVERY_FRAMES)
+        } else {
+            false
+        };
+        if flush {
+            for s in self.streams() {
+                s.rec.flush_blocking().map_err(rerun_err)?;
             }
         }
         for s in self.streams() {
@@ -347,8 +378,7 @@ impl RerunSink {
     }
 
     /// The views of a logged frame, each entity logged or cleared.
-    fn log_views(&mut self, r: &FrameResult) -> Result<()> {
-        let image = FrameImage::of(r, self.opts.log_scale)?;
+    fn log_views(&mut self, r: &FrameResult, image: Option<FrameImage>) -> Result<()> {
         let Segment { stream, shown, .. } = &mut self.current;
         let rec = &stream.rec;
         let paths = FramePaths {
