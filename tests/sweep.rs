@@ -187,7 +187,7 @@ fn base(command: &str, fx: &Fixtures) -> Args {
 /// Output paths (the rest of the path options are inputs); a new path option must be listed in
 /// one of the two.
 const OUTPUT_FILES: &[&str] = &["output", "json", "csv", "markdown", "rrd", "report"];
-const OUTPUT_DIRS: &[&str] = &["export", "out"];
+const OUTPUT_DIRS: &[&str] = &["export", "out", "dump_inputs"];
 const INPUT_FILES: &[&str] = &[
     "recordings",
     "recording",

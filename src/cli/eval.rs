@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use esd_replay::output::npy_inputs::InputDump;
 use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
 
 use super::run_args::{RunArgs, config, finish, prepare, run_with_progress, setup, stop_flag};
@@ -21,15 +22,32 @@ pub struct Args {
     /// Also print the per-frame table (frames with a ground truth).
     #[arg(long)]
     per_frame: bool,
+    /// Write every frame's model inputs, normalised as the models see them, as `.npy` files:
+    /// DIR/confidence/NNNNNN.npy and DIR/trajectory/NNNNNN.npy (context frames included); the
+    /// calibration set of `training/quantize.py`.
+    #[arg(long, value_name = "DIR")]
+    dump_inputs: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let cfg = config(&args.run)?;
+    let mut cfg = config(&args.run)?;
     super::check_output(args.json.as_deref())?;
     super::check_output(args.csv.as_deref())?;
+    cfg.frame.keep_inputs = args.dump_inputs.is_some();
     let prepared = prepare(cfg)?;
+    let dump = match &args.dump_inputs {
+        Some(dir) => Some(InputDump::create(
+            dir,
+            &prepared.trajectory_card,
+            &prepared.confidence_card,
+        )?),
+        None => None,
+    };
     let stop = stop_flag();
-    let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |_| Ok(()))?;
+    let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |r| match &dump {
+        Some(d) => d.write(r),
+        None => Ok(()),
+    })?;
     let report = Report::new(setup(&prepared), &totals, frames, 1, None);
     if args.per_frame {
         println!("{}", frames_table(&report));

@@ -6,5 +6,6 @@ pub mod atomic;
 pub mod colormap;
 pub mod file_name;
 pub mod merge;
+pub mod npy_inputs;
 pub mod report;
 pub mod rerun;

@@ -16,10 +16,11 @@ use crate::metrics::{
     ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
 };
 use crate::model::card::TrajectoryCard;
-use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
+use crate::model::preprocess::{planes_of, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::assemble::Frame;
 use crate::recording::messages::{ImageMsg, JointStateMsg, PixelError};
+use crate::recording::scaled::decode_at_least;
 
 /// What a frame's processing checks and keeps.
 #[derive(Debug, Clone)]
@@ -220,7 +221,10 @@ fn elapsed_ns(t: Instant) -> u64 {
 
 /// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
 struct Decoded {
+    /// What the models are resized from: the frame scaled while decoding (or corrupted in full).
     rgb: RgbImage,
+    /// The full-size frame when the output needs it and `rgb` is a scaled decode.
+    full_rgb: Option<RgbImage>,
     /// The trajectory model's frames, oldest first, this frame last.
     trajectory_frames: Vec<Arc<RgbImage>>,
     /// Context frames that could not be decoded (this frame stands in for them).
@@ -369,7 +373,7 @@ impl Processor {
             });
         }
         if self.options.keep_rgb {
-            result.rgb = Some(decoded.rgb);
+            result.rgb = Some(decoded.full_rgb.unwrap_or(decoded.rgb));
         }
         result
     }
@@ -385,13 +389,24 @@ impl Processor {
         share_context: bool,
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption).map_err(|e| {
+        let not_decoded = |e: PixelError| {
             let event = Event {
                 kind: EventKind::Decode,
                 message: format!("image not decoded: {e}"),
             };
             (event, elapsed_ns(t))
-        })?;
+        };
+        let min_size = self.models.largest_input();
+        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption, min_size)
+            .map_err(not_decoded)?;
+        // A corrupted frame is decoded in full already; otherwise the output's copy is decoded
+        // apart, so the models see the same pixels whatever the output flags.
+        let full_rgb = match (self.options.keep_rgb, corruption) {
+            (true, None) if rgb.dimensions() != (frame.width, frame.height) => {
+                Some(frame.image.to_rgb().map_err(not_decoded)?)
+            }
+            _ => None,
+        };
         let mut decode_ns = elapsed_ns(t);
         let (w, h) = (
             self.models.trajectory_card.width,
@@ -421,7 +436,7 @@ impl Processor {
                 continue;
             }
             let d = Instant::now();
-            let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
+            let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption, min_size);
             decode_ns += elapsed_ns(d);
             match decoded {
                 Ok(img) => {
@@ -453,6 +468,7 @@ impl Processor {
         stack.push(current);
         Ok(Decoded {
             rgb,
+            full_rgb,
             trajectory_frames: stack,
             events,
             decode_ns,
@@ -465,8 +481,12 @@ impl Processor {
         let card = &self.models.confidence_card;
         let t = Instant::now();
         let input = resize_bilinear(rgb, card.width, card.height);
-        let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
-        normalize_into(&input, &card.normalization, &mut tensor);
+        let tensor = planes_of(
+            std::iter::once(&input),
+            card.width,
+            card.height,
+            &card.normalization,
+        );
         let preprocess_ns = elapsed_ns(t);
         let t = Instant::now();
         let (map, event) = match self.models.confidence.run(&tensor) {
@@ -494,11 +514,12 @@ impl Processor {
     fn trajectory(&mut self, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
         let card = &self.models.trajectory_card;
         let t = Instant::now();
-        let plane = 3 * (card.width * card.height) as usize;
-        let mut tensor = vec![0.0f32; plane * stack.len()];
-        for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
-            normalize_into(img, &card.normalization, chunk);
-        }
+        let tensor = planes_of(
+            stack.iter().map(|f| f.as_ref()),
+            card.width,
+            card.height,
+            &card.normalization,
+        );
         let preprocess_ns = elapsed_ns(t);
         let t = Instant::now();
         let (points_px, event) = match self.models.trajectory.run(&tensor) {
@@ -629,22 +650,23 @@ impl Processor {
     }
 }
 
-/// Decodes an image and applies the corruption, seeded by the image's own log time (so a frame
-/// gets the same noise as the current frame and as another frame's context).
+/// Decodes an image for the models: without a corruption at the smallest JPEG scale covering
+/// `min_size` (width, height); with one in full, corrupted with a seed of the image's own log
+/// time (so a frame gets the same noise as the current frame and as another frame's context).
 fn decode_image(
     image: &ImageMsg,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
+    min_size: (u32, u32),
 ) -> Result<RgbImage, PixelError> {
-    let rgb = image.to_rgb()?;
     Ok(match corruption {
         Some((c, s, seed)) => corrupt(
-            &rgb,
+            &image.to_rgb()?,
             c,
             s,
             seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
         ),
-        None => rgb,
+        None => decode_at_least(image, min_size.0, min_size.1)?,
     })
 }
 

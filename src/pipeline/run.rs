@@ -61,6 +61,8 @@ pub struct Prepared {
     pub confidence_name: String,
     /// The trajectory model's card (its input frames name the `--log-inputs` entities).
     pub trajectory_card: crate::model::card::TrajectoryCard,
+    /// The confidence model's card (what `eval --dump-inputs` normalises with).
+    pub confidence_card: crate::model::card::ConfidenceCard,
 }
 
 /// What a run did.
@@ -98,12 +100,14 @@ impl Prepared {
         let trajectory_name = name(&models.trajectory_card.name, &models.trajectory);
         let confidence_name = name(&models.confidence_card.name, &models.confidence);
         let trajectory_card = models.trajectory_card.clone();
+        let confidence_card = models.confidence_card.clone();
         let mut all = vec![models];
         for _ in 1..config.workers.max(1) {
             all.push(ModelPair::load(&config.models, &engine)?);
         }
         Ok(Prepared {
             trajectory_card,
+            confidence_card,
             trajectory_name,
             confidence_name,
             config,

@@ -1,0 +1,48 @@
+//! `eval --dump-inputs`: the models' input tensors as `.npy`, read back by numpy (the
+//! calibration set of `training/quantize.py`).
+
+mod common;
+
+use common::{bin, demo, python_script, repo_root, run_ok};
+
+/// Catches a dump that numpy cannot read (a bad header), the wrong shapes or dtype, values not
+/// normalised as the cards say (they must be whole 0..255 levels once de-normalised), and context
+/// planes that are not the frames they stand for (each context triple equals the current-frame
+/// triple of the frame one or two seconds earlier).
+#[test]
+fn dumped_inputs_are_what_the_models_see_context_triples_included() {
+    let dir = tempfile::tempdir().unwrap();
+    let dump = dir.path().join("inputs");
+    // The first 4.05 s of the demo (10 fps): 41 frames, context 1 s and 2 s back.
+    run_ok(
+        bin()
+            .args(["eval"])
+            .arg(demo())
+            .args(["--end", "4.05", "--backend", "tract", "--workers", "2"])
+            .arg("--dump-inputs")
+            .arg(&dump),
+    );
+    let models = repo_root().join("models");
+    let out = python_script(
+        "check_npy_inputs.py",
+        &[
+            dump.as_os_str(),
+            models.join("trajectory.json").as_os_str(),
+            models.join("confidence.json").as_os_str(),
+            "10".as_ref(),
+        ],
+    );
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (c, t) = (&v["confidence"], &v["trajectory"]);
+    assert_eq!(c["files"], 41, "{v}");
+    assert_eq!(t["files"], 41, "{v}");
+    assert_eq!(c["shapes"], serde_json::json!(["[1, 3, 224, 224]"]), "{v}");
+    assert_eq!(t["shapes"], serde_json::json!(["[1, 9, 128, 128]"]), "{v}");
+    assert_eq!(c["dtypes"], serde_json::json!(["float32"]), "{v}");
+    for task in [c, t] {
+        assert!(task["off_level"].as_f64().unwrap() < 1e-3, "{v}");
+    }
+    // Frames 10..40 have their 1 s context, 20..40 also the 2 s one: 31 + 21 triples.
+    assert_eq!(t["context_checked"], 52, "{v}");
+    assert_eq!(t["context_diff"].as_f64().unwrap(), 0.0, "{v}");
+}
