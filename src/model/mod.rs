@@ -218,12 +218,6 @@ fn task_name(card: &ModelCard) -> &'static str {
 }
 
 impl ModelPair {
-    /// The width and height that cover both models' inputs (what a frame is decoded to at least).
-    pub fn largest_input(&self) -> (u32, u32) {
-        let (t, c) = (&self.trajectory_card, &self.confidence_card);
-        (t.width.max(c.width), t.height.max(c.height))
-    }
-
     /// Loads both models on `engine`; their cards must be of the right task.
     pub fn load(paths: &ModelPaths, engine: &Engine) -> Result<ModelPair> {
         let mut warnings = Vec::new();

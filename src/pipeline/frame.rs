@@ -16,11 +16,10 @@ use crate::metrics::{
     ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
 };
 use crate::model::card::{ConfidenceCard, TrajectoryCard};
-use crate::model::preprocess::{planes_of, resize_bilinear, to_image_px};
+use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::assemble::Frame;
 use crate::recording::messages::{ImageMsg, JointStateMsg, PixelError};
-use crate::recording::scaled::decode_at_least;
 
 /// What a frame's processing checks and keeps.
 #[derive(Debug, Clone)]
@@ -262,12 +261,7 @@ fn elapsed_ns(t: Instant) -> u64 {
 
 /// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
 struct Decoded {
-    /// What the models are resized from: the frame scaled while decoding (or corrupted in full).
     rgb: RgbImage,
-    /// The full-size frame when the output needs it and `rgb` is a scaled decode.
-    full_rgb: Option<RgbImage>,
-    /// The size `rgb` covers (every model's input, B's too).
-    min_size: (u32, u32),
     /// The trajectory model's frames, oldest first, this frame last.
     trajectory_frames: Vec<Arc<RgbImage>>,
     /// Context frames that could not be decoded (this frame stands in for them).
@@ -415,7 +409,6 @@ impl Processor {
                 &frame,
                 corruption,
                 share_context,
-                decoded.min_size,
             );
             let b_confidence = run_confidence(&mut b.models, &decoded.rgb);
             let b_trajectory = run_trajectory(&mut b.models, &stack.frames, &frame);
@@ -464,7 +457,7 @@ impl Processor {
             });
         }
         if self.options.keep_rgb {
-            result.rgb = Some(decoded.full_rgb.unwrap_or(decoded.rgb));
+            result.rgb = Some(decoded.rgb);
         }
         result
     }
@@ -473,19 +466,6 @@ impl Processor {
     /// context, resized once and shared between workers through the cache). A frame that does
     /// not decode fails (its event and the time spent); a context frame that does not decode is
     /// an event, and this frame stands in for it.
-    /// The width and height that cover every model's input, B's too (what a frame is decoded to
-    /// at least).
-    fn largest_input(&self) -> (u32, u32) {
-        let (w, h) = self.models.largest_input();
-        match &self.compare {
-            Some(b) => {
-                let (bw, bh) = b.models.largest_input();
-                (w.max(bw), h.max(bh))
-            }
-            None => (w, h),
-        }
-    }
-
     fn decode(
         &self,
         frame: &Frame,
@@ -493,21 +473,10 @@ impl Processor {
         share_context: bool,
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let not_decoded = |e: PixelError| {
+        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption).map_err(|e| {
             let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
             (event, elapsed_ns(t))
-        };
-        let min_size = self.largest_input();
-        let rgb = decode_image(&frame.image, frame.log_time_ns, corruption, min_size)
-            .map_err(not_decoded)?;
-        // A corrupted frame is decoded in full already; otherwise the output's copy is decoded
-        // apart, so the models see the same pixels whatever the output flags.
-        let full_rgb = match (self.options.keep_rgb, corruption) {
-            (true, None) if rgb.dimensions() != (frame.width, frame.height) => {
-                Some(frame.image.to_rgb().map_err(not_decoded)?)
-            }
-            _ => None,
-        };
+        })?;
         let decode_ns = elapsed_ns(t);
         let stack = trajectory_stack(
             &self.models.trajectory_card,
@@ -516,12 +485,9 @@ impl Processor {
             frame,
             corruption,
             share_context,
-            min_size,
         );
         Ok(Decoded {
             rgb,
-            full_rgb,
-            min_size,
             trajectory_frames: stack.frames,
             events: stack.events,
             decode_ns: decode_ns + stack.decode_ns,
@@ -549,7 +515,6 @@ fn trajectory_stack(
     frame: &Frame,
     corruption: Option<(Corruption, Severity, u64)>,
     share_context: bool,
-    min_size: (u32, u32),
 ) -> Stack {
     let mut decode_ns = 0;
     let (w, h) = (card.width, card.height);
@@ -574,7 +539,7 @@ fn trajectory_stack(
             continue;
         }
         let d = Instant::now();
-        let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption, min_size);
+        let decoded = decode_image(&ctx.image, ctx.log_time_ns, corruption);
         decode_ns += elapsed_ns(d);
         match decoded {
             Ok(img) => {
@@ -614,12 +579,8 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
     let card = &models.confidence_card;
     let t = Instant::now();
     let input = resize_bilinear(rgb, card.width, card.height);
-    let tensor = planes_of(
-        std::iter::once(&input),
-        card.width,
-        card.height,
-        &card.normalization,
-    );
+    let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
+    normalize_into(&input, &card.normalization, &mut tensor);
     let preprocess_ns = elapsed_ns(t);
     let t = Instant::now();
     let (map, event) = match models.confidence.run(&tensor) {
@@ -647,12 +608,11 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
 fn run_trajectory(models: &mut ModelPair, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
     let card = &models.trajectory_card;
     let t = Instant::now();
-    let tensor = planes_of(
-        stack.iter().map(|f| f.as_ref()),
-        card.width,
-        card.height,
-        &card.normalization,
-    );
+    let plane = 3 * (card.width * card.height) as usize;
+    let mut tensor = vec![0.0f32; plane * stack.len()];
+    for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
+        normalize_into(img, &card.normalization, chunk);
+    }
     let preprocess_ns = elapsed_ns(t);
     let t = Instant::now();
     let (points_px, event) = match models.trajectory.run(&tensor) {
@@ -783,23 +743,22 @@ fn check(
     }
 }
 
-/// Decodes an image for the models: without a corruption at the smallest JPEG scale covering
-/// `min_size` (width, height); with one in full, corrupted with a seed of the image's own log
-/// time (so a frame gets the same noise as the current frame and as another frame's context).
+/// Decodes an image and applies the corruption, seeded by the image's own log time (so a frame
+/// gets the same noise as the current frame and as another frame's context).
 fn decode_image(
     image: &ImageMsg,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
-    min_size: (u32, u32),
 ) -> Result<RgbImage, PixelError> {
+    let rgb = image.to_rgb()?;
     Ok(match corruption {
         Some((c, s, seed)) => corrupt(
-            &image.to_rgb()?,
+            &rgb,
             c,
             s,
             seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
         ),
-        None => decode_at_least(image, min_size.0, min_size.1)?,
+        None => rgb,
     })
 }
 

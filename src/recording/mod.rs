@@ -7,7 +7,6 @@ pub mod codec;
 pub mod inspect;
 pub mod messages;
 pub mod profile;
-pub mod scaled;
 pub mod source;
 pub mod stream;
 pub mod synth;
