@@ -6,6 +6,7 @@ pub mod atomic;
 pub mod colormap;
 pub mod file_name;
 pub mod merge;
+pub mod npy_inputs;
 pub mod report;
 pub mod rerun;
 #[cfg(feature = "web")]
