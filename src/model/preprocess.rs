@@ -40,6 +40,21 @@ pub fn normalize_into(image: &RgbImage, norm: &Normalization, out: &mut [f32]) {
     }
 }
 
+/// The `[1, 3·N, H, W]` input of `frames` already at the model's size (oldest first).
+pub fn planes_of<'a>(
+    frames: impl ExactSizeIterator<Item = &'a RgbImage>,
+    width: u32,
+    height: u32,
+    norm: &Normalization,
+) -> Vec<f32> {
+    let plane = 3 * (width * height) as usize;
+    let mut out = vec![0.0; plane * frames.len()];
+    for (frame, chunk) in frames.zip(out.chunks_mut(plane)) {
+        normalize_into(frame, norm, chunk);
+    }
+    out
+}
+
 /// A `[1, 3·N, H, W]` input from `frames` (oldest first), each resized to `width` x `height`.
 pub fn stacked_input(
     frames: &[&RgbImage],
@@ -47,12 +62,11 @@ pub fn stacked_input(
     height: u32,
     norm: &Normalization,
 ) -> Vec<f32> {
-    let plane = 3 * (width * height) as usize;
-    let mut out = vec![0.0; plane * frames.len()];
-    for (frame, chunk) in frames.iter().zip(out.chunks_mut(plane)) {
-        normalize_into(&resize_bilinear(frame, width, height), norm, chunk);
-    }
-    out
+    let resized: Vec<RgbImage> = frames
+        .iter()
+        .map(|f| resize_bilinear(f, width, height))
+        .collect();
+    planes_of(resized.iter(), width, height, norm)
 }
 
 /// Points in model-input pixels (`model_w` x `model_h`) mapped to an `image_w` x `image_h` frame.

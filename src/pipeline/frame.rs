@@ -16,7 +16,7 @@ use crate::metrics::{
     ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
 };
 use crate::model::card::{ConfidenceCard, TrajectoryCard};
-use crate::model::preprocess::{normalize_into, resize_bilinear, to_image_px};
+use crate::model::preprocess::{planes_of, resize_bilinear, to_image_px};
 use crate::model::{InferenceError, ModelPair};
 use crate::recording::assemble::Frame;
 use crate::recording::messages::{ImageMsg, JointStateMsg, PixelError};
@@ -606,8 +606,12 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
     let card = &models.confidence_card;
     let t = Instant::now();
     let input = resize_bilinear(rgb, card.width, card.height);
-    let mut tensor = vec![0.0f32; 3 * (card.width * card.height) as usize];
-    normalize_into(&input, &card.normalization, &mut tensor);
+    let tensor = planes_of(
+        std::iter::once(&input),
+        card.width,
+        card.height,
+        &card.normalization,
+    );
     let preprocess_ns = elapsed_ns(t);
     let t = Instant::now();
     let (map, event) = match models.confidence.run(&tensor) {
@@ -635,11 +639,12 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
 fn run_trajectory(models: &mut ModelPair, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
     let card = &models.trajectory_card;
     let t = Instant::now();
-    let plane = 3 * (card.width * card.height) as usize;
-    let mut tensor = vec![0.0f32; plane * stack.len()];
-    for (img, chunk) in stack.iter().zip(tensor.chunks_mut(plane)) {
-        normalize_into(img, &card.normalization, chunk);
-    }
+    let tensor = planes_of(
+        stack.iter().map(|f| f.as_ref()),
+        card.width,
+        card.height,
+        &card.normalization,
+    );
     let preprocess_ns = elapsed_ns(t);
     let t = Instant::now();
     let (points_px, event) = match models.trajectory.run(&tensor) {
