@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from check_rrd import entity_batches
+from check_rrd import entity_batches, finish
 
 SIZE = 224
 FRAMES = 4
@@ -242,15 +242,7 @@ def check(args):
             if entity == GROUND_TRUTH and not zero.any():
                 failures.append(f"{entity} frame {frame}: the map has no zero region to check")
         info["png_modes"] = sorted(info.get("png_modes", []))
-    findings["ok"] = not failures
-    findings["failures"] = failures
-    print(json.dumps(findings, indent=1))
-    if failures:
-        print("check_overlays: FAILED", file=sys.stderr)
-        for f in failures:
-            print(f"  - {f}", file=sys.stderr)
-        return 1
-    return 0
+    return finish(findings, failures, "check_overlays")
 
 
 def main():

@@ -335,12 +335,13 @@ def main():
     return finish(findings, failures)
 
 
-def finish(findings, failures):
+def finish(findings, failures, script="check_rrd"):
+    """Prints the findings as JSON and the failures on stderr; the exit status."""
     findings["ok"] = not failures
     findings["failures"] = failures
     print(json.dumps(findings, indent=1, default=str))
     if failures:
-        print("check_rrd: FAILED", file=sys.stderr)
+        print(f"{script}: FAILED", file=sys.stderr)
         for f in failures:
             print(f"  - {f}", file=sys.stderr)
         return 1
