@@ -1,13 +1,15 @@
 //! `esd-replay clip` (issue #13 item 5): a clip's frames give the same predictions and metrics as
-//! the same frames of the whole recording, in every encoding; the official Python reader reads
-//! the clip; `--deidentify` leaves no metadata, attachment or channel outside the profile in a
+//! the same frames of the whole recording, in every encoding and as H.264 video (a video clip
+//! starts at the keyframe before its context); the official Python reader reads the clip; `--deidentify` leaves no metadata, attachment or channel outside the profile in a
 //! file whose private records were written by the official Python writer.
 
 mod common;
 
 use std::path::Path;
 
-use common::{bin, metrics_of, python_script, run_ok};
+use common::{bin, decode_all, metrics_of, python_script, run_ok};
+use esd_replay::recording::messages::{ImagePayload, Message};
+use esd_replay::recording::video::h264;
 use serde_json::Value;
 
 fn eval_json(rec: &Path, range: Option<(u64, u64)>, json: &Path) -> Value {
@@ -171,6 +173,105 @@ fn the_official_python_reader_reads_a_clip() {
             .collect();
         let clipped: Vec<&Value> = images["messages"].as_array().unwrap().iter().collect();
         assert_eq!(clipped, recorded[8..31].to_vec(), "{encoding}");
+    }
+}
+
+/// The log times of the video samples of `path` and whether each is a keyframe.
+fn video_samples(path: &Path) -> Vec<(u64, bool)> {
+    decode_all(path)
+        .into_iter()
+        .filter_map(|(_, t, m)| match m {
+            Message::Image(img) => match img.payload {
+                ImagePayload::Video { data, .. } => Some((t, h264::inspect(&data).keyframe)),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+/// Bugs caught: a video clip cut at the context's start, mid-GOP (its first samples cannot be
+/// decoded: BeforeKeyframe problems, frames lost from the clip's replay), or one that starts at a
+/// later keyframe (context frames missing); samples re-encoded instead of copied; a clip of video
+/// refused, as before video landed.
+#[test]
+fn a_video_clip_starts_at_the_keyframe_before_its_context() {
+    let dir = tempfile::tempdir().unwrap();
+    for encoding in ["protobuf", "ros2"] {
+        // 8 s at 5 fps, a keyframe every second (frames 0, 5, 10, ...)
+        let rec = dir.path().join(format!("{encoding}-video.mcap"));
+        run_ok(
+            bin()
+                .arg("synth")
+                .arg("-o")
+                .arg(&rec)
+                .args([
+                    "--frames", "40", "--fps", "5", "--size", "160x128", "--seed", "7",
+                ])
+                .args(["--annotate-every", "0.4", "--encoding", encoding])
+                .args(["--video", "h264", "--keyframe-every", "1"]),
+        );
+        let samples = video_samples(&rec);
+        assert_eq!(samples.len(), 40, "{encoding}");
+        let keyframes: Vec<usize> = (0..40).filter(|i| samples[*i].1).collect();
+        assert_eq!(keyframes, [0, 5, 10, 15, 20, 25, 30, 35], "{encoding}");
+        let times: Vec<u64> = samples.iter().map(|s| s.0).collect();
+        // --start 4.4 s (frame 22): the context (2 s) and margin (0.5 s) begin at 1.9 s, between
+        // the keyframes of 1 s and 2 s: the clip starts at frame 5
+        let (start, end) = (times[22], times[32]);
+        let out = dir.path().join(format!("{encoding}-video-clip.mcap"));
+        clip(&rec, &out, &start.to_string(), &end.to_string(), &[]);
+        let clipped = video_samples(&out);
+        assert_eq!(clipped.len(), 28, "{encoding}: samples 5..=32");
+        assert!(
+            clipped[0].1,
+            "{encoding}: the clip's first sample is a keyframe"
+        );
+        assert_eq!(clipped[0].0, times[5], "{encoding}");
+        // the samples are the recorded ones, byte for byte
+        let bytes = |p: &Path| -> Vec<Vec<u8>> {
+            decode_all(p)
+                .into_iter()
+                .filter_map(|(_, _, m)| match m {
+                    Message::Image(img) => match img.payload {
+                        ImagePayload::Video { data, .. } => Some(data),
+                        _ => None,
+                    },
+                    _ => None,
+                })
+                .collect()
+        };
+        assert_eq!(bytes(&out), bytes(&rec)[5..33].to_vec(), "{encoding}");
+
+        // the clip's frames have the whole recording's metrics, trajectory included
+        let whole = eval_json(
+            &rec,
+            Some((start, end)),
+            &dir.path().join(format!("{encoding}-video-whole.json")),
+        );
+        let from_clip = eval_json(
+            &out,
+            Some((start, end)),
+            &dir.path().join(format!("{encoding}-video-clip.json")),
+        );
+        let (a, b) = (metrics_of(&whole), metrics_of(&from_clip));
+        assert_eq!(a.len(), 11, "{encoding}: frames 22..=32");
+        assert!(
+            a.iter().filter(|m| !m[2].is_null()).count() >= 4,
+            "{encoding}"
+        );
+        assert_eq!(
+            a, b,
+            "{encoding}: the clip's frames differ from the whole's"
+        );
+        // the whole clip replays without a sample it cannot decode
+        let clip_all = eval_json(&out, None, &dir.path().join("video-clip-all.json"));
+        assert_eq!(
+            clip_all["frames"].as_array().unwrap().len(),
+            28,
+            "{encoding}: every sample of the clip gives a frame; problems: {}",
+            clip_all["problems"]
+        );
     }
 }
 

@@ -520,3 +520,84 @@ fn synth_video_writes_the_same_scene_as_compressed_video_the_official_readers_re
     assert!(String::from_utf8_lossy(&out.stderr).contains("ROS 1"));
     assert!(!dir.path().join("ros1.mcap").exists());
 }
+
+/// Catches `--split` that cuts a passed-through stream between keyframes (the segment re-encodes
+/// instead of passing the recorded samples through, or starts with samples nothing can decode:
+/// FFmpeg, reading the segment alone, gives fewer frames than it has samples), an encoded segment that does not open with an IDR (the encoder carried over), and
+/// frames lost or duplicated at the cuts. Windows of 1.29 s (`--split 0.0215` minutes) over 8 s
+/// at 5 fps with a keyframe each second: passed through, each cut waits for the next keyframe;
+/// encoded, each segment starts at its window's first frame.
+#[test]
+fn split_segments_of_a_video_replay_each_start_at_a_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let make = |name: &str, extra: &[&str]| -> PathBuf {
+        let path = dir.path().join(format!("{name}.mcap"));
+        run_ok(
+            bin()
+                .arg("synth")
+                .arg("-o")
+                .arg(&path)
+                .args([
+                    "--frames", "40", "--fps", "5", "--size", "160x128", "--seed", "3",
+                ])
+                .args(extra),
+        );
+        path
+    };
+    let video = make("video", &["--video", "h264", "--keyframe-every", "1"]);
+    let jpeg = make("jpeg", &[]);
+    let recorded = video_samples(&video);
+    assert_eq!(recorded.len(), 40);
+    for (name, input, extra, want_starts) in [
+        (
+            "passthrough",
+            &video,
+            &[][..],
+            vec![0u64, 10, 15, 20, 30, 35],
+        ),
+        (
+            "encoded",
+            &jpeg,
+            &["--video", "h264"][..],
+            vec![0, 7, 13, 20, 26, 33, 39],
+        ),
+    ] {
+        let out_dir = dir.path().join(name);
+        std::fs::create_dir(&out_dir).unwrap();
+        let mut args = vec!["--backend", "mock", "--split", "0.0215"];
+        args.extend(extra);
+        replay(input, &out_dir.join("run.rrd"), &args);
+        let mut segments: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run-"))
+            .collect();
+        segments.sort();
+        let (mut starts, mut frames) = (Vec::new(), Vec::new());
+        for segment in &segments {
+            let v = rrd_video(segment, None);
+            let rows = v["samples"].as_array().unwrap();
+            assert_eq!(v["codec"], "H264", "{name} {segment:?}");
+            assert_eq!(rows[0]["keyframe"], true, "{name} {segment:?}");
+            assert_eq!(
+                v["decoded"]["frames"],
+                rows.len(),
+                "{name} {segment:?}: FFmpeg decodes the segment on its own"
+            );
+            starts.push(rows[0]["frame"].as_u64().unwrap());
+            for row in rows {
+                let frame = row["frame"].as_u64().unwrap();
+                frames.push(frame);
+                if name == "passthrough" {
+                    assert_eq!(row["sha256"], hex_sha256(&recorded[frame as usize]));
+                }
+            }
+        }
+        assert_eq!(starts, want_starts, "{name}: the segments' first frames");
+        assert_eq!(
+            frames,
+            (0..40).collect::<Vec<u64>>(),
+            "{name}: every frame once"
+        );
+    }
+}

@@ -82,6 +82,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         clip.end_ns,
         clip.annotations,
     );
+    for (topic, from_ns) in &clip.video_starts {
+        eprintln!(
+            "video {topic}: from its keyframe at {from_ns} ns, {:.3} s before --start (the \
+             samples after it decode without the ones before the clip)",
+            clip.start_ns.saturating_sub(*from_ns) as f64 / 1e9
+        );
+    }
     if !clip.carried.is_empty() {
         eprintln!(
             "carried to the clip's start: the latest message of {}",

@@ -316,7 +316,7 @@ impl<'a> Frames<'a> {
             Some(topic) if range.0 > 0 && is_video_topic(&pre.channels, topic) => {
                 let want = range.0.saturating_sub(lead_ns);
                 Some(
-                    video::keyframe_at_or_before(recording, topic, want, pre.start_ns)
+                    video::keyframe_at_or_before(&recording.files, topic, want, pre.start_ns)
                         .unwrap_or(pre.start_ns),
                 )
             }

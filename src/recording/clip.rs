@@ -1,7 +1,8 @@
 //! Teaching clips: a window of a recording written as a valid MCAP with what its replay needs —
-//! the trajectory model's context before the window, the latest camera model, joint states and tip
-//! poses carried to its start, the annotations of its images — each message copied as recorded
-//! (its schema, encoding and bytes), optionally de-identified.
+//! the trajectory model's context before the window (a video channel from the keyframe before it),
+//! the latest camera model, joint states and tip poses carried to its start, the annotations of
+//! its images — each message copied as recorded (its schema, encoding and bytes), optionally
+//! de-identified.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -11,23 +12,18 @@ use crate::output::atomic::AtomicFile;
 use crate::recording::assemble::TimeBound;
 use crate::recording::codec::MessageKind;
 use crate::recording::messages::Message;
-use crate::recording::profile::{Role, schemas};
+use crate::recording::profile::Role;
 use crate::recording::source::problems::{Location, ProblemKind, ProblemLog};
 use crate::recording::source::{
     ChannelInfo, ChannelMeta, McapFile, RawMessage, ReadMode, ReadOptions, SchemaRegistry, Source,
     resolve_roles,
 };
+use crate::recording::video::keyframe_at_or_before;
 use crate::recording::writer::write_message;
 
 /// How far before `start - context` a clip begins, as the replay reads before its `--start`: the
 /// frame nearest to `t - context` may lie a little before it.
 pub const CONTEXT_MARGIN_S: f64 = 0.5;
-
-/// Schemas of video channels, which a clip cannot cut yet (it would have to start at a keyframe).
-const VIDEO_SCHEMAS: &[&str] = &[
-    schemas::FOXGLOVE_COMPRESSED_VIDEO,
-    schemas::ROS_COMPRESSED_VIDEO,
-];
 
 /// Which window, and what the clip keeps.
 #[derive(Debug, Clone)]
@@ -74,8 +70,13 @@ pub struct ClipSummary {
     /// The window asked for (`--start`, `--end`), absolute log times.
     pub start_ns: u64,
     pub end_ns: u64,
-    /// Where the clip begins (the context before `start_ns`).
+    /// Where the clip begins (the context before `start_ns`, or a video channel's keyframe before
+    /// that).
     pub clip_start_ns: u64,
+    /// Each video channel's first sample in the clip: the keyframe at or before the context's
+    /// start (topic, log time), as its samples before it cannot be decoded without the ones
+    /// before the clip.
+    pub video_starts: Vec<(String, u64)>,
     pub messages: u64,
     /// Topics whose latest message before the clip was carried to its start.
     pub carried: Vec<String>,
@@ -116,18 +117,6 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
     }
     let file = McapFile::open(input)?;
     let (channels, span) = survey(&file);
-    if let Some(video) = channels
-        .iter()
-        .find(|c| VIDEO_SCHEMAS.contains(&c.schema_name.as_str()))
-    {
-        return Err(Error::invalid(format!(
-            "{}: {} is a video channel ({}); clips of video recordings are not supported yet \
-             (a clip must start at the keyframe before its context)",
-            input.display(),
-            video.topic,
-            video.schema_name
-        )));
-    }
     let Some((first_ns, last_ns)) = span else {
         return Err(Error::invalid(format!(
             "{}: holds no message to clip",
@@ -149,7 +138,7 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         )));
     }
     let lead_ns = ((options.context_s + CONTEXT_MARGIN_S) * 1e9).round() as u64;
-    let clip_start_ns = start_ns.saturating_sub(lead_ns).max(first_ns);
+    let context_start_ns = start_ns.saturating_sub(lead_ns).max(first_ns);
 
     let infos: Vec<ChannelInfo> = channels.iter().map(|c| ChannelInfo::of(c)).collect();
     let roles = resolve_roles(&infos, &options.topics);
@@ -186,6 +175,28 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         Vec::new()
     };
     let annotation_topic = roles.get(&Role::Annotation).cloned();
+    // A video channel starts at the keyframe at or before the context's start (the replay of the
+    // clip decodes from there, as the replay of the whole recording does); with none before it,
+    // the samples before its first keyframe in the clip could not be decoded anyway.
+    let mut video_from_ns: HashMap<u16, u64> = HashMap::new();
+    let mut video_starts = Vec::new();
+    for c in channels.iter().filter(|c| {
+        MessageKind::from_schema_name(&c.schema_name) == Some(MessageKind::CompressedVideo)
+            && !dropped_channels.contains(&c.topic)
+    }) {
+        let from_ns = keyframe_at_or_before(
+            std::slice::from_ref(&file),
+            &c.topic,
+            context_start_ns,
+            first_ns,
+        )
+        .unwrap_or(context_start_ns);
+        video_from_ns.insert(c.id, from_ns);
+        video_starts.push((c.topic.clone(), from_ns));
+    }
+    let clip_start_ns = video_from_ns
+        .values()
+        .fold(context_start_ns, |a, b| a.min(*b));
 
     let atomic = AtomicFile::create(output)?;
     let profile = file
@@ -198,6 +209,7 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         start_ns,
         end_ns,
         clip_start_ns,
+        video_starts,
         messages: 0,
         carried: Vec::new(),
         annotations: 0,
@@ -240,6 +252,13 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
                 summary.annotations += 1;
                 summary.messages += 1;
             }
+            continue;
+        }
+        if video_from_ns
+            .get(&m.channel.id)
+            .is_some_and(|from_ns| m.log_time_ns < *from_ns)
+        {
+            // (a video sample of the GOP before the clip's)
             continue;
         }
         if m.log_time_ns < clip_start_ns {

@@ -12,8 +12,7 @@ use image::RgbImage;
 
 use crate::recording::messages::{ImagePayload, Message};
 use crate::recording::source::problems::ProblemKind;
-use crate::recording::source::{ReadOptions, SchemaRegistry, Source};
-use crate::recording::stream::Recording;
+use crate::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
 /// Why a video sample gave no frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -149,11 +148,11 @@ impl StreamDecoder {
     }
 }
 
-/// The log time of the last keyframe at or before `t_ns` on the video `topic`, looking back in
-/// growing windows (an indexed file reads only the chunks of each window); `None` when there is
-/// none after `from_ns`, the recordings' start.
+/// The log time of the last keyframe at or before `t_ns` on the video `topic` of `files`, looking
+/// back in growing windows (an indexed file reads only the chunks of each window); `None` when
+/// there is none after `from_ns`, the recordings' start.
 pub fn keyframe_at_or_before(
-    recording: &Recording,
+    files: &[McapFile],
     topic: &str,
     t_ns: u64,
     from_ns: u64,
@@ -168,7 +167,7 @@ pub fn keyframe_at_or_before(
             topics: Some([topic.to_owned()].into()),
         };
         let mut last = None;
-        for file in &recording.files {
+        for file in files {
             let mut registry = SchemaRegistry::default();
             for raw in Source::new(file, read.clone()) {
                 let Ok(decoder) = registry.decoder(&raw.channel) else {
