@@ -168,8 +168,8 @@ pub struct FrameResult {
     pub image: Arc<ImageMsg>,
     /// A video frame's decoded pixels (shared with the reader, not copied).
     pub pixels: Option<Arc<RgbImage>>,
-    /// The decoded (and corrupted) frame, when kept.
-    pub rgb: Option<RgbImage>,
+    /// The decoded (and corrupted) frame, when kept (a video frame's is `pixels` itself).
+    pub rgb: Option<Arc<RgbImage>>,
     /// The predicted trajectory in image pixels.
     pub trajectory_px: Option<Vec<PointPx>>,
     pub confidence: Option<PredictedMap>,
@@ -263,7 +263,7 @@ fn elapsed_ns(t: Instant) -> u64 {
 
 /// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
 struct Decoded {
-    rgb: RgbImage,
+    rgb: Arc<RgbImage>,
     /// The trajectory model's frames, oldest first, this frame last.
     trajectory_frames: Vec<Arc<RgbImage>>,
     /// Context frames that could not be decoded (this frame stands in for them).
@@ -478,7 +478,7 @@ impl Processor {
         let t = Instant::now();
         let rgb = decode_image(
             &frame.image,
-            frame.pixels.as_deref(),
+            frame.pixels.as_ref(),
             frame.log_time_ns,
             corruption,
         )
@@ -561,12 +561,7 @@ fn trajectory_stack(
             continue;
         }
         let d = Instant::now();
-        let decoded = decode_image(
-            &ctx.image,
-            ctx.pixels.as_deref(),
-            ctx.log_time_ns,
-            corruption,
-        );
+        let decoded = decode_image(&ctx.image, ctx.pixels.as_ref(), ctx.log_time_ns, corruption);
         decode_ns += elapsed_ns(d);
         match decoded {
             Ok(img) => {
@@ -775,27 +770,28 @@ fn check(
     }
 }
 
-/// Decodes an image (or takes `pixels`, when the reader decoded them: a video frame's) and applies
-/// the corruption, seeded by the image's own log time (so a frame gets the same noise as the
-/// current frame and as another frame's context).
+/// Decodes an image (or shares `pixels`, when the reader decoded them: a video frame's) and
+/// applies the corruption, seeded by the image's own log time (so a frame gets the same noise as
+/// the current frame and as another frame's context).
 fn decode_image(
     image: &ImageMsg,
-    pixels: Option<&RgbImage>,
+    pixels: Option<&Arc<RgbImage>>,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
-) -> Result<RgbImage, PixelError> {
-    let rgb = match pixels {
-        Some(p) => p.clone(),
-        None => image.to_rgb()?,
-    };
-    Ok(match corruption {
-        Some((c, s, seed)) => corrupt(
-            &rgb,
+) -> Result<Arc<RgbImage>, PixelError> {
+    let corrupted = |rgb: &RgbImage, (c, s, seed): (Corruption, Severity, u64)| {
+        Arc::new(corrupt(
+            rgb,
             c,
             s,
             seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
-        ),
-        None => rgb,
+        ))
+    };
+    Ok(match (pixels, corruption) {
+        (Some(p), None) => Arc::clone(p),
+        (Some(p), Some(c)) => corrupted(p, c),
+        (None, None) => Arc::new(image.to_rgb()?),
+        (None, Some(c)) => corrupted(&image.to_rgb()?, c),
     })
 }
 

@@ -83,7 +83,7 @@ fn recorded_h264(r: &FrameResult) -> Option<&[u8]> {
 /// recorded image decoded.
 fn pixels(r: &FrameResult) -> Option<Arc<RgbImage>> {
     match (&r.rgb, &r.pixels) {
-        (Some(rgb), _) => Some(Arc::new(rgb.clone())),
+        (Some(rgb), _) => Some(Arc::clone(rgb)),
         (None, Some(p)) => Some(Arc::clone(p)),
         (None, None) => r.image.to_rgb().ok().map(Arc::new),
     }

@@ -119,13 +119,7 @@ impl StreamDecoder {
             });
         };
         let decoded = match decoder.decode(sample) {
-            Ok(Some(yuv)) => {
-                use openh264::formats::YUVSource as _;
-                let (w, h) = yuv.dimensions();
-                let mut rgb = vec![0u8; w * h * 3];
-                yuv.write_rgb8(&mut rgb);
-                Ok(RgbImage::from_raw(w as u32, h as u32, rgb))
-            }
+            Ok(Some(yuv)) => to_rgb(&yuv),
             Ok(None) => Ok(None),
             Err(e) => Err(e.to_string()),
         };
@@ -146,6 +140,36 @@ impl StreamDecoder {
             }
         }
     }
+}
+
+/// A decoded picture as RGB (limited-range BT.601, as openh264's own conversion and FFmpeg's
+/// default for a stream that does not say), by `yuvutils-rs`'s SIMD conversion: openh264's
+/// `write_rgb8` takes a per-pixel float path when the width is not a multiple of 8 (23 ms a
+/// 1300x1024 frame here, four times the decode itself).
+fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> Result<Option<RgbImage>, String> {
+    use openh264::formats::YUVSource as _;
+    let (w, h) = yuv.dimensions();
+    let (y_stride, u_stride, v_stride) = yuv.strides();
+    let planar = yuvutils_rs::YuvPlanarImage {
+        y_plane: yuv.y(),
+        y_stride: y_stride as u32,
+        u_plane: yuv.u(),
+        u_stride: u_stride as u32,
+        v_plane: yuv.v(),
+        v_stride: v_stride as u32,
+        width: w as u32,
+        height: h as u32,
+    };
+    let mut rgb = vec![0u8; w * h * 3];
+    yuvutils_rs::yuv420_to_rgb(
+        &planar,
+        &mut rgb,
+        (w * 3) as u32,
+        yuvutils_rs::YuvRange::Limited,
+        yuvutils_rs::YuvStandardMatrix::Bt601,
+    )
+    .map_err(|e| format!("the decoded picture did not convert to RGB: {e}"))?;
+    Ok(RgbImage::from_raw(w as u32, h as u32, rgb))
 }
 
 /// The log time of the last keyframe at or before `t_ns` on the video `topic` of `files`, looking
