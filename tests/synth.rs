@@ -67,24 +67,26 @@ fn the_file_does_not_depend_on_the_number_of_workers() {
 }
 
 #[test]
-fn a_fixed_seed_still_gives_the_recording_it_gave_before_the_parallel_renderer() {
-    // The bug: a speed-up of the renderer or the frame loop that changes the frames (a skipped
-    // term that was not exactly 0, a reordered sum) or the order of the messages. The hashes
-    // were computed with the sequential renderer (main at bcc5c42, before issue #12's speed-up):
-    // `synth -o X --frames 24 --fps 2 --size 320x256 --seed 7 --encoding E`.
+fn a_fixed_seed_still_gives_the_recording_of_the_grid_renderer() {
+    // The bug: an unintended change of the frames (a change of the renderer, the surface grid or
+    // the JPEG encoder) or of the order of the messages. The hashes were computed with the grid
+    // renderer and jpeg-encoder JPEGs of branch synth-speed (issue #12 item 5; the commit that
+    // added this test): `synth -o X --frames 24 --fps 2 --size 320x256 --seed 7 --encoding E`.
+    // (They replace the per-pixel renderer's hashes of main at bcc5c42: the frames changed on
+    // purpose; how far they may change is the PSNR test below.)
     let dir = tempfile::tempdir().unwrap();
     for (encoding, want) in [
         (
             "protobuf",
-            "0ade8539fb19b7c07b5194cc60fe9f43775369a91adc3fba0fb7607ab320458c",
+            "0a0feebb4a633d95a907fb9552ad793c993cf21d3bb87629e3c2f0f4000dac8a",
         ),
         (
             "json",
-            "a54998799d8e285fd00aa9733d87efd24b016c18d4a63681858f6a12346a39e0",
+            "396fed19ec6810a3f87178f34bdb8273581db837c33b1375c6979d597bbeda57",
         ),
         (
             "ros2",
-            "aac1fc0d2c5fbf8969e0c1596acbb53580a124f3a3559408bc231b8b0a916515",
+            "154bdda4379daf4e46c444b6f48be206017e57845d1cca7c5ab22c8cbd80f299",
         ),
     ] {
         let path = dir.path().join(format!("{encoding}.mcap"));
@@ -106,6 +108,44 @@ fn a_fixed_seed_still_gives_the_recording_it_gave_before_the_parallel_renderer()
             .collect();
         assert_eq!(got, want, "{encoding}");
     }
+}
+
+/// PSNR (dB, 0..255) of two RGB images of one size.
+fn psnr(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let se: f64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+        .sum();
+    let mse = se / a.as_raw().len() as f64;
+    10.0 * (255.0 * 255.0 / mse).log10()
+}
+
+#[test]
+fn the_grid_renderer_looks_like_the_per_pixel_renderer() {
+    // The bug: a cheaper renderer (the surface interpolated on its grid, skipped terms) that
+    // changes the look. The fixture is the middle frame (t = 6 s) of `synth --frames 24 --fps 2
+    // --size 320x256 --seed 7`, rendered (before JPEG) by the per-pixel renderer of main at
+    // 5135c6f and saved as PNG.
+    use esd_replay::recording::synth::{Scene, SceneConfig, render_frame};
+    let reference =
+        common::repo_root().join("tests/fixtures/synth/mid_320x256_seed7_per_pixel_renderer.png");
+    let want = image::open(reference).unwrap().to_rgb8();
+    let scene = Scene::new(SceneConfig {
+        width: 320,
+        height: 256,
+        seed: 7,
+        clip_duration_s: 10.0,
+        duration_s: 12.0,
+    });
+    let (_, got) = render_frame(&scene, 6.0);
+    let db = psnr(&got, &want);
+    assert!(
+        db >= 35.0,
+        "the middle frame is {db:.1} dB from the old renderer's"
+    );
 }
 
 #[test]

@@ -6,8 +6,8 @@ use noise::{Fbm, MultiFractal, NoiseFn, Perlin, RidgedMulti};
 pub struct Field {
     width: usize,
     height: usize,
-    /// Tissue pixels per grid cell.
-    cell_px: f64,
+    /// Grid cells per tissue pixel (one over the cell size: a product per sample, not a quotient).
+    per_px: f64,
     origin_px: [f64; 2],
     values: Vec<f32>,
 }
@@ -62,7 +62,7 @@ impl Field {
         Field {
             width,
             height,
-            cell_px,
+            per_px: 1.0 / cell_px,
             origin_px,
             values,
         }
@@ -71,8 +71,8 @@ impl Field {
     /// The value at a tissue point (clamped to the grid).
     #[inline]
     pub fn sample(&self, p: [f64; 2]) -> f32 {
-        let gx = ((p[0] - self.origin_px[0]) / self.cell_px).clamp(0.0, (self.width - 2) as f64);
-        let gy = ((p[1] - self.origin_px[1]) / self.cell_px).clamp(0.0, (self.height - 2) as f64);
+        let gx = ((p[0] - self.origin_px[0]) * self.per_px).clamp(0.0, (self.width - 2) as f64);
+        let gy = ((p[1] - self.origin_px[1]) * self.per_px).clamp(0.0, (self.height - 2) as f64);
         let (i, j) = (gx as usize, gy as usize);
         let (fx, fy) = ((gx - i as f64) as f32, (gy - j as f64) as f32);
         // The 2x2 cells around the point: one bounds check per row.

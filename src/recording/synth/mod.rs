@@ -9,7 +9,6 @@ use std::io::{Seek, Write};
 use std::sync::atomic::AtomicBool;
 
 use image::RgbImage;
-use image::codecs::jpeg::JpegEncoder;
 
 use crate::error::{Error, Result};
 use crate::pipeline::{PoolOptions, default_workers, run_pool};
@@ -233,9 +232,23 @@ fn arm_kinematics(
     (pose, [yaw, pitch, insertion, roll, inst.opening_rad])
 }
 
+/// A frame as JPEG, with the `jpeg-encoder` crate (about 3x faster here than `image`'s encoder).
 fn encode_jpeg(image: &RgbImage, quality: u8) -> Result<Vec<u8>> {
     let mut bytes = Vec::with_capacity(image.as_raw().len() / 8);
-    JpegEncoder::new_with_quality(&mut bytes, quality).encode_image(image)?;
+    let err = |message: String| Error::Encode {
+        what: "a synth frame as JPEG".into(),
+        message,
+    };
+    let (w, h) = (image.width(), image.height());
+    let side = |n: u32| u16::try_from(n).map_err(|_| err(format!("{w}x{h} is too large")));
+    jpeg_encoder::Encoder::new(&mut bytes, quality)
+        .encode(
+            image.as_raw(),
+            side(w)?,
+            side(h)?,
+            jpeg_encoder::ColorType::Rgb,
+        )
+        .map_err(|e| err(e.to_string()))?;
     Ok(bytes)
 }
 

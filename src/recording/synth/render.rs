@@ -1,4 +1,11 @@
 //! Rasterises one synthetic endoscope frame: tissue layers, instruments, light, smoke, lens mask.
+//!
+//! The lit tissue surface (layers, mottle, relief, gloss, smoke weight) is smooth almost
+//! everywhere, and it is most of the work: it is computed on a grid at every [`grid_step`]-th pixel
+//! in x and y and interpolated between, except in the blocks at a corner of which the surface bends by
+//! more than [`BEND_WITHIN`] (the cut line, the layer edges, vessels, highlight rims), which are
+//! computed at every pixel. The instruments, their shadows, the light they get and the lens edge are drawn at
+//! every pixel.
 
 use image::RgbImage;
 
@@ -92,7 +99,8 @@ fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64, mottle: f64) -> 
         mix(sub, muscle, smoothstep(0.0, 0.004 * h, d))
     };
     // The cut line is a dark crevice.
-    if cut != 0.0 {
+    // (Beyond 5 widths the crevice's weight, exp(-25) < 1e-10, is nothing on 0..255.)
+    if cut != 0.0 && d.abs() < 5.0 * 0.006 * h {
         colour = scale(
             colour,
             1.0 - 0.45 * cut * (-(d / (0.006 * h)).powi(2)).exp(),
@@ -161,9 +169,42 @@ impl Shape {
         }
     }
 
-    /// Coverage and shaded colour at pixel `p`, if the instrument covers it.
+    /// The x interval of row `y` outside which the instrument covers nothing (empty: lo > hi):
+    /// within the widest radius (plus the edge's pixel and one to spare) of the part of the axis
+    /// near the row, or within reach of the jaws around the tip.
+    fn row_span(&self, y: f64) -> (f64, f64) {
+        let (e, t) = (self.entry, self.tip);
+        let r = self.radius_entry.max(self.radius_tip) + 2.0;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let dy = t[1] - e[1];
+        let (s0, s1) = if dy.abs() < 1e-9 {
+            if (y - e[1]).abs() <= r {
+                (0.0, 1.0)
+            } else {
+                (1.0, 0.0)
+            }
+        } else {
+            let (a, b) = ((y - r - e[1]) / dy, (y + r - e[1]) / dy);
+            (a.min(b).max(0.0), a.max(b).min(1.0))
+        };
+        if s0 <= s1 {
+            let (xa, xb) = (e[0] + s0 * (t[0] - e[0]), e[0] + s1 * (t[0] - e[0]));
+            lo = xa.min(xb) - r;
+            hi = xa.max(xb) + r;
+        }
+        if let Some((_, jaw_len)) = self.jaws {
+            let rj = jaw_len + self.radius_tip + 2.0;
+            if (y - t[1]).abs() <= rj {
+                lo = lo.min(t[0] - rj);
+                hi = hi.max(t[0] + rj);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Distance from `p` to the nearest part, that part's radius and colour, if `p` is covered.
     #[inline]
-    fn at(&self, p: [f64; 2]) -> Option<(f64, Rgb)> {
+    fn nearest(&self, p: [f64; 2]) -> Option<(f64, f64, Rgb)> {
         if p[0] < self.bbox[0] || p[0] > self.bbox[2] || p[1] < self.bbox[1] || p[1] > self.bbox[3]
         {
             return None;
@@ -194,10 +235,19 @@ impl Shape {
                 }
             }
         }
-        let (dist, radius, colour) = best;
-        if dist >= radius + 1.0 {
-            return None;
-        }
+        (best.0 < best.1 + 1.0).then_some(best)
+    }
+
+    /// Whether the instrument covers pixel `p` (its shadow: no shading needed).
+    #[inline]
+    fn covers(&self, p: [f64; 2]) -> bool {
+        self.nearest(p).is_some()
+    }
+
+    /// Coverage and shaded colour at pixel `p`, if the instrument covers it.
+    #[inline]
+    fn at(&self, p: [f64; 2]) -> Option<(f64, Rgb)> {
+        let (dist, radius, colour) = self.nearest(p)?;
         let alpha = (radius + 0.5 - dist).clamp(0.0, 1.0);
         let n = (dist / radius).min(1.0);
         // Cylinder shading with a specular stripe.
@@ -206,97 +256,218 @@ impl Shape {
     }
 }
 
+/// The lit tissue surface at a pixel, before the instruments: the colour that an instrument's
+/// shadow scales (`[0..3]`), the gloss added on top as white (`[3]`), the smoke's weight (`[4]`).
+type Surface = [f64; 5];
+
+/// Largest second difference of the surface grid (any component, along x or y, over 2 pixels) at
+/// the corners of a 2x2 block that is interpolated; a block where the surface bends more is
+/// computed at every pixel. Interpolating halfway is then off by about an eighth of it: 0.03 keeps
+/// that near 1/255 of full scale.
+pub const BEND_WITHIN: f64 = 0.03;
+
 /// Renders the frame at `state` into `image` (its size is the scene's) on this thread: frames
 /// are rendered in parallel, one per worker.
 pub fn render(scene: &Scene, state: &SceneState, image: &mut RgbImage) {
-    let w = image.width() as usize;
+    let (w, hh) = (image.width() as usize, image.height() as usize);
     let h = f64::from(scene.config.height);
     let frame = Frame {
-        scene,
         state,
+        clip: &scene.clips[state.clip],
         tissue_from_image: state.image_from_tissue.inverse(),
         knife: Shape::new(&state.knife, SHEATH, ELECTRODE, 0.035 * h),
         grasper: Shape::new(&state.grasper, STEEL, STEEL, 0.0),
+        w: f64::from(scene.config.width),
+        h,
+    };
+    // The surface at every `step`-th pixel in x and y, to a grid point at or past the last pixel.
+    let step = grid_step(scene.config.height);
+    let (gw, gh) = ((w - 1) / step + 2, (hh - 1) / step + 2);
+    let mut grid: Vec<Surface> = Vec::with_capacity(gw * gh);
+    for j in 0..gh {
+        let py = (step * j) as f64 + 0.5;
+        let light_y = frame.light_y(py);
+        for i in 0..gw {
+            grid.push(frame.surface([(step * i) as f64 + 0.5, py], light_y));
+        }
+    }
+    let bends = bends(&grid, gw, gh);
+    let grid = Grid {
+        step,
+        gw,
+        surface: &grid,
+        bends: &bends,
     };
     let buffer: &mut [u8] = image;
     for (y, row) in buffer.chunks_mut(w * 3).enumerate() {
-        render_row(&frame, y, row);
+        render_row(&frame, &grid, y, row);
     }
+}
+
+/// Pixels between the surface's grid points: 4 from 768 rows up (the scene's features scale with
+/// the height: the thinnest, the cut line and the layer edges, are then 4 to 6 pixels wide), else 2.
+pub fn grid_step(height: u32) -> usize {
+    if height >= 768 { 4 } else { 2 }
+}
+
+/// The surface on its grid, and where it bends.
+struct Grid<'a> {
+    step: usize,
+    /// Grid points per row.
+    gw: usize,
+    surface: &'a [Surface],
+    bends: &'a [bool],
 }
 
 /// What every row of one frame shares.
 struct Frame<'a> {
-    scene: &'a Scene,
     state: &'a SceneState,
+    clip: &'a Clip,
     tissue_from_image: Affine,
     knife: Shape,
     grasper: Shape,
+    w: f64,
+    h: f64,
 }
 
-fn render_row(frame: &Frame<'_>, y: usize, row: &mut [u8]) {
+impl Frame<'_> {
+    /// The part of the light's falloff that depends on the row.
+    #[inline]
+    fn light_y(&self, py: f64) -> f64 {
+        ((py - self.h / 2.0) / (0.62 * self.h)).powi(2)
+    }
+
+    #[inline]
+    fn light(&self, px: f64, light_y: f64) -> f64 {
+        let r2 = ((px - self.w / 2.0) / (0.62 * self.w)).powi(2) + light_y;
+        (1.08 - 0.75 * r2).max(0.05)
+    }
+
+    /// The lit tissue surface at pixel `p` (without the instruments and their shadows).
+    #[inline]
+    fn surface(&self, p: [f64; 2], light_y: f64) -> Surface {
+        let (clip, state, h) = (self.clip, self.state, self.h);
+        let q = self.tissue_from_image.apply(p);
+        let f = &clip.fields;
+        let mottle = f.mottle.sample(q);
+        let colour = tissue(clip, state, q, h, f64::from(mottle));
+        let light = self.light(p[0], light_y);
+        // Relief: light from the lens over the mottled surface, and wet specular highlights.
+        let relief = f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - mottle);
+        let gloss = f64::from(f.gloss.sample(q));
+        let highlight = smoothstep(0.62, 0.8, gloss) * (light * light * light).min(1.0);
+        let white = 0.8 * highlight;
+        let k = light * (1.0 - 1.5 * relief) * (1.0 - white);
+        // Surgical smoke drifting upwards.
+        let smoke = if state.smoke > 0.005 {
+            let sq = [q[0], q[1] + 0.08 * h * state.t_s];
+            let n = f64::from(f.smoke.sample(sq));
+            (state.smoke * (0.6 + 0.8 * n)).clamp(0.0, 0.6)
+        } else {
+            0.0
+        };
+        [colour[0] * k, colour[1] * k, colour[2] * k, white, smoke]
+    }
+}
+
+/// Whether the surface bends by more than [`BEND_WITHIN`] at each grid point: its largest second
+/// difference along x or y (one-sided at the border), any component.
+fn bends(grid: &[Surface], gw: usize, gh: usize) -> Vec<bool> {
+    let at = |i: usize, j: usize| &grid[j * gw + i];
+    let mut out = Vec::with_capacity(grid.len());
+    for j in 0..gh {
+        let (ju, jd) = (j.saturating_sub(1), (j + 1).min(gh - 1));
+        for i in 0..gw {
+            let (il, ir) = (i.saturating_sub(1), (i + 1).min(gw - 1));
+            let (c, l, r, u, d) = (at(i, j), at(il, j), at(ir, j), at(i, ju), at(i, jd));
+            out.push((0..5).any(|k| {
+                (l[k] - 2.0 * c[k] + r[k]).abs() > BEND_WITHIN
+                    || (u[k] - 2.0 * c[k] + d[k]).abs() > BEND_WITHIN
+            }));
+        }
+    }
+    out
+}
+
+fn render_row(frame: &Frame<'_>, grid: &Grid<'_>, y: usize, row: &mut [u8]) {
     let Frame {
-        scene,
-        state,
-        tissue_from_image,
         knife,
         grasper,
+        w,
+        h,
+        ..
     } = frame;
-    let (w, h) = (
-        f64::from(scene.config.width),
-        f64::from(scene.config.height),
-    );
-    let clip = &scene.clips[state.clip];
+    let (w, h) = (*w, *h);
     let py = y as f64 + 0.5;
+    let light_y = frame.light_y(py);
     let corner = 0.2 * h;
+    let dy = (corner - py).max(py - (h - corner)).max(0.0);
     let shadow_offset = [0.02 * h, 0.03 * h];
+    let behind_y = py - shadow_offset[1];
+    // Where on this row each instrument, and each one's shadow, can be.
+    let (grasper_shadow, knife_shadow) = (grasper.row_span(behind_y), knife.row_span(behind_y));
+    let (grasper_span, knife_span) = (grasper.row_span(py), knife.row_span(py));
+    let within = |x: f64, (lo, hi): (f64, f64)| x >= lo && x <= hi;
+    // The grid rows above and below this row, and the weight of the lower one.
+    let (step, gw) = (grid.step, grid.gw);
+    let (j, wy) = (y / step, (y % step) as f64 / step as f64);
+    let rows = |v: usize| (j + v) * gw..(j + v + 1) * gw;
+    let (top, bottom) = (&grid.surface[rows(0)], &grid.surface[rows(1)]);
+    // Whether each block of the row pair is computed at every pixel.
+    let (bent_top, bent_bottom) = (&grid.bends[rows(0)], &grid.bends[rows(1)]);
+    let exact: Vec<bool> = (0..gw - 1)
+        .map(|i| bent_top[i] || bent_top[i + 1] || bent_bottom[i] || bent_bottom[i + 1])
+        .collect();
     for (x, out) in row.chunks_exact_mut(3).enumerate() {
         let p = [x as f64 + 0.5, py];
         // The endoscope's rounded-rectangle field of view.
         let dx = (corner - p[0]).max(p[0] - (w - corner)).max(0.0);
-        let dy = (corner - p[1]).max(p[1] - (h - corner)).max(0.0);
         let outside = (dx * dx + dy * dy).sqrt() - corner;
         if outside > 1.0 {
             out.copy_from_slice(&[0, 0, 0]);
             continue;
         }
-        let q = tissue_from_image.apply(p);
-        let f = &clip.fields;
-        let mottle = f.mottle.sample(q);
-        let mut colour = tissue(clip, state, q, h, f64::from(mottle));
-        // Instruments' shadows on the tissue, then the instruments.
-        let behind = [p[0] - shadow_offset[0], p[1] - shadow_offset[1]];
-        if grasper.at(behind).is_some() || knife.at(behind).is_some() {
-            colour = scale(colour, 0.7);
-        }
-        let light = {
-            let r2 =
-                ((p[0] - w / 2.0) / (0.62 * w)).powi(2) + ((p[1] - h / 2.0) / (0.62 * h)).powi(2);
-            (1.08 - 0.75 * r2).max(0.05)
+        let (i, wx) = (x / step, (x % step) as f64 / step as f64);
+        let s: Surface = if wx == 0.0 && wy == 0.0 {
+            top[i]
+        } else if exact[i] {
+            frame.surface(p, light_y)
+        } else {
+            let (a, b, c, d) = (&top[i], &top[i + 1], &bottom[i], &bottom[i + 1]);
+            let mut s = [0.0; 5];
+            for k in 0..5 {
+                let upper = a[k] + (b[k] - a[k]) * wx;
+                let lower = c[k] + (d[k] - c[k]) * wx;
+                s[k] = upper + (lower - upper) * wy;
+            }
+            s
         };
-        colour = scale(colour, light);
-        // Relief: light from the lens over the mottled surface, and wet specular highlights.
-        let relief = f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - mottle);
-        colour = scale(colour, 1.0 - 1.5 * relief);
-        let gloss = f64::from(f.gloss.sample(q));
-        let highlight = smoothstep(0.62, 0.8, gloss) * (light * light * light).min(1.0);
-        colour = mix(colour, [1.0, 1.0, 1.0], 0.8 * highlight);
-
-        if let Some((a, c)) = grasper.at(p) {
-            colour = mix(colour, scale(c, light.max(0.4)), a);
+        // Instruments' shadows on the tissue, then the instruments.
+        let behind = [p[0] - shadow_offset[0], behind_y];
+        let shade = if (within(behind[0], grasper_shadow) && grasper.covers(behind))
+            || (within(behind[0], knife_shadow) && knife.covers(behind))
+        {
+            0.7
+        } else {
+            1.0
+        };
+        let mut colour = [
+            shade * s[0] + s[3],
+            shade * s[1] + s[3],
+            shade * s[2] + s[3],
+        ];
+        let (on_grasper, on_knife) = (within(p[0], grasper_span), within(p[0], knife_span));
+        if on_grasper || on_knife {
+            let light = frame.light(p[0], light_y);
+            if let Some((a, c)) = grasper.at(p).filter(|_| on_grasper) {
+                colour = mix(colour, scale(c, light.max(0.4)), a);
+            }
+            if let Some((a, c)) = knife.at(p).filter(|_| on_knife) {
+                colour = mix(colour, scale(c, light.max(0.5)), a);
+            }
         }
-        if let Some((a, c)) = knife.at(p) {
-            colour = mix(colour, scale(c, light.max(0.5)), a);
-        }
-
-        // Surgical smoke drifting upwards.
-        if state.smoke > 0.005 {
-            let sq = [q[0], q[1] + 0.08 * h * state.t_s];
-            let n = f64::from(clip.fields.smoke.sample(sq));
-            colour = mix(
-                colour,
-                SMOKE,
-                (state.smoke * (0.6 + 0.8 * n)).clamp(0.0, 0.6),
-            );
+        if s[4] != 0.0 {
+            colour = mix(colour, SMOKE, s[4]);
         }
         let edge = smoothstep(1.0, -2.0, outside);
         for (o, c) in out.iter_mut().zip(colour) {
