@@ -459,10 +459,10 @@ fn render_row(frame: &Frame<'_>, grid: &Grid<'_>, y: usize, row: &mut [u8]) {
         let (on_grasper, on_knife) = (within(p[0], grasper_span), within(p[0], knife_span));
         if on_grasper || on_knife {
             let light = frame.light(p[0], light_y);
-            if let Some((a, c)) = grasper.at(p).filter(|_| on_grasper) {
+            if let Some((a, c)) = on_grasper.then(|| grasper.at(p)).flatten() {
                 colour = mix(colour, scale(c, light.max(0.4)), a);
             }
-            if let Some((a, c)) = knife.at(p).filter(|_| on_knife) {
+            if let Some((a, c)) = on_knife.then(|| knife.at(p)).flatten() {
                 colour = mix(colour, scale(c, light.max(0.5)), a);
             }
         }
