@@ -7,8 +7,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{bin, decode_all, metrics_of, python_script, run_ok};
-use esd_replay::recording::messages::{ImagePayload, Message};
+use common::{bin, metrics_of, python_script, run_ok};
 use esd_replay::recording::video::h264;
 use serde_json::Value;
 
@@ -178,15 +177,9 @@ fn the_official_python_reader_reads_a_clip() {
 
 /// The log times of the video samples of `path` and whether each is a keyframe.
 fn video_samples(path: &Path) -> Vec<(u64, bool)> {
-    decode_all(path)
+    common::video_samples(path)
         .into_iter()
-        .filter_map(|(_, t, m)| match m {
-            Message::Image(img) => match img.payload {
-                ImagePayload::Video { data, .. } => Some((t, h264::inspect(&data).keyframe)),
-                _ => None,
-            },
-            _ => None,
-        })
+        .map(|(t, data)| (t, h264::inspect(&data).keyframe))
         .collect()
 }
 
@@ -230,15 +223,9 @@ fn a_video_clip_starts_at_the_keyframe_before_its_context() {
         assert_eq!(clipped[0].0, times[5], "{encoding}");
         // the samples are the recorded ones, byte for byte
         let bytes = |p: &Path| -> Vec<Vec<u8>> {
-            decode_all(p)
+            common::video_samples(p)
                 .into_iter()
-                .filter_map(|(_, _, m)| match m {
-                    Message::Image(img) => match img.payload {
-                        ImagePayload::Video { data, .. } => Some(data),
-                        _ => None,
-                    },
-                    _ => None,
-                })
+                .map(|(_, d)| d)
                 .collect()
         };
         assert_eq!(bytes(&out), bytes(&rec)[5..33].to_vec(), "{encoding}");

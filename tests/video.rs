@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use esd_replay::recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
-use esd_replay::recording::messages::{ImagePayload, Message};
+use esd_replay::recording::messages::Message;
 use esd_replay::recording::source::problems::{ProblemKind, ProblemLog};
 use esd_replay::recording::stream::Recording;
 use image::RgbImage;
@@ -308,15 +308,9 @@ fn replay(rec: &Path, rrd: &Path, args: &[&str]) -> Value {
 }
 
 fn video_samples(path: &Path) -> Vec<Vec<u8>> {
-    decode_all(path)
+    common::video_samples(path)
         .into_iter()
-        .filter_map(|(_, _, m)| match m {
-            Message::Image(img) => match img.payload {
-                ImagePayload::Video { data, .. } => Some(data),
-                _ => None,
-            },
-            _ => None,
-        })
+        .map(|(_, data)| data)
         .collect()
 }
 

@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use esd_replay::recording::codec::Unsupported;
-use esd_replay::recording::messages::Message;
+use esd_replay::recording::messages::{ImagePayload, Message};
 use esd_replay::recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
 /// The binary, with the test environment set up first: `--backend auto` then finds the pinned
@@ -63,6 +63,20 @@ pub fn decode_all(path: &Path) -> Vec<(String, u64, Message)> {
     }
     assert!(source.problems().is_empty(), "{:?}", source.problems());
     out
+}
+
+/// The video samples of a file (any video channel), in order: log time and bytes.
+pub fn video_samples(path: &Path) -> Vec<(u64, Vec<u8>)> {
+    decode_all(path)
+        .into_iter()
+        .filter_map(|(_, t, m)| match m {
+            Message::Image(img) => match img.payload {
+                ImagePayload::Video { data, .. } => Some((t, data)),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
 }
 
 /// The Python interpreter of the interop tests' environment (official MCAP/Rerun tooling),
