@@ -252,6 +252,117 @@ fn low_confidence_runs_become_episodes_with_exact_bounds_in_the_report_and_the_r
     assert_eq!(metrics_of(&r0), metrics_of(&r));
 }
 
+/// What `rrd_contents.py` reads of `rrd` on `timeline`, with the pixels of the endoscope view.
+fn contents_on(rrd: &Path, timeline: &str) -> Value {
+    let args = [
+        rrd.as_os_str(),
+        "--timeline".as_ref(),
+        timeline.as_ref(),
+        "--pixels".as_ref(),
+        "endoscope/image".as_ref(),
+    ];
+    serde_json::from_str(&python_script("rrd_contents.py", &args)).unwrap()
+}
+
+fn times(contents: &Value, entity: &str, archetype: &str) -> Vec<u64> {
+    contents["rows"][entity][archetype]
+        .as_array()
+        .map_or_else(Vec::new, |a| {
+            a.iter().map(|v| v.as_u64().unwrap()).collect()
+        })
+}
+
+/// Catches: a `worst` timeline that holds only the *Worst frames* rows (every view empty when a
+/// reviewer steps through it: the bug found by hand in the viewer), views logged at the wrong
+/// step (another frame's image or overlay), a frame's views lost because it left one metric's
+/// list, and a video recording's worst frame logged as a lone H.264 sample (which does not
+/// decode without its GOP) instead of an image.
+#[test]
+fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut image_of_frame = Value::Null;
+    for video in [false, true] {
+        let rec = dir.path().join(format!("synth-{video}.mcap"));
+        run_ok(
+            bin()
+                .arg("synth")
+                .arg("-o")
+                .arg(&rec)
+                .args([
+                    "--frames", "40", "--fps", "10", "--size", "160x128", "--seed", "9",
+                ])
+                .args(["--annotate-every", "1"])
+                .args(if video { &["--video", "h264"][..] } else { &[] }),
+        );
+        let rrd = dir.path().join(format!("out-{video}.rrd"));
+        run_ok(
+            bin()
+                .arg("replay")
+                .arg(&rec)
+                .args(["--backend", "mock", "--workers", "2", "-o"])
+                .arg(&rrd),
+        );
+        let (by_frame, by_step) = (contents_on(&rrd, "frame"), contents_on(&rrd, "worst"));
+        // The rows of the Worst-frames log carry both timelines: step -> frame.
+        let frames = times(&by_frame, "worst", "TextLog");
+        let steps = times(&by_step, "worst", "TextLog");
+        assert_eq!(steps, (0..steps.len() as u64).collect::<Vec<_>>());
+        assert!(
+            frames.len() >= 20,
+            "six metrics, five frames each: {frames:?}"
+        );
+        // Every step has the frame, and whatever that frame has of the overlays, the
+        // trajectories and the tips on the frame timeline.
+        assert_eq!(times(&by_step, "endoscope/image", "EncodedImage"), steps);
+        for (entity, archetype) in [
+            ("endoscope/confidence/predicted", "EncodedImage"),
+            ("endoscope/confidence/ground_truth", "EncodedImage"),
+            ("endoscope/trajectory/predicted", "LineStrips2D"),
+            ("endoscope/trajectory/ground_truth", "LineStrips2D"),
+            ("endoscope/tip/right", "Points2D"),
+        ] {
+            let on_frames = times(&by_frame, entity, archetype);
+            let want: Vec<u64> = steps
+                .iter()
+                .zip(&frames)
+                .filter(|(_, f)| on_frames.contains(f))
+                .map(|(s, _)| *s)
+                .collect();
+            assert!(want.len() * 2 >= steps.len(), "{entity}: {want:?}");
+            assert_eq!(
+                times(&by_step, entity, archetype),
+                want,
+                "{entity} {archetype} (video {video})"
+            );
+        }
+        // ... and is that frame: the JPEG run's image of the same frame (the recorded bytes,
+        // passed through: exactly equal; from the video, within its compression).
+        if !video {
+            image_of_frame = by_frame["pixels"]["endoscope/image"].clone();
+        }
+        for (step, frame) in steps.iter().zip(&frames) {
+            let at_step = &by_step["pixels"]["endoscope/image"][step.to_string()];
+            let want = &image_of_frame[frame.to_string()];
+            let (got, want) = (at_step.as_array().unwrap(), want.as_array().unwrap());
+            for (g, w) in got.iter().zip(want) {
+                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+                if video {
+                    assert!((g - w).abs() < 3.0, "step {step} frame {frame}: {g} vs {w}");
+                } else {
+                    assert_eq!(g, w, "step {step} is frame {frame}");
+                }
+            }
+        }
+        // The frame timeline is as before: the video still a VideoStream, one sample per frame.
+        let view = if video { "VideoStream" } else { "EncodedImage" };
+        assert_eq!(
+            times(&by_frame, "endoscope/image", view).len(),
+            40,
+            "video {video}"
+        );
+    }
+}
+
 /// A copy of the checkout's models with another normalisation in both cards (the mock's
 /// outputs depend on its normalised input): model pair B.
 fn models_b(dir: &Path) -> PathBuf {

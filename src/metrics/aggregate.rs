@@ -181,6 +181,17 @@ pub struct WorstFrame {
     pub value: f64,
 }
 
+/// The order of [`worst_k`] on `(value, frame)` pairs: the worse value first (larger, or smaller
+/// for IoU), then the earlier frame.
+pub fn severity_order(metric: Metric, a: (f64, u64), b: (f64, u64)) -> std::cmp::Ordering {
+    let by_value = if metric.higher_is_worse() {
+        b.0.total_cmp(&a.0)
+    } else {
+        a.0.total_cmp(&b.0)
+    };
+    by_value.then(a.1.cmp(&b.1))
+}
+
 /// The `k` worst frames by `metric` (largest first, or smallest first for IoU), earlier frames
 /// first on a tie. Frames without the metric or with a non-finite value are left out.
 pub fn worst_k(records: &[FrameRecord], metric: Metric, k: usize) -> Vec<WorstFrame> {
@@ -188,14 +199,7 @@ pub fn worst_k(records: &[FrameRecord], metric: Metric, k: usize) -> Vec<WorstFr
         .iter()
         .filter_map(|r| metric.of(r).filter(|x| x.is_finite()).map(|x| (x, r)))
         .collect();
-    v.sort_by(|a, b| {
-        let by_value = if metric.higher_is_worse() {
-            b.0.total_cmp(&a.0)
-        } else {
-            a.0.total_cmp(&b.0)
-        };
-        by_value.then(a.1.frame.cmp(&b.1.frame))
-    });
+    v.sort_by(|a, b| severity_order(metric, (a.0, a.1.frame), (b.0, b.1.frame)));
     v.into_iter()
         .take(k)
         .map(|(value, r)| WorstFrame {

@@ -10,8 +10,8 @@ mod confidence;
 mod trajectory;
 
 pub use aggregate::{
-    ClipSummary, FrameRecord, Metric, RunSummary, Summary, WorstFrame, percentile, summarize,
-    summarize_metrics, worst_k,
+    ClipSummary, FrameRecord, Metric, RunSummary, Summary, WorstFrame, percentile, severity_order,
+    summarize, summarize_metrics, worst_k,
 };
 pub use confidence::{ConfidenceErrors, IOU_THRESHOLD, confidence_errors};
 pub use trajectory::{

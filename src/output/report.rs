@@ -229,6 +229,11 @@ impl Report {
 /// How many worst frames per metric the summary lists.
 pub const WORST_K: usize = 5;
 
+/// The metrics whose worst frames the summary lists: the paper's six.
+pub fn worst_metrics() -> &'static [Metric] {
+    &TABLE_METRICS[..6]
+}
+
 /// One of the worst frames of a metric, with its time.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorstAt {
@@ -247,7 +252,7 @@ pub fn worst_frames(frames: &[FrameReport], k: usize) -> BTreeMap<Metric, Vec<Wo
             .binary_search_by_key(&frame, |f| f.record.frame)
             .map_or(0, |i| frames[i].log_time_ns)
     };
-    TABLE_METRICS[..6]
+    worst_metrics()
         .iter()
         .map(|&m| {
             let worst = worst_k(&records, m, k)
@@ -680,7 +685,9 @@ pub fn markdown_summary(report: &Report) -> String {
     if !report.worst_frames.is_empty() {
         let _ = writeln!(
             md,
-            "\n## Worst frames\n\nClick a row of the *Worst frames* view to go to its frame.\n"
+            "\n## Worst frames\n\nClick a row of the *Worst frames* view to go to its frame, or pick \
+             the `worst` timeline and step through it: each step shows one of these frames with \
+             its overlays, metric by metric, worst first.\n"
         );
         for (m, worst) in &report.worst_frames {
             let list: Vec<String> = worst

@@ -5,9 +5,10 @@ archetype, the images' decoded sizes, the transforms' scales, the blueprint's vi
 
 Prints one JSON object:
 * `rows`: entity -> archetype -> the `--timeline` values of its non-static rows that hold data of
-  that archetype (`Clear` rows are listed as `Clear`), in file order;
+  that archetype (`Clear` rows are listed as `Clear`), in file order; rows not on `--timeline`
+  are left out (as the viewer shows nothing of them there);
 * `static`: the entities with static data;
-* `image_sizes`: entity -> frame -> [width, height] of every `EncodedImage` (decoded with PIL) or
+* `image_sizes`: entity -> time -> [width, height] of every `EncodedImage` (decoded with PIL) or
   `Image` (its format) row;
 * `scales`: entity -> frame -> the `Transform3D` scale [x, y, z];
 * `pixels`: for each `--pixels` entity, frame -> [mean, standard deviation] of the decoded image's
@@ -101,12 +102,14 @@ def main():
         times = timeline_values(batch, args.timeline)
         for a in archetypes:
             mask = not_null(batch, [n for n in names if n.startswith(a + ":")])
-            rows[entity][a].extend(t for t, keep in zip(times, mask) if keep)
+            rows[entity][a].extend(t for t, keep in zip(times, mask) if keep and t is not None)
         if "TextLog:level" in names:
             for level in batch.column("TextLog:level").to_pylist():
                 if level:
                     levels[entity][level[0]] += 1
         for i, t in enumerate(times):
+            if t is None:
+                continue
             key = str(t)
             if "EncodedImage:blob" in names and batch.column("EncodedImage:blob")[i].is_valid:
                 img = decode_image(batch, i)

@@ -455,31 +455,44 @@ pub fn episode(rec: &RecordingStream, ep: &Episode) -> Result<()> {
     Ok(())
 }
 
+/// The steps of the `worst` timeline: every listed frame, metric by metric, worst first, as
+/// `(step, metric, rank from 0, frame)`.
+pub fn worst_steps(
+    worst: &BTreeMap<Metric, Vec<WorstAt>>,
+) -> impl Iterator<Item = (i64, Metric, usize, &WorstAt)> {
+    worst
+        .iter()
+        .flat_map(|(m, frames)| {
+            frames
+                .iter()
+                .enumerate()
+                .map(move |(rank, w)| (*m, rank, w))
+        })
+        .enumerate()
+        .map(|(step, (m, rank, w))| (step as i64, m, rank, w))
+}
+
 /// The worst frames of each metric: one row each at its frame, ranked by severity on the
-/// `worst` timeline (metric by metric). Leaves the stream's time at the last row.
+/// `worst` timeline. Leaves the stream's time at the last row.
 pub fn worst_frames(rec: &RecordingStream, worst: &BTreeMap<Metric, Vec<WorstAt>>) -> Result<()> {
-    let mut step = 0i64;
-    for (metric, frames) in worst {
-        for (rank, w) in frames.iter().enumerate() {
-            set_frame_time(rec, w.frame, w.log_time_ns);
-            rec.set_time_sequence(layout::WORST_TIMELINE, step);
-            step += 1;
-            rec.log(
-                layout::WORST,
-                &rerun::TextLog::new(format!(
-                    "{} #{}: {:.3} at frame {}{}",
-                    report::header(*metric),
-                    rank + 1,
-                    w.value,
-                    w.frame,
-                    w.clip
-                        .as_ref()
-                        .map_or_else(String::new, |c| format!(" ({c})"))
-                ))
-                .with_level(TextLogLevel::INFO),
-            )
-            .map_err(rerun_err)?;
-        }
+    for (step, metric, rank, w) in worst_steps(worst) {
+        set_frame_time(rec, w.frame, w.log_time_ns);
+        rec.set_time_sequence(layout::WORST_TIMELINE, step);
+        rec.log(
+            layout::WORST,
+            &rerun::TextLog::new(format!(
+                "{} #{}: {:.3} at frame {}{}",
+                report::header(metric),
+                rank + 1,
+                w.value,
+                w.frame,
+                w.clip
+                    .as_ref()
+                    .map_or_else(String::new, |c| format!(" ({c})"))
+            ))
+            .with_level(TextLogLevel::INFO),
+        )
+        .map_err(rerun_err)?;
     }
     rec.disable_timeline(layout::WORST_TIMELINE);
     Ok(())

@@ -1,7 +1,7 @@
 //! Rerun output: the recording layout of DESIGN §8 (`layout`: every entity path), its blueprints,
 //! the per-entity loggers, the destinations (an `.rrd` written atomically, a spawned viewer, a
-//! running one), the replay's sink with `--split`, the endoscope view as video (`video`), and the
-//! robustness recording.
+//! running one), the replay's sink with `--split`, the endoscope view as video (`video`), the worst frames'
+//! views on the `worst` timeline (`worst`), and the robustness recording.
 
 mod blueprint;
 mod destination;
@@ -10,6 +10,7 @@ pub mod layout;
 mod robustness;
 mod sink;
 mod video;
+mod worst;
 
 pub use destination::Destination;
 pub use entities::Jpeg;

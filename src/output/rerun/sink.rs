@@ -6,15 +6,18 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use rerun::RecordingStream;
+
 use super::destination::{Destination, Stream};
 use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
 use super::video::{SegmentVideo, VideoOutput};
+use super::worst::WorstViews;
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
 use crate::metrics::Metric;
 use crate::output::file_name;
-use crate::output::report::WorstAt;
+use crate::output::report::{self, WorstAt};
 use crate::pipeline::{DEFAULT_EPISODE_GAP_S, EpisodeTracker, FrameResult};
 
 /// How `--split` cuts a run into several recordings.
@@ -194,6 +197,8 @@ pub struct RerunSink {
     logged_frames: u64,
     /// The frames' events joined into the episodes the event log lists.
     episodes: EpisodeTracker,
+    /// The worst frames so far, with their views.
+    worst: WorstViews,
 }
 
 /// `OUT.rrd` + `key` → `OUT-key.rrd` (the key made a safe file name), or `OUT-key-2.rrd`, ...
@@ -241,6 +246,7 @@ impl RerunSink {
         };
         Ok(RerunSink {
             episodes: EpisodeTracker::new(opts.episode_gap_s),
+            worst: WorstViews::new(report::WORST_K, report::worst_metrics()),
             trajectory_inputs: opts
                 .log_inputs
                 .map_or_else(Vec::new, layout::trajectory_inputs),
@@ -343,7 +349,20 @@ impl RerunSink {
         // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for it
         // now and then keeps memory flat however long the recording is.
         let flush = if views {
-            self.log_views(r, image)?;
+            let Segment { stream, shown, .. } = &mut self.current;
+            log_views(
+                &stream.rec,
+                shown,
+                &self.opts,
+                &self.trajectory_inputs,
+                r,
+                image,
+            )?;
+            for (side, joints) in [("left", &r.joints_left), ("right", &r.joints_right)] {
+                if let Some(j) = joints {
+                    entities::joints(&stream.rec, side, j)?;
+                }
+            }
             self.logged_frames += 1;
             self.logged_frames.is_multiple_of(FLUSH_EVERY_FRAMES)
         } else if self.current.video.is_video() {
@@ -364,6 +383,7 @@ impl RerunSink {
             entities::metrics(&s.rec, r)?;
             entities::deltas(&s.rec, r)?;
         }
+        self.worst.push(r, self.opts.log_scale)?;
         // The episodes this frame closes, each at its start; then back to this frame's time.
         let closed = self.episodes.push(r);
         if !closed.is_empty() {
@@ -377,64 +397,33 @@ impl RerunSink {
         Ok(())
     }
 
-    /// The views of a logged frame, each entity logged or cleared.
-    fn log_views(&mut self, r: &FrameResult, image: Option<FrameImage>) -> Result<()> {
-        let Segment { stream, shown, .. } = &mut self.current;
-        let rec = &stream.rec;
-        let paths = FramePaths {
-            image: layout::IMAGE,
-            confidence: layout::CONFIDENCE_PREDICTED,
-            trajectory_predicted: layout::TRAJECTORY_PREDICTED,
-            trajectory_gt: layout::TRAJECTORY_GT,
-        };
-        entities::frame_views(rec, shown, &paths, r, image, self.opts.overlay_opacity)?;
-        if self.opts.compare {
-            entities::compare_views(rec, shown, r, self.opts.overlay_opacity)?;
+    /// Each worst frame's views again at its step of the `worst` timeline (and on no other
+    /// timeline), in the recording, or with `--split` in the index: stepping through that
+    /// timeline shows the frames in order of severity.
+    fn log_worst_views(&self, worst: &BTreeMap<Metric, Vec<WorstAt>>) -> Result<()> {
+        let rec = &self.index.as_ref().unwrap_or(&self.current.stream).rec;
+        rec.reset_time();
+        for (step, _, _, w) in entities::worst_steps(worst) {
+            let Some(kept) = self.worst.get(w.frame) else {
+                continue;
+            };
+            rec.set_time_sequence(layout::WORST_TIMELINE, step);
+            log_views(
+                rec,
+                &mut Shown::default(),
+                &self.opts,
+                &self.trajectory_inputs,
+                &kept.result,
+                kept.image.clone(),
+            )?;
         }
-        let frame_px = [r.width, r.height];
-        shown.log_or_clear(
-            rec,
-            layout::CONFIDENCE_GT,
-            r.gt_map.as_ref(),
-            |rec, p, gt| {
-                entities::overlay(
-                    rec,
-                    p,
-                    &gt.values,
-                    1.0,
-                    [gt.width, gt.height],
-                    frame_px,
-                    self.opts.overlay_opacity,
-                )
-            },
-        )?;
-        shown.log_or_clear(
-            rec,
-            layout::SAFETY_MARGIN,
-            r.annotation.as_ref(),
-            |rec, p, ann| entities::safety_margins(rec, p, &ann.safety_margins),
-        )?;
-        for (path, tip, label, rgb) in [
-            (layout::TIP_LEFT, r.tip_left_px, "grasper", GRASPER_RGB),
-            (layout::TIP_RIGHT, r.tip_right_px, "knife", KNIFE_RGB),
-        ] {
-            shown.log_or_clear(rec, path, tip, |rec, p, tip| {
-                entities::tip(rec, p, tip, label, rgb)
-            })?;
-        }
-        for (side, joints) in [("left", &r.joints_left), ("right", &r.joints_right)] {
-            if let Some(j) = joints {
-                entities::joints(rec, side, j)?;
-            }
-        }
-        if self.opts.log_inputs.is_some() {
-            entities::inputs(rec, shown, &self.trajectory_inputs, r.inputs.as_ref())?;
-        }
+        rec.disable_timeline(layout::WORST_TIMELINE);
         Ok(())
     }
 
-    /// Logs the recording's problems, the episodes still open, the worst frames, the run's
-    /// summary (static), and closes every stream. Returns the files written.
+    /// Logs the recording's problems, the episodes still open, the worst frames (their rows, and
+    /// their views on the `worst` timeline), the run's summary (static), and closes every
+    /// stream. Returns the files written.
     pub fn finish(
         mut self,
         summary_markdown: &str,
@@ -457,6 +446,7 @@ impl RerunSink {
                 )
                 .map_err(rerun_err)?;
         }
+        self.log_worst_views(worst)?;
         let mut written = std::mem::take(&mut self.written);
         written.extend(self.current.stream.finish()?);
         if let Some(index) = self.index {
@@ -464,6 +454,63 @@ impl RerunSink {
         }
         Ok(written)
     }
+}
+
+/// The views of a logged frame, each entity logged or cleared: the frame, both models' overlays
+/// and trajectories, the ground truth, the margin, the tips and (when logged) the model inputs.
+fn log_views(
+    rec: &RecordingStream,
+    shown: &mut Shown,
+    opts: &RerunOptions,
+    trajectory_inputs: &[String],
+    r: &FrameResult,
+    image: Option<FrameImage>,
+) -> Result<()> {
+    let paths = FramePaths {
+        image: layout::IMAGE,
+        confidence: layout::CONFIDENCE_PREDICTED,
+        trajectory_predicted: layout::TRAJECTORY_PREDICTED,
+        trajectory_gt: layout::TRAJECTORY_GT,
+    };
+    entities::frame_views(rec, shown, &paths, r, image, opts.overlay_opacity)?;
+    if opts.compare {
+        entities::compare_views(rec, shown, r, opts.overlay_opacity)?;
+    }
+    let frame_px = [r.width, r.height];
+    shown.log_or_clear(
+        rec,
+        layout::CONFIDENCE_GT,
+        r.gt_map.as_ref(),
+        |rec, p, gt| {
+            entities::overlay(
+                rec,
+                p,
+                &gt.values,
+                1.0,
+                [gt.width, gt.height],
+                frame_px,
+                opts.overlay_opacity,
+            )
+        },
+    )?;
+    shown.log_or_clear(
+        rec,
+        layout::SAFETY_MARGIN,
+        r.annotation.as_ref(),
+        |rec, p, ann| entities::safety_margins(rec, p, &ann.safety_margins),
+    )?;
+    for (path, tip, label, rgb) in [
+        (layout::TIP_LEFT, r.tip_left_px, "grasper", GRASPER_RGB),
+        (layout::TIP_RIGHT, r.tip_right_px, "knife", KNIFE_RGB),
+    ] {
+        shown.log_or_clear(rec, path, tip, |rec, p, tip| {
+            entities::tip(rec, p, tip, label, rgb)
+        })?;
+    }
+    if opts.log_inputs.is_some() {
+        entities::inputs(rec, shown, trajectory_inputs, r.inputs.as_ref())?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
