@@ -870,9 +870,13 @@ fn robustness_rrd_holds_every_condition_on_every_annotated_frame() {
     for cond in &conditions {
         assert!(origins.contains(&cond.as_str()), "{cond}: {origins:?}");
     }
-    let by_severity = |name: &str| -> usize {
+    let on_severity: Value = serde_json::from_str(&common::python_script(
+        "rrd_contents.py",
+        &[rrd.as_os_str(), "--timeline".as_ref(), "severity".as_ref()],
+    ))
+    .unwrap();
+    for name in ["fog", "contrast"] {
         let path = format!("robustness/mae/{name}");
-        c["rows"][&path]["Scalars"].as_array().map_or(0, Vec::len)
-    };
-    assert_eq!((by_severity("fog"), by_severity("contrast")), (2, 2));
+        assert_eq!(rows(&on_severity, &path, "Scalars"), [1, 5], "{path}");
+    }
 }

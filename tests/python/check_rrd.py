@@ -119,10 +119,14 @@ def describe_diff(want, got, limit=8):
 
 
 def entity_batches(chunks, entity):
-    """The record batches of the non-static chunks of `entity`."""
+    """The record batches of the non-static chunks of `entity` on the frame timeline. The copies of
+    the worst frames' views logged on the `worst` timeline alone are left out (tests/review.rs
+    checks them)."""
     for c in chunks:
         if strip(c.entity_path) == entity and not c.is_static:
-            yield c.to_record_batch()
+            batch = c.to_record_batch()
+            if "frame" in batch.schema.names or "worst" not in batch.schema.names:
+                yield batch
 
 
 def raw_rows(chunks, entity, timeline, archetypes):
@@ -230,7 +234,9 @@ def main():
     present = set(entities)
     missing = [e for e in required if e not in present and not allowed(e)]
     if args.index:
-        views = [e for e in entities if e.startswith(VIEW_PREFIXES)]
+        # Views on the frame timeline; the worst frames' views are there on the `worst` timeline.
+        views = [e for e in entities if e.startswith(VIEW_PREFIXES)
+                 and any(True for _ in entity_batches(chunks, e))]
         if views:
             failures.append(f"the index holds views: {views[:8]}")
     for prefix in [] if args.index else KINEMATICS_PREFIXES:
