@@ -283,17 +283,12 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
     let mut image_of_frame = Value::Null;
     for video in [false, true] {
         let rec = dir.path().join(format!("synth-{video}.mcap"));
-        run_ok(
-            bin()
-                .arg("synth")
-                .arg("-o")
-                .arg(&rec)
-                .args([
-                    "--frames", "40", "--fps", "10", "--size", "160x128", "--seed", "9",
-                ])
-                .args(["--annotate-every", "1"])
-                .args(if video { &["--video", "h264"][..] } else { &[] }),
-        );
+        let mut args = vec!["--frames", "40", "--fps", "10", "--seed", "9"];
+        args.extend(["--annotate-every", "1"]);
+        if video {
+            args.extend(["--video", "h264"]);
+        }
+        common::synth(&rec, &args);
         let rrd = dir.path().join(format!("out-{video}.rrd"));
         run_ok(
             bin()

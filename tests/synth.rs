@@ -70,23 +70,24 @@ fn the_file_does_not_depend_on_the_number_of_workers() {
 fn a_fixed_seed_still_gives_the_recording_of_the_grid_renderer() {
     // The bug: an unintended change of the frames (a change of the renderer, the surface grid or
     // the JPEG encoder) or of the order of the messages. The hashes were computed with the grid
-    // renderer and jpeg-encoder JPEGs of branch synth-speed (issue #12 item 5; the commit that
-    // added this test): `synth -o X --frames 24 --fps 2 --size 320x256 --seed 7 --encoding E`.
+    // renderer and jpeg-encoder JPEGs (issue #12 item 5), re-pinned when the bend threshold went
+    // from 0.03 to 0.1 and the boundary was tabulated per frame:
+    // `synth -o X --frames 24 --fps 2 --size 320x256 --seed 7 --encoding E`.
     // (They replace the per-pixel renderer's hashes of main at bcc5c42: the frames changed on
     // purpose; how far they may change is the PSNR test below.)
     let dir = tempfile::tempdir().unwrap();
     for (encoding, want) in [
         (
             "protobuf",
-            "0a0feebb4a633d95a907fb9552ad793c993cf21d3bb87629e3c2f0f4000dac8a",
+            "245be635ddd371dbc5776958e67b1104970f1b3b8b2e0e0f9d64401cf2ee0ab4",
         ),
         (
             "json",
-            "396fed19ec6810a3f87178f34bdb8273581db837c33b1375c6979d597bbeda57",
+            "a91fa10dc90e3483c638932d2b1b856112738a57e643d0ed55ad24630bade707",
         ),
         (
             "ros2",
-            "154bdda4379daf4e46c444b6f48be206017e57845d1cca7c5ab22c8cbd80f299",
+            "4d806be081b02f1f922970d93d6514cda1382cc0fae70848004c3e44b78a6a35",
         ),
     ] {
         let path = dir.path().join(format!("{encoding}.mcap"));
@@ -141,9 +142,11 @@ fn the_grid_renderer_looks_like_the_per_pixel_renderer() {
         duration_s: 12.0,
     });
     let (_, got) = render_frame(&scene, 6.0);
+    // 51.7 dB with the grid renderer; 42.5 dB when no block is computed at every pixel (the
+    // surface interpolated across the cut line, the layer edges and the vessels): 48 catches that.
     let db = psnr(&got, &want);
     assert!(
-        db >= 35.0,
+        db >= 48.0,
         "the middle frame is {db:.1} dB from the old renderer's"
     );
 }

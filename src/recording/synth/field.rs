@@ -38,12 +38,22 @@ impl Field {
         let height = (size_px[1] / cell_px).ceil() as usize + 2;
         let freq = cell_px / feature_px;
         let mut values = vec![0.0f32; width * height];
-        let mut fill = |f: &dyn Fn(f64, f64) -> f64| {
-            for (j, row) in values.chunks_mut(width).enumerate() {
-                for (i, v) in row.iter_mut().enumerate() {
-                    *v = f(i as f64 * freq, j as f64 * freq) as f32;
+        // Bands of rows filled on every core (each value depends on its place only).
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let band_rows = height.div_ceil(threads).max(1);
+        let mut fill = |f: &(dyn Fn(f64, f64) -> f64 + Sync)| {
+            std::thread::scope(|scope| {
+                for (b, band) in values.chunks_mut(band_rows * width).enumerate() {
+                    scope.spawn(move || {
+                        for (r, row) in band.chunks_mut(width).enumerate() {
+                            let j = b * band_rows + r;
+                            for (i, v) in row.iter_mut().enumerate() {
+                                *v = f(i as f64 * freq, j as f64 * freq) as f32;
+                            }
+                        }
+                    });
                 }
-            }
+            });
         };
         match pattern {
             Pattern::Fbm { octaves } => {

@@ -5,7 +5,7 @@
 //! in x and y and interpolated between, except in the blocks at a corner of which the surface bends by
 //! more than [`BEND_WITHIN`] (the cut line, the layer edges, vessels, highlight rims), which are
 //! computed at every pixel. The instruments, their shadows, the light they get and the lens edge are drawn at
-//! every pixel.
+//! every pixel. The cut's boundary curve is tabulated once per frame.
 
 use image::RgbImage;
 
@@ -44,10 +44,17 @@ fn scale(a: Rgb, k: f64) -> Rgb {
 /// The tissue colour at a tissue point (before light and instruments), `mottle` the mottle field
 /// there. A layer that a mix gives weight exactly 0 is not computed: `mix(a, b, 0.0)` is `a`,
 /// bit for bit, so the frame is the same as if it were.
-fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64, mottle: f64) -> Rgb {
+fn tissue(
+    clip: &Clip,
+    boundary: &BoundaryTable,
+    state: &SceneState,
+    q: [f64; 2],
+    h: f64,
+    mottle: f64,
+) -> Rgb {
     let f = &clip.fields;
     let c = clip.to_clip(q);
-    let d = clip.distance_to_boundary(c);
+    let d = boundary.distance(clip, c);
     // Vessels: the zero crossings of smooth noise form a continuous branching network.
     let vessels = f64::from(f.vessels.sample(q)).abs();
     let vessel_w = smoothstep(0.035, 0.012, vessels);
@@ -115,6 +122,49 @@ fn tissue(clip: &Clip, state: &SceneState, q: [f64; 2], h: f64, mottle: f64) -> 
     }
 
     mix(mucosa, colour, pocket)
+}
+
+/// The clip's boundary (`v` and slope at `u`) tabulated at every pixel of `u` that the frame
+/// covers, interpolated between: one sine and cosine per pixel of `u` instead of per pixel of the
+/// frame (the boundary's wavelength is hundreds of pixels, so it is off by far less than 1e-3 px).
+struct BoundaryTable {
+    u0: f64,
+    at: Vec<(f64, f64)>,
+}
+
+impl BoundaryTable {
+    /// For the tissue points of image pixels in `[0, w] x [0, h]` (plus `margin` pixels).
+    fn new(clip: &Clip, tissue_from_image: &Affine, w: f64, h: f64, margin: f64) -> BoundaryTable {
+        let us = [
+            [-margin, -margin],
+            [w + margin, -margin],
+            [-margin, h + margin],
+            [w + margin, h + margin],
+        ]
+        .map(|p| clip.to_clip(tissue_from_image.apply(p))[0]);
+        let lo = us.iter().copied().fold(f64::INFINITY, f64::min).floor() - 1.0;
+        let hi = us.iter().copied().fold(f64::NEG_INFINITY, f64::max).ceil() + 1.0;
+        let n = ((hi - lo).max(0.0) as usize + 2).min(1 << 20);
+        BoundaryTable {
+            u0: lo,
+            at: (0..n).map(|i| clip.boundary(lo + i as f64)).collect(),
+        }
+    }
+
+    /// [`Clip::distance_to_boundary`] from the table (exact outside it).
+    #[inline]
+    fn distance(&self, clip: &Clip, c: [f64; 2]) -> f64 {
+        let x = c[0] - self.u0;
+        let i = x as usize;
+        let (vb, slope) = match (x >= 0.0, self.at.get(i), self.at.get(i + 1)) {
+            (true, Some(a), Some(b)) => {
+                let t = x - i as f64;
+                (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
+            }
+            _ => clip.boundary(c[0]),
+        };
+        (c[1] - vb) / (1.0 + slope * slope).sqrt()
+    }
 }
 
 /// An instrument's outline in one frame: a tapered shaft, a thin tip part, optional jaws.
@@ -191,6 +241,14 @@ impl Shape {
             let (xa, xb) = (e[0] + s0 * (t[0] - e[0]), e[0] + s1 * (t[0] - e[0]));
             lo = xa.min(xb) - r;
             hi = xa.max(xb) + r;
+            // ... and within `r` of the axis's line: a band `r * len / |dy|` either side of where
+            // the line crosses the row (tighter than the above for a slanted shaft).
+            if dy.abs() >= 1e-9 {
+                let x_line = e[0] + (y - e[1]) * (t[0] - e[0]) / dy;
+                let half = r * self.len / dy.abs();
+                lo = lo.max(x_line - half);
+                hi = hi.min(x_line + half);
+            }
         }
         if let Some((_, jaw_len)) = self.jaws {
             let rj = jaw_len + self.radius_tip + 2.0;
@@ -262,22 +320,27 @@ type Surface = [f64; 5];
 
 /// Largest second difference of the surface grid (any component, along x or y, over 2 pixels) at
 /// the corners of a 2x2 block that is interpolated; a block where the surface bends more is
-/// computed at every pixel. Interpolating halfway is then off by about an eighth of it: 0.03 keeps
-/// that near 1/255 of full scale.
-pub const BEND_WITHIN: f64 = 0.03;
+/// computed at every pixel. Interpolating halfway is then off by about an eighth of it: 0.1 keeps
+/// that near 3/255 of full scale, below what the JPEG at quality 75 changes. Measured against
+/// every pixel computed (1300x1024, seed 12, t = 0.5, 3, 5.5 s): 54.6-56.3 dB PSNR, 99.9% of
+/// the values within 3-5 levels (0.03 gave 58.5-59.5 dB and cost ~20% more time).
+pub const BEND_WITHIN: f64 = 0.1;
 
 /// Renders the frame at `state` into `image` (its size is the scene's) on this thread: frames
 /// are rendered in parallel, one per worker.
 pub fn render(scene: &Scene, state: &SceneState, image: &mut RgbImage) {
     let (w, hh) = (image.width() as usize, image.height() as usize);
     let h = f64::from(scene.config.height);
+    let (clip, tissue_from_image) = (&scene.clips[state.clip], state.image_from_tissue.inverse());
+    let w_px = f64::from(scene.config.width);
     let frame = Frame {
         state,
-        clip: &scene.clips[state.clip],
-        tissue_from_image: state.image_from_tissue.inverse(),
+        clip,
+        boundary: BoundaryTable::new(clip, &tissue_from_image, w_px, h, 8.0),
+        tissue_from_image,
         knife: Shape::new(&state.knife, SHEATH, ELECTRODE, 0.035 * h),
         grasper: Shape::new(&state.grasper, STEEL, STEEL, 0.0),
-        w: f64::from(scene.config.width),
+        w: w_px,
         h,
     };
     // The surface at every `step`-th pixel in x and y, to a grid point at or past the last pixel.
@@ -323,6 +386,7 @@ struct Grid<'a> {
 struct Frame<'a> {
     state: &'a SceneState,
     clip: &'a Clip,
+    boundary: BoundaryTable,
     tissue_from_image: Affine,
     knife: Shape,
     grasper: Shape,
@@ -350,7 +414,7 @@ impl Frame<'_> {
         let q = self.tissue_from_image.apply(p);
         let f = &clip.fields;
         let mottle = f.mottle.sample(q);
-        let colour = tissue(clip, state, q, h, f64::from(mottle));
+        let colour = tissue(clip, &self.boundary, state, q, h, f64::from(mottle));
         let light = self.light(p[0], light_y);
         // Relief: light from the lens over the mottled surface, and wet specular highlights.
         let relief = f64::from(f.mottle.sample([q[0] + 0.02 * h, q[1] + 0.02 * h]) - mottle);
@@ -418,29 +482,42 @@ fn render_row(frame: &Frame<'_>, grid: &Grid<'_>, y: usize, row: &mut [u8]) {
     let exact: Vec<bool> = (0..gw - 1)
         .map(|i| bent_top[i] || bent_top[i + 1] || bent_bottom[i] || bent_bottom[i + 1])
         .collect();
+    // The surface interpolated down to this row at every grid column: a pixel then only
+    // interpolates across.
+    let at_row: Vec<Surface> = top
+        .iter()
+        .zip(bottom)
+        .map(|(a, c)| std::array::from_fn(|k| a[k] + (c[k] - a[k]) * wy))
+        .collect();
+    // The pixel's block (`i`) and place in it (`k`), counted rather than divided.
+    let (mut i, mut k) = (0usize, 0usize);
+    let per_step = 1.0 / step as f64;
     for (x, out) in row.chunks_exact_mut(3).enumerate() {
+        if k == step {
+            (i, k) = (i + 1, 0);
+        }
+        // (A power of two: `k / step` exactly.)
+        let wx = k as f64 * per_step;
+        k += 1;
         let p = [x as f64 + 0.5, py];
         // The endoscope's rounded-rectangle field of view.
         let dx = (corner - p[0]).max(p[0] - (w - corner)).max(0.0);
-        let outside = (dx * dx + dy * dy).sqrt() - corner;
+        let outside = if dx == 0.0 && dy == 0.0 {
+            -corner
+        } else {
+            (dx * dx + dy * dy).sqrt() - corner
+        };
         if outside > 1.0 {
             out.copy_from_slice(&[0, 0, 0]);
             continue;
         }
-        let (i, wx) = (x / step, (x % step) as f64 / step as f64);
         let s: Surface = if wx == 0.0 && wy == 0.0 {
             top[i]
         } else if exact[i] {
             frame.surface(p, light_y)
         } else {
-            let (a, b, c, d) = (&top[i], &top[i + 1], &bottom[i], &bottom[i + 1]);
-            let mut s = [0.0; 5];
-            for k in 0..5 {
-                let upper = a[k] + (b[k] - a[k]) * wx;
-                let lower = c[k] + (d[k] - c[k]) * wx;
-                s[k] = upper + (lower - upper) * wy;
-            }
-            s
+            let (left, right) = (&at_row[i], &at_row[i + 1]);
+            std::array::from_fn(|k| left[k] + (right[k] - left[k]) * wx)
         };
         // Instruments' shadows on the tissue, then the instruments.
         let behind = [p[0] - shadow_offset[0], behind_y];
@@ -469,7 +546,12 @@ fn render_row(frame: &Frame<'_>, grid: &Grid<'_>, y: usize, row: &mut [u8]) {
         if s[4] != 0.0 {
             colour = mix(colour, SMOKE, s[4]);
         }
-        let edge = smoothstep(1.0, -2.0, outside);
+        // (`smoothstep(1, -2, x)` is exactly 1 from x = -2 in.)
+        let edge = if outside <= -2.0 {
+            1.0
+        } else {
+            smoothstep(1.0, -2.0, outside)
+        };
         for (o, c) in out.iter_mut().zip(colour) {
             *o = (c * edge * 255.0).clamp(0.0, 255.0) as u8;
         }
