@@ -151,19 +151,19 @@ impl BoundaryTable {
         }
     }
 
-    /// [`Clip::distance_to_boundary`] from the table (exact outside it).
+    /// [`Clip::distance_to_boundary`] with the boundary from the table (exact outside it).
     #[inline]
     fn distance(&self, clip: &Clip, c: [f64; 2]) -> f64 {
         let x = c[0] - self.u0;
         let i = x as usize;
-        let (vb, slope) = match (x >= 0.0, self.at.get(i), self.at.get(i + 1)) {
+        let at_u = match (x >= 0.0, self.at.get(i), self.at.get(i + 1)) {
             (true, Some(a), Some(b)) => {
                 let t = x - i as f64;
                 (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
             }
             _ => clip.boundary(c[0]),
         };
-        (c[1] - vb) / (1.0 + slope * slope).sqrt()
+        Clip::distance_to_boundary(c, at_u)
     }
 }
 

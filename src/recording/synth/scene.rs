@@ -161,10 +161,11 @@ impl Clip {
         )
     }
 
-    /// Signed distance (approximately) from clip point `c` to the boundary; positive on the muscle side.
+    /// Signed distance (approximately) from clip point `c` to the boundary; positive on the muscle
+    /// side. `at_u` is [`Clip::boundary`] at `c`'s u (or a close approximation of it).
     #[inline]
-    pub fn distance_to_boundary(&self, c: [f64; 2]) -> f64 {
-        let (vb, slope) = self.boundary(c[0]);
+    pub fn distance_to_boundary(c: [f64; 2], at_u: (f64, f64)) -> f64 {
+        let (vb, slope) = at_u;
         (c[1] - vb) / (1.0 + slope * slope).sqrt()
     }
 
