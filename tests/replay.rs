@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{bin, metrics_of, python, repo_root, run_ok};
+use common::{bin, metrics_of, python, repo_root, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
 use serde_json::Value;
 
 fn demo() -> PathBuf {
@@ -43,27 +43,6 @@ fn check_rrd_with(rrd: &Path, report: &Path, extra: &[&str]) -> Value {
         String::from_utf8_lossy(&out.stdout)
     );
     serde_json::from_slice(&out.stdout).expect("check_rrd prints JSON")
-}
-
-/// What a recording holds, read by the official rerun-sdk (`rrd_contents.py`): rows per entity
-/// and archetype, image sizes, transform scales, TextLog levels, blueprint views; `pixels`:
-/// the entities whose decoded images' mean and spread to report.
-fn rrd_contents(rrd: &Path, pixels: &[&str]) -> Value {
-    let mut args: Vec<&std::ffi::OsStr> = vec![rrd.as_os_str()];
-    for p in pixels {
-        args.extend([std::ffi::OsStr::new("--pixels"), std::ffi::OsStr::new(p)]);
-    }
-    serde_json::from_str(&common::python_script("rrd_contents.py", &args))
-        .expect("rrd_contents prints JSON")
-}
-
-/// The frames of an entity's rows of one archetype (empty when it has none).
-fn rows(contents: &Value, entity: &str, archetype: &str) -> Vec<u64> {
-    contents["rows"][entity][archetype]
-        .as_array()
-        .map_or_else(Vec::new, |a| {
-            a.iter().map(|v| v.as_u64().unwrap()).collect()
-        })
 }
 
 /// The frames of the report, with their index.
@@ -127,8 +106,12 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
         ("endoscope/safety_margin", "LineStrips2D"),
         ("endoscope/trajectory/ground_truth", "LineStrips2D"),
     ] {
-        assert_eq!(rows(&contents, entity, archetype), annotated, "{entity}");
-        assert_eq!(rows(&contents, entity, "Clear"), cleared, "{entity}");
+        assert_eq!(
+            rrd_rows(&contents, entity, archetype),
+            annotated,
+            "{entity}"
+        );
+        assert_eq!(rrd_rows(&contents, entity, "Clear"), cleared, "{entity}");
     }
     // Levels by type (the bug: levels from strings): no frame failed, so every event is a
     // warning; the log holds one row per episode (the bug: one per frame).
@@ -658,7 +641,7 @@ fn log_inputs_names_the_input_views_from_the_trajectory_card() {
         ),
     ];
     for (entity, size) in inputs {
-        assert_eq!(rows(&c, entity, "Image"), frames, "{entity}");
+        assert_eq!(rrd_rows(&c, entity, "Image"), frames, "{entity}");
         for (frame, got) in c["image_sizes"][entity].as_object().unwrap() {
             assert_eq!(got, &serde_json::json!(size), "{entity} at frame {frame}");
         }
@@ -839,7 +822,7 @@ fn robustness_rrd_holds_every_condition_on_every_annotated_frame() {
             ("mae", "Scalars"),
         ] {
             let path = format!("{cond}/{entity}");
-            assert_eq!(rows(&c, &path, archetype), frames, "{path}");
+            assert_eq!(rrd_rows(&c, &path, archetype), frames, "{path}");
         }
         // The frames at half size, drawn at full size.
         for (frame, scale) in c["scales"][format!("{cond}/image")].as_object().unwrap() {
@@ -870,13 +853,9 @@ fn robustness_rrd_holds_every_condition_on_every_annotated_frame() {
     for cond in &conditions {
         assert!(origins.contains(&cond.as_str()), "{cond}: {origins:?}");
     }
-    let on_severity: Value = serde_json::from_str(&common::python_script(
-        "rrd_contents.py",
-        &[rrd.as_os_str(), "--timeline".as_ref(), "severity".as_ref()],
-    ))
-    .unwrap();
+    let on_severity = rrd_contents_on(&rrd, "severity", &[]);
     for name in ["fog", "contrast"] {
         let path = format!("robustness/mae/{name}");
-        assert_eq!(rows(&on_severity, &path, "Scalars"), [1, 5], "{path}");
+        assert_eq!(rrd_rows(&on_severity, &path, "Scalars"), [1, 5], "{path}");
     }
 }

@@ -6,7 +6,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{bin, metrics_of, python_script, run_ok};
+use common::{bin, metrics_of, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
 use esd_replay::recording::codec::{Unsupported, encode};
 use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message};
 use esd_replay::recording::profile::WireEncoding;
@@ -164,8 +164,7 @@ fn low_confidence_runs_become_episodes_with_exact_bounds_in_the_report_and_the_r
     assert_eq!(worst, lowest);
 
     // The .rrd: one TextLog row per episode at its start frame, and the 0/1 curve.
-    let contents: Value =
-        serde_json::from_str(&python_script("rrd_contents.py", &[rrd.as_os_str()])).unwrap();
+    let contents = rrd_contents(&rrd, &[]);
     let episodes = r["events"].as_array().unwrap();
     let mut starts: Vec<u64> = episodes
         .iter()
@@ -252,26 +251,6 @@ fn low_confidence_runs_become_episodes_with_exact_bounds_in_the_report_and_the_r
     assert_eq!(metrics_of(&r0), metrics_of(&r));
 }
 
-/// What `rrd_contents.py` reads of `rrd` on `timeline`, with the pixels of the endoscope view.
-fn contents_on(rrd: &Path, timeline: &str) -> Value {
-    let args = [
-        rrd.as_os_str(),
-        "--timeline".as_ref(),
-        timeline.as_ref(),
-        "--pixels".as_ref(),
-        "endoscope/image".as_ref(),
-    ];
-    serde_json::from_str(&python_script("rrd_contents.py", &args)).unwrap()
-}
-
-fn times(contents: &Value, entity: &str, archetype: &str) -> Vec<u64> {
-    contents["rows"][entity][archetype]
-        .as_array()
-        .map_or_else(Vec::new, |a| {
-            a.iter().map(|v| v.as_u64().unwrap()).collect()
-        })
-}
-
 /// Catches: a `worst` timeline that holds only the *Worst frames* rows (every view empty when a
 /// reviewer steps through it: the bug found by hand in the viewer), views logged at the wrong
 /// step (another frame's image or overlay), a frame's views lost because it left one metric's
@@ -297,10 +276,14 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
                 .args(["--backend", "mock", "--workers", "2", "-o"])
                 .arg(&rrd),
         );
-        let (by_frame, by_step) = (contents_on(&rrd, "frame"), contents_on(&rrd, "worst"));
+        let pixels = ["endoscope/image"];
+        let (by_frame, by_step) = (
+            rrd_contents_on(&rrd, "frame", &pixels),
+            rrd_contents_on(&rrd, "worst", &pixels),
+        );
         // The rows of the Worst-frames log carry both timelines: step -> frame.
-        let frames = times(&by_frame, "worst", "TextLog");
-        let steps = times(&by_step, "worst", "TextLog");
+        let frames = rrd_rows(&by_frame, "worst", "TextLog");
+        let steps = rrd_rows(&by_step, "worst", "TextLog");
         assert_eq!(steps, (0..steps.len() as u64).collect::<Vec<_>>());
         assert!(
             frames.len() >= 20,
@@ -308,7 +291,7 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
         );
         // Every step has the frame, and whatever that frame has of the overlays, the
         // trajectories and the tips on the frame timeline.
-        assert_eq!(times(&by_step, "endoscope/image", "EncodedImage"), steps);
+        assert_eq!(rrd_rows(&by_step, "endoscope/image", "EncodedImage"), steps);
         for (entity, archetype) in [
             ("endoscope/confidence/predicted", "EncodedImage"),
             ("endoscope/confidence/ground_truth", "EncodedImage"),
@@ -316,7 +299,7 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
             ("endoscope/trajectory/ground_truth", "LineStrips2D"),
             ("endoscope/tip/right", "Points2D"),
         ] {
-            let on_frames = times(&by_frame, entity, archetype);
+            let on_frames = rrd_rows(&by_frame, entity, archetype);
             let want: Vec<u64> = steps
                 .iter()
                 .zip(&frames)
@@ -325,7 +308,7 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
                 .collect();
             assert!(want.len() * 2 >= steps.len(), "{entity}: {want:?}");
             assert_eq!(
-                times(&by_step, entity, archetype),
+                rrd_rows(&by_step, entity, archetype),
                 want,
                 "{entity} {archetype} (video {video})"
             );
@@ -351,7 +334,7 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
         // The frame timeline is as before: the video still a VideoStream, one sample per frame.
         let view = if video { "VideoStream" } else { "EncodedImage" };
         assert_eq!(
-            times(&by_frame, "endoscope/image", view).len(),
+            rrd_rows(&by_frame, "endoscope/image", view).len(),
             40,
             "video {video}"
         );
@@ -503,8 +486,7 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
         stdout.contains("A/B") && stdout.contains("Verdict: "),
         "{stdout}"
     );
-    let contents: Value =
-        serde_json::from_str(&python_script("rrd_contents.py", &[rrd.as_os_str()])).unwrap();
+    let contents = rrd_contents(&rrd, &[]);
     let rows = |entity: &str, archetype: &str| -> usize {
         contents["rows"][entity][archetype]
             .as_array()

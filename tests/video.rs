@@ -16,7 +16,7 @@ use image::RgbImage;
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
-use common::{bin, decode_all, metrics_of, python_script, run_ok, synth};
+use common::{bin, decode_all, metrics_of, python_script, rrd_contents, run_ok, synth};
 
 /// A JPEG recording of `frames` frames at 10 fps, 160x128, annotated every second.
 fn jpeg_recording(dir: &Path, frames: u32) -> PathBuf {
@@ -445,8 +445,7 @@ fn log_every_thins_the_overlays_not_the_video() {
     replay(&fx.path, &rrd, &["--backend", "mock", "--log-every", "5"]);
     let v = rrd_video(&rrd, None);
     assert_eq!(v["samples"].as_array().unwrap().len(), 20);
-    let contents: Value =
-        serde_json::from_str(&python_script("rrd_contents.py", &[rrd.as_os_str()])).unwrap();
+    let contents = rrd_contents(&rrd, &[]);
     let overlay = contents["rows"]["endoscope/confidence/predicted"]
         .as_object()
         .map(|a| a.values().next().unwrap().as_array().unwrap().len());

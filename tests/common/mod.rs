@@ -100,6 +100,34 @@ pub fn python() -> PathBuf {
 }
 
 /// Runs a script of `tests/python/` with the interop environment; returns its stdout.
+/// What a recording holds on `timeline`, read by the official rerun-sdk (`rrd_contents.py`): rows
+/// per entity and archetype, image sizes, transform scales, TextLog levels, blueprint views;
+/// `pixels`: the entities whose decoded images' mean and spread to report.
+pub fn rrd_contents_on(rrd: &Path, timeline: &str, pixels: &[&str]) -> serde_json::Value {
+    let mut args: Vec<&std::ffi::OsStr> =
+        vec![rrd.as_os_str(), "--timeline".as_ref(), timeline.as_ref()];
+    for p in pixels {
+        args.extend(["--pixels".as_ref(), std::ffi::OsStr::new(p)]);
+    }
+    serde_json::from_str(&python_script("rrd_contents.py", &args))
+        .expect("rrd_contents prints JSON")
+}
+
+/// [`rrd_contents_on`] the frame timeline.
+pub fn rrd_contents(rrd: &Path, pixels: &[&str]) -> serde_json::Value {
+    rrd_contents_on(rrd, "frame", pixels)
+}
+
+/// The timeline values of an entity's rows of one archetype in `rrd_contents` (empty when it has
+/// none).
+pub fn rrd_rows(contents: &serde_json::Value, entity: &str, archetype: &str) -> Vec<u64> {
+    contents["rows"][entity][archetype]
+        .as_array()
+        .map_or_else(Vec::new, |a| {
+            a.iter().map(|v| v.as_u64().unwrap()).collect()
+        })
+}
+
 pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
     let out = Command::new(python())
         .arg(repo_root().join("tests/python").join(script))
