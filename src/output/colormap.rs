@@ -52,7 +52,10 @@ pub fn overlay_png(values: &[f32], scale: f32, size_px: [u32; 2]) -> Result<Vec<
     encoder.set_depth(png::BitDepth::Eight);
     encoder.set_palette(rgb);
     encoder.set_trns(alpha);
-    encoder.set_compression(png::Compression::High);
+    // Balanced (zlib level 6), not High: at 1300x1024 the sink's time per frame fell from ~4.3
+    // to ~2.9 ms for 4-20% more bytes; fdeflate's Fast was cheaper still but made a flat
+    // ground-truth map 10x larger (1.7 -> 17 KB; benches/README.md).
+    encoder.set_compression(png::Compression::Balanced);
     let mut writer = encoder.write_header().map_err(err)?;
     writer
         .write_image_data(&levels(values, scale))

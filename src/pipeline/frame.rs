@@ -263,7 +263,10 @@ fn elapsed_ns(t: Instant) -> u64 {
 
 /// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
 struct Decoded {
+    /// The models' frame: a JPEG decoded at the DCT reduction that still covers every model input.
     rgb: Arc<RgbImage>,
+    /// The frame at its own size, when the output needs its pixels (`keep_rgb`).
+    full: Option<Arc<RgbImage>>,
     /// The trajectory model's frames, oldest first, this frame last.
     trajectory_frames: Vec<Arc<RgbImage>>,
     /// Context frames that could not be decoded (this frame stands in for them).
@@ -402,6 +405,7 @@ impl Processor {
             gt_ns: gt.gt_ns,
             metrics_ns: checks.metrics_ns,
         };
+        let covering = self.model_input_px();
         if let Some(b) = self.compare.as_mut() {
             // B on the same decoded frame and ground truth (rendered again only when B's
             // confidence model has another resolution); B's events are A's, not repeated.
@@ -412,6 +416,7 @@ impl Processor {
                 &frame,
                 corruption,
                 share_context,
+                covering,
             );
             let b_confidence = run_confidence(&mut b.models, &decoded.rgb);
             let b_trajectory = run_trajectory(&mut b.models, &stack.frames, &frame);
@@ -459,9 +464,7 @@ impl Processor {
                 confidence: confidence.input,
             });
         }
-        if self.options.keep_rgb {
-            result.rgb = Some(decoded.rgb);
-        }
+        result.rgb = decoded.full;
         result
     }
 
@@ -476,31 +479,62 @@ impl Processor {
         share_context: bool,
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let rgb = decode_image(
+        let covering = self.model_input_px();
+        let failed = |e: PixelError, t: Instant| {
+            let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
+            (event, elapsed_ns(t))
+        };
+        let decoded = decode_image(
             &frame.image,
             frame.pixels.as_ref(),
             frame.log_time_ns,
             corruption,
+            covering,
         )
-        .map_err(|e| {
-            let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
-            (event, elapsed_ns(t))
-        })?;
+        .map_err(|e| failed(e, t))?;
+        // The output's pixels are the frame's own: a reduced JPEG is decoded again in full.
+        let full = match self.options.keep_rgb {
+            false => None,
+            true if decoded.reduction == 1 => Some(Arc::clone(&decoded.rgb)),
+            true => Some(Arc::new(frame.image.to_rgb().map_err(|e| failed(e, t))?)),
+        };
         let decode_ns = elapsed_ns(t);
         let stack = trajectory_stack(
             &self.models.trajectory_card,
             &self.cache,
-            &rgb,
+            &decoded.rgb,
             frame,
             corruption,
             share_context,
+            covering,
         );
+        let mut events: Vec<Event> = decoded
+            .warning
+            .map(|w| {
+                Event::new(
+                    EventKind::Recording,
+                    format!("damaged JPEG, decoded past: {w}"),
+                )
+            })
+            .into_iter()
+            .collect();
+        events.extend(stack.events);
         Ok(Decoded {
-            rgb,
+            rgb: decoded.rgb,
+            full,
             trajectory_frames: stack.frames,
-            events: stack.events,
+            events,
             decode_ns: decode_ns + stack.decode_ns,
             resize_ns: stack.resize_ns,
+        })
+    }
+
+    /// The smallest frame that still covers every model's input (A's and B's), in pixels.
+    fn model_input_px(&self) -> (u32, u32) {
+        let pairs = std::iter::once(&self.models).chain(self.compare.as_ref().map(|b| &b.models));
+        pairs.fold((1, 1), |(w, h), m| {
+            let (t, c) = (&m.trajectory_card, &m.confidence_card);
+            (w.max(t.width).max(c.width), h.max(t.height).max(c.height))
         })
     }
 }
@@ -524,6 +558,7 @@ fn trajectory_stack(
     frame: &Frame,
     corruption: Option<(Corruption, Severity, u64)>,
     share_context: bool,
+    covering: (u32, u32),
 ) -> Stack {
     let mut decode_ns = 0;
     let (w, h) = (card.width, card.height);
@@ -561,12 +596,18 @@ fn trajectory_stack(
             continue;
         }
         let d = Instant::now();
-        let decoded = decode_image(&ctx.image, ctx.pixels.as_ref(), ctx.log_time_ns, corruption);
+        let decoded = decode_image(
+            &ctx.image,
+            ctx.pixels.as_ref(),
+            ctx.log_time_ns,
+            corruption,
+            covering,
+        );
         decode_ns += elapsed_ns(d);
         match decoded {
             Ok(img) => {
                 let r = Instant::now();
-                let resized = Arc::new(resize_bilinear(&img, w, h));
+                let resized = Arc::new(resize_bilinear(&img.rgb, w, h));
                 resize_ns += elapsed_ns(r);
                 if share_context {
                     cache.insert(ctx.log_time_ns, Arc::clone(&resized));
@@ -770,15 +811,18 @@ fn check(
     }
 }
 
-/// Decodes an image (or shares `pixels`, when the reader decoded them: a video frame's) and
-/// applies the corruption, seeded by the image's own log time (so a frame gets the same noise as
-/// the current frame and as another frame's context).
+/// A frame's pixels for the models (`covering`: the smallest size that covers their inputs): a
+/// video frame as the reader decoded it, a JPEG at its DCT reduction; under a corruption, the
+/// full frame corrupted (the protocol corrupts at the image's own size), reduction 1. The
+/// corruption is seeded by the image's own log time (so a frame gets the same noise as the
+/// current frame and as another frame's context).
 fn decode_image(
     image: &ImageMsg,
     pixels: Option<&Arc<RgbImage>>,
     log_time_ns: u64,
     corruption: Option<(Corruption, Severity, u64)>,
-) -> Result<Arc<RgbImage>, PixelError> {
+    covering: (u32, u32),
+) -> Result<ModelFrame, PixelError> {
     let corrupted = |rgb: &RgbImage, (c, s, seed): (Corruption, Severity, u64)| {
         Arc::new(corrupt(
             rgb,
@@ -787,12 +831,31 @@ fn decode_image(
             seed ^ log_time_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15),
         ))
     };
+    let whole = |rgb: Arc<RgbImage>| ModelFrame {
+        rgb,
+        reduction: 1,
+        warning: None,
+    };
     Ok(match (pixels, corruption) {
-        (Some(p), None) => Arc::clone(p),
-        (Some(p), Some(c)) => corrupted(p, c),
-        (None, None) => Arc::new(image.to_rgb()?),
-        (None, Some(c)) => corrupted(&image.to_rgb()?, c),
+        (Some(p), None) => whole(Arc::clone(p)),
+        (Some(p), Some(c)) => whole(corrupted(p, c)),
+        (None, None) => {
+            let r = image.to_rgb_covering(covering.0, covering.1)?;
+            ModelFrame {
+                rgb: Arc::new(r.rgb),
+                reduction: r.reduction,
+                warning: r.warning,
+            }
+        }
+        (None, Some(c)) => whole(corrupted(&image.to_rgb()?, c)),
     })
+}
+
+/// [`decode_image`]'s frame: the pixels, their reduction from the frame's size, libjpeg's warning.
+struct ModelFrame {
+    rgb: Arc<RgbImage>,
+    reduction: u32,
+    warning: Option<String>,
 }
 
 /// The instrument tips projected with the frame's camera model (left = grasper, right = knife).

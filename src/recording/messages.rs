@@ -1,6 +1,7 @@
 //! The decoded messages of the recording profile, independent of their wire encoding.
 
 use crate::annotation::DissectionAnnotation;
+use crate::recording::jpeg::{Reduced, decode_covering};
 
 /// Pixel layout of an uncompressed image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -129,11 +130,35 @@ pub struct ImageMsg {
 }
 
 impl ImageMsg {
+    /// The pixels as RGB, a JPEG decoded at the largest DCT reduction (1/2, 1/4, 1/8) whose
+    /// sides are still at least `min_width` x `min_height` ([`crate::recording::jpeg`]); any other
+    /// image as [`ImageMsg::to_rgb`] gives it (reduction 1).
+    pub fn to_rgb_covering(&self, min_width: u32, min_height: u32) -> Result<Reduced, PixelError> {
+        if let ImagePayload::Compressed { format, data } = &self.payload
+            && data.starts_with(&[0xFF, 0xD8, 0xFF])
+        {
+            let reduced = decode_covering(data, min_width, min_height).map_err(|message| {
+                PixelError::Compressed {
+                    format: format.clone(),
+                    message,
+                }
+            })?;
+            if let Some(r) = reduced {
+                return Ok(r);
+            }
+        }
+        Ok(Reduced {
+            rgb: self.to_rgb()?,
+            reduction: 1,
+            warning: None,
+        })
+    }
+
     /// The pixels as RGB: compressed data decoded, raw rows converted (BGR/BGRA/mono to RGB).
     pub fn to_rgb(&self) -> Result<image::RgbImage, PixelError> {
         match &self.payload {
             ImagePayload::Compressed { format, data } => image::load_from_memory(data)
-                .map(|i| i.to_rgb8())
+                .map(image::DynamicImage::into_rgb8)
                 .map_err(|e| PixelError::Compressed {
                     format: format.clone(),
                     message: e.to_string(),

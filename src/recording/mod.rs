@@ -5,6 +5,7 @@ pub mod assemble;
 pub mod clip;
 pub mod codec;
 pub mod inspect;
+pub mod jpeg;
 pub mod messages;
 pub mod profile;
 pub mod source;
