@@ -2,12 +2,18 @@
 //! the exported RCMNet at 224 on ONNX Runtime when `ESD_REPLAY_RCMNET=path/rcmnet_224.json` is set
 //! (`training/export_rcmnet.py`). Inputs are real preprocessed demo frames.
 //!
+//! Then the ONNX Runtime settings study: each model with each graph optimisation level, without
+//! the CPU arena, without the memory pattern, with two intra-op threads spinning or not, and the
+//! throughput of two one-thread sessions running at once (the replay's 2 workers) against one
+//! session with two threads (`-- --settings-only` skips the first table).
+//!
 //! `cargo bench --bench models` (ONNX Runtime from ORT_DYLIB_PATH or the `.venv` wheel).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use esd_replay::model::card::ModelCard;
+use esd_replay::model::onnxruntime::{Optimization, OrtSettings};
 use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
 use esd_replay::model::{BackendKind, Engine, EngineOptions, Model};
 
@@ -41,9 +47,7 @@ fn time(model: &mut Model, input: &[f32], runs: usize) -> f64 {
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let frame = image::open(root.join("docs/demo-frame.png"))
-        .expect("docs/demo-frame.png")
-        .to_rgb8();
+    let frame = demo_frame();
     let mut cards: Vec<(String, PathBuf, usize)> = vec![
         (
             "trajectory (BC CNN-MLP, 3x128x128)".into(),
@@ -56,14 +60,29 @@ fn main() {
             100,
         ),
     ];
-    if let Ok(p) = std::env::var("ESD_REPLAY_RCMNET") {
-        cards.push(("RCMNet ViT-B/14 at 224".into(), PathBuf::from(p), 10));
+    // One card or several, `:`-separated (e.g. the float32 and int8 exports).
+    for p in std::env::var("ESD_REPLAY_RCMNET")
+        .iter()
+        .flat_map(|v| v.split(':'))
+    {
+        let file = Path::new(p)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned());
+        let label = format!("RCMNet ViT-B/14 ({})", file.unwrap_or_default());
+        cards.push((label, PathBuf::from(p), 10));
     }
     let ort = EngineOptions::default()
         .with_backend(BackendKind::Onnxruntime)
         .resolve();
     if let Err(e) = &ort {
         eprintln!("ONNX Runtime not found ({e}): tract only");
+    }
+    if std::env::args().any(|a| a == "--settings-only") {
+        match &ort {
+            Ok(engine) => settings_study(&cards, engine),
+            Err(e) => eprintln!("no settings study without ONNX Runtime ({e})"),
+        }
+        return;
     }
     println!("| model | engine | threads | ms/frame (median) | frames/s |");
     println!("|---|---|---|---|---|");
@@ -105,5 +124,102 @@ fn main() {
     }
     for r in ratios {
         println!("{r}");
+    }
+    if let Ok(engine) = &ort {
+        settings_study(&cards, engine);
+    }
+}
+
+/// Frames/s of `sessions` sessions of `engine` running at once, one thread each, `runs` runs each.
+fn throughput(card: &Path, engine: &Engine, sessions: usize, runs: usize) -> f64 {
+    let mut models: Vec<Model> = (0..sessions)
+        .map(|_| Model::load(card, engine).expect("the model loads"))
+        .collect();
+    let frame = demo_frame();
+    let input = input_for(&models[0].card, &frame);
+    for m in &mut models {
+        time(m, &input, 1);
+    }
+    let t = Instant::now();
+    std::thread::scope(|s| {
+        for m in &mut models {
+            let input = &input;
+            s.spawn(move || {
+                for _ in 0..runs {
+                    m.run(input).expect("the model runs");
+                }
+            });
+        }
+    });
+    (sessions * runs) as f64 / t.elapsed().as_secs_f64()
+}
+
+fn demo_frame() -> image::RgbImage {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    image::open(root.join("docs/demo-frame.png"))
+        .expect("docs/demo-frame.png")
+        .to_rgb8()
+}
+
+/// The ONNX Runtime settings study (see the module's doc).
+fn settings_study(cards: &[(String, PathBuf, usize)], ort: &Engine) {
+    println!();
+    println!("| model | setting | intra-op threads | ms/frame (median) | vs the default |");
+    println!("|---|---|---|---|---|");
+    let default = OrtSettings::default();
+    let frame = demo_frame();
+    for (name, card, runs) in cards {
+        let variants: Vec<(String, OrtSettings, usize)> = [
+            Optimization::All,
+            Optimization::Layout,
+            Optimization::Extended,
+            Optimization::Basic,
+            Optimization::Disable,
+        ]
+        .into_iter()
+        .map(|o| {
+            (
+                format!("optimisation {o:?}"),
+                default.with_optimization(o),
+                1,
+            )
+        })
+        .chain([
+            ("no CPU arena".to_string(), default.with_cpu_arena(false), 1),
+            (
+                "no memory pattern".to_string(),
+                default.with_memory_pattern(false),
+                1,
+            ),
+            ("spinning".to_string(), default.with_spinning(true), 2),
+            ("no spinning".to_string(), default.with_spinning(false), 2),
+        ])
+        .collect();
+        let mut base_ms = None;
+        for (setting, settings, threads) in variants {
+            let mut engine = ort.clone();
+            engine.ort = settings;
+            engine.intra_threads = threads;
+            let mut model = Model::load(card, &engine).expect("the model loads");
+            let input = input_for(&model.card, &frame);
+            let ms = time(&mut model, &input, *runs);
+            let base = *base_ms.get_or_insert(ms);
+            println!(
+                "| {name} | {setting} | {threads} | {ms:.2} | {:.2}x |",
+                ms / base
+            );
+        }
+        let mut one = ort.clone();
+        one.intra_threads = 1;
+        let mut two = ort.clone();
+        two.intra_threads = 2;
+        let runs = (*runs).max(20);
+        let parallel = throughput(card, &one, 2, runs);
+        let threaded = throughput(card, &two, 1, 2 * runs);
+        println!(
+            "{name}: 2 sessions x 1 thread at once {parallel:.1} frames/s, 1 session x 2 threads \
+             {threaded:.1} frames/s ({:.2}x)",
+            parallel / threaded
+        );
     }
 }

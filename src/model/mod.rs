@@ -130,6 +130,7 @@ impl EngineOptions {
             intra_threads: self.intra_threads.max(1),
             device: self.device,
             mock_delay_ms: self.mock_delay_ms,
+            ort: onnxruntime::OrtSettings::default(),
         })
     }
 }
@@ -145,6 +146,8 @@ pub struct Engine {
     pub intra_threads: usize,
     pub device: Device,
     pub mock_delay_ms: u64,
+    /// ONNX Runtime's session settings (the replay's defaults unless a benchmark varies them).
+    pub ort: onnxruntime::OrtSettings,
 }
 
 impl Engine {
@@ -157,6 +160,7 @@ impl Engine {
             intra_threads: 1,
             device: Device::Cpu,
             mock_delay_ms: 0,
+            ort: onnxruntime::OrtSettings::default(),
         }
     }
 
@@ -306,6 +310,7 @@ impl Model {
                     &card,
                     engine.intra_threads,
                     engine.device,
+                    engine.ort,
                 )
                 .map_err(model_err)?;
                 warning = w;

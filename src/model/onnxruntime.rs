@@ -198,6 +198,92 @@ fn run_err(e: ort::Error) -> InferenceError {
     }
 }
 
+/// Graph optimisation of an ONNX Runtime session (`GraphOptimizationLevel`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Optimization {
+    Disable,
+    Basic,
+    Extended,
+    /// Extended plus the CPU's blocked (NCHWc) layouts.
+    Layout,
+    All,
+}
+
+/// The settings of ONNX Runtime sessions that matter on a CPU; `benches/models.rs` measures each
+/// (the figures and why these are the defaults: benches/README.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OrtSettings {
+    pub optimization: Optimization,
+    /// Intra-op threads spin while they wait for work (matters with more than one thread).
+    pub spinning: bool,
+    /// ONNX Runtime's CPU memory arena.
+    pub cpu_arena: bool,
+    /// Buffers planned once from the first run's shapes.
+    pub memory_pattern: bool,
+}
+
+impl Default for OrtSettings {
+    fn default() -> Self {
+        OrtSettings {
+            optimization: Optimization::All,
+            spinning: true,
+            cpu_arena: true,
+            memory_pattern: true,
+        }
+    }
+}
+
+impl OrtSettings {
+    pub fn with_optimization(mut self, optimization: Optimization) -> Self {
+        self.optimization = optimization;
+        self
+    }
+
+    pub fn with_spinning(mut self, spinning: bool) -> Self {
+        self.spinning = spinning;
+        self
+    }
+
+    pub fn with_cpu_arena(mut self, cpu_arena: bool) -> Self {
+        self.cpu_arena = cpu_arena;
+        self
+    }
+
+    pub fn with_memory_pattern(mut self, memory_pattern: bool) -> Self {
+        self.memory_pattern = memory_pattern;
+        self
+    }
+}
+
+impl From<Optimization> for GraphOptimizationLevel {
+    fn from(o: Optimization) -> Self {
+        match o {
+            Optimization::Disable => GraphOptimizationLevel::Disable,
+            Optimization::Basic => GraphOptimizationLevel::Level1,
+            Optimization::Extended => GraphOptimizationLevel::Level2,
+            Optimization::Layout => GraphOptimizationLevel::Level3,
+            Optimization::All => GraphOptimizationLevel::All,
+        }
+    }
+}
+
+/// Turns ONNX Runtime's CPU memory arena off on `builder` (`ort` has no wrapper for it).
+fn disable_cpu_arena(
+    builder: &mut ort::session::builder::SessionBuilder,
+) -> Result<(), ModelError> {
+    use ort::AsPointer;
+    let api = ort::api();
+    let status = unsafe { (api.DisableCpuMemArena)(builder.ptr_mut()) };
+    if status.0.is_null() {
+        return Ok(());
+    }
+    let message = unsafe { CStr::from_ptr((api.GetErrorMessage)(status.0)) }
+        .to_string_lossy()
+        .into_owned();
+    unsafe { (api.ReleaseStatus)(status.0) };
+    Err(graph_err("configure a session for")(message))
+}
+
 pub struct OrtBackend {
     session: Session,
     input_name: String,
@@ -220,24 +306,33 @@ fn spec(name: &str, dtype: &ValueType) -> TensorSpec {
 }
 
 impl OrtBackend {
-    /// A session for `path` with `intra_threads` intra-op threads on `device`. Returns the
+    /// A session for `path` with `intra_threads` intra-op threads on `device`, configured by
+    /// `settings`. Returns the
     /// graph's input and output, and a warning when CUDA was asked for but is not available.
     pub fn load(
         path: &Path,
         card: &ModelCard,
         intra_threads: usize,
         device: Device,
+        settings: OrtSettings,
     ) -> Result<(OrtBackend, TensorSpec, TensorSpec, Option<String>), ModelError> {
         let env = environment()?;
         let configure = "configure a session for";
         let mut builder = Session::builder(env)
             .map_err(graph_err(configure))?
-            .with_optimization_level(GraphOptimizationLevel::Level3)
+            .with_optimization_level(settings.optimization.into())
             .map_err(graph_err(configure))?
             .with_intra_threads(intra_threads.max(1))
             .map_err(graph_err(configure))?
             .with_inter_threads(1)
+            .map_err(graph_err(configure))?
+            .with_intra_op_spinning(settings.spinning)
+            .map_err(graph_err(configure))?
+            .with_memory_pattern(settings.memory_pattern)
             .map_err(graph_err(configure))?;
+        if !settings.cpu_arena {
+            disable_cpu_arena(&mut builder)?;
+        }
         let mut warning = None;
         if device == Device::Cuda
             && let Err(why) = register_cuda(&mut builder)
