@@ -216,6 +216,49 @@ fn pytorch_exported_models_load_and_give_pytorchs_numbers_on_every_engine() {
     }
 }
 
+/// Catches a session setting that breaks the session: the CPU arena turned off through ONNX
+/// Runtime's C API (`ort` has no wrapper: a wrong call or status handling fails the load), or a
+/// setting that changes the numbers rather than the speed. Every setting the settings study
+/// varies loads the default confidence model and gives the default settings' outputs.
+#[test]
+fn every_onnxruntime_setting_loads_and_gives_the_same_numbers() {
+    use esd_replay::model::onnxruntime::{Optimization, OrtSettings};
+    let Some(ort) = onnxruntime() else { return };
+    let card = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/confidence.json");
+    let frame = image::open(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/demo-frame.png"))
+        .unwrap()
+        .to_rgb8();
+    let mut default = Model::load(&card, &ort).unwrap();
+    let (_, input) = card_input(&default.card, &frame);
+    let want = default.run(&input).unwrap();
+    let base = OrtSettings::default();
+    let optimisations = [
+        Optimization::Disable,
+        Optimization::Basic,
+        Optimization::Extended,
+        Optimization::Layout,
+    ];
+    let variants = optimisations
+        .into_iter()
+        .map(|o| base.with_optimization(o))
+        .chain([
+            base.with_cpu_arena(false),
+            base.with_memory_pattern(false),
+            base.with_spinning(false),
+        ]);
+    for settings in variants {
+        let mut engine = ort.clone();
+        engine.ort = settings;
+        engine.intra_threads = 2;
+        let mut model = Model::load(&card, &engine)
+            .unwrap_or_else(|e| panic!("{settings:?} does not load: {e}"));
+        let got = model.run(&input).unwrap();
+        // Fusions reorder float sums: measured up to ~1e-4 on outputs up to ~300.
+        let d = max_abs_diff(&want, &got);
+        assert!(d <= 1e-3, "{settings:?}: outputs differ by {d}");
+    }
+}
+
 #[test]
 fn both_engines_give_the_same_numbers_on_the_default_models() {
     let Some(ort) = onnxruntime() else { return };
