@@ -52,10 +52,12 @@ pub fn overlay_png(values: &[f32], scale: f32, size_px: [u32; 2]) -> Result<Vec<
     encoder.set_depth(png::BitDepth::Eight);
     encoder.set_palette(rgb);
     encoder.set_trns(alpha);
-    // Balanced (zlib level 6), not High: at 1300x1024 the sink's time per frame fell from ~4.3
-    // to ~2.9 ms for 4-20% more bytes; fdeflate's Fast was cheaper still but made a flat
-    // ground-truth map 10x larger (1.7 -> 17 KB; benches/README.md).
-    encoder.set_compression(png::Compression::Balanced);
+    // zlib level 3 on rows filtered `Up` (a map's rows repeat the row above), not `High` (level 9,
+    // adaptive filters): the sink's time per frame at 1300x1024 fell from ~4.3 to ~1.6 ms for
+    // about the same bytes (check_overlays.py's fixture: predicted 8.9-9.4 KB -> 9.3-9.7, ground
+    // truth 1.7 -> 1.6 KB). fdeflate's Fast made a flat map 10x larger (benches/README.md).
+    encoder.set_deflate_compression(png::DeflateCompression::Level(3));
+    encoder.set_filter(png::Filter::Up);
     let mut writer = encoder.write_header().map_err(err)?;
     writer
         .write_image_data(&levels(values, scale))
