@@ -130,13 +130,18 @@ fn main() {
     }
 }
 
-/// Frames/s of `sessions` sessions of `engine` running at once, one thread each, `runs` runs each.
-fn throughput(card: &Path, engine: &Engine, sessions: usize, runs: usize) -> f64 {
+/// Frames/s of `sessions` sessions of `engine` on `frame` running at once, `runs` runs each.
+fn throughput(
+    card: &Path,
+    engine: &Engine,
+    frame: &image::RgbImage,
+    sessions: usize,
+    runs: usize,
+) -> f64 {
     let mut models: Vec<Model> = (0..sessions)
         .map(|_| Model::load(card, engine).expect("the model loads"))
         .collect();
-    let frame = demo_frame();
-    let input = input_for(&models[0].card, &frame);
+    let input = input_for(&models[0].card, frame);
     for m in &mut models {
         time(m, &input, 1);
     }
@@ -214,8 +219,8 @@ fn settings_study(cards: &[(String, PathBuf, usize)], ort: &Engine) {
         let mut two = ort.clone();
         two.intra_threads = 2;
         let runs = (*runs).max(20);
-        let parallel = throughput(card, &one, 2, runs);
-        let threaded = throughput(card, &two, 1, 2 * runs);
+        let parallel = throughput(card, &one, &frame, 2, runs);
+        let threaded = throughput(card, &two, &frame, 1, 2 * runs);
         println!(
             "{name}: 2 sessions x 1 thread at once {parallel:.1} frames/s, 1 session x 2 threads \
              {threaded:.1} frames/s ({:.2}x)",

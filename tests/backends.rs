@@ -59,6 +59,13 @@ fn onnxruntime() -> Option<Engine> {
     }
 }
 
+/// A real frame of the demo recording's kind: the committed example frame.
+fn demo_frame() -> image::RgbImage {
+    image::open(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/demo-frame.png"))
+        .unwrap()
+        .to_rgb8()
+}
+
 fn engines() -> Vec<Engine> {
     let mut v = vec![Engine::tract()];
     v.extend(onnxruntime());
@@ -225,9 +232,7 @@ fn every_onnxruntime_setting_loads_and_gives_the_same_numbers() {
     use esd_replay::model::onnxruntime::{Optimization, OrtSettings};
     let Some(ort) = onnxruntime() else { return };
     let card = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/confidence.json");
-    let frame = image::open(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/demo-frame.png"))
-        .unwrap()
-        .to_rgb8();
+    let frame = demo_frame();
     let mut default = Model::load(&card, &ort).unwrap();
     let (_, input) = card_input(&default.card, &frame);
     let want = default.run(&input).unwrap();
@@ -263,10 +268,7 @@ fn every_onnxruntime_setting_loads_and_gives_the_same_numbers() {
 fn both_engines_give_the_same_numbers_on_the_default_models() {
     let Some(ort) = onnxruntime() else { return };
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    // A real frame of the demo recording's kind: the committed example frame.
-    let frame = image::open(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/demo-frame.png"))
-        .unwrap()
-        .to_rgb8();
+    let frame = demo_frame();
     for name in ["trajectory.json", "confidence.json"] {
         let mut a = Model::load(&models.join(name), &Engine::tract()).unwrap();
         let mut b = Model::load(&models.join(name), &ort).unwrap();

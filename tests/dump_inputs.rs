@@ -57,14 +57,11 @@ fn dumped_inputs_are_what_the_models_see_context_triples_included() {
 fn a_1300x1024_jpeg_reaches_the_models_decoded_at_a_quarter_by_libjpeg() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("big.mcap");
-    run_ok(bin().arg("synth").arg("-o").arg(&rec).args([
-        "--frames",
-        "3",
-        "--size",
-        "1300x1024",
-        "--seed",
-        "5",
-    ]));
+    // common::synth's small defaults, overridden (later flags win).
+    common::synth(
+        &rec,
+        &["--frames", "3", "--size", "1300x1024", "--seed", "5"],
+    );
     let dump = dir.path().join("inputs");
     run_ok(
         bin()

@@ -384,7 +384,8 @@ impl Processor {
             times: StageTimes::default(),
             compare: None,
         };
-        let decoded = match self.decode(&frame, corruption, share_context) {
+        let covering = self.model_input_px();
+        let decoded = match self.decode(&frame, corruption, share_context, covering) {
             Ok(d) => d,
             Err((event, decode_ns)) => {
                 result.events.push(event);
@@ -405,7 +406,6 @@ impl Processor {
             gt_ns: gt.gt_ns,
             metrics_ns: checks.metrics_ns,
         };
-        let covering = self.model_input_px();
         if let Some(b) = self.compare.as_mut() {
             // B on the same decoded frame and ground truth (rendered again only when B's
             // confidence model has another resolution); B's events are A's, not repeated.
@@ -471,15 +471,16 @@ impl Processor {
     /// Stage 1: decodes the frame and gives the trajectory model its frames (this one and its
     /// context, resized once and shared between workers through the cache). A frame that does
     /// not decode fails (its event and the time spent); a context frame that does not decode is
-    /// an event, and this frame stands in for it.
+    /// an event, and this frame stands in for it. A JPEG is decoded at the reduction that still
+    /// covers `covering` ([`Processor::model_input_px`]).
     fn decode(
         &self,
         frame: &Frame,
         corruption: Option<(Corruption, Severity, u64)>,
         share_context: bool,
+        covering: (u32, u32),
     ) -> Result<Decoded, (Event, u64)> {
         let t = Instant::now();
-        let covering = self.model_input_px();
         let failed = |e: PixelError, t: Instant| {
             let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
             (event, elapsed_ns(t))

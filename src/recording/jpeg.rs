@@ -61,7 +61,6 @@ fn decode(
     min_width: u32,
     min_height: u32,
 ) -> std::io::Result<Option<(RgbImage, u32)>> {
-    WARNING.with(|w| w.borrow_mut().take());
     let mut err: jpeg_error_mgr = unsafe { std::mem::zeroed() };
     unsafe { jpeg_std_error(&mut err) };
     err.error_exit = Some(error_exit);
