@@ -86,6 +86,23 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
         .filter(|f| f.get("confidence").is_some())
         .count();
     assert_eq!(with_metrics, 30);
+    // The CPU accounting (the bugs: a stage never timed, the process figure taken on one thread):
+    // every stage that ran used some CPU, and the process, which counts every thread, used at
+    // least what the stages' threads used.
+    let stages = r["stage_ms_per_frame"].as_object().unwrap();
+    for stage in [
+        "read",
+        "decode",
+        "preprocess",
+        "trajectory",
+        "confidence",
+        "sink",
+    ] {
+        assert!(stages[stage].as_f64().unwrap() > 0.0, "{stage}: {stages:?}");
+    }
+    let stages_ms: f64 = stages.values().map(|v| v.as_f64().unwrap()).sum();
+    let process_ms = r["process_cpu_ms_per_frame"].as_f64().unwrap();
+    assert!(process_ms >= stages_ms * 0.99, "{process_ms} < {stages_ms}");
     let findings = check_rrd(&rrd, &report);
     eprintln!("{findings}");
     // The one "log or clear" rule (the bug: a ground truth left showing on the frames after its

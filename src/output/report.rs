@@ -134,7 +134,11 @@ pub struct Report {
     pub log_every: u32,
     pub elapsed_s: f64,
     pub frames_per_s: f64,
+    /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers).
     pub stage_ms_per_frame: StageMs,
+    /// CPU time of the whole process while the frames ran, per frame: the stages plus what no
+    /// stage holds (Rerun's batcher and file writer, the channels, the progress bar).
+    pub process_cpu_ms_per_frame: f64,
     /// The most results that waited in the reorder buffer for an earlier frame.
     pub reorder_buffer_max: usize,
     /// The process's peak resident memory so far (Linux), MiB.
@@ -181,6 +185,9 @@ impl Report {
             elapsed_s: totals.elapsed.as_secs_f64(),
             frames_per_s: totals.frames_per_s(),
             stage_ms_per_frame: StageMs::of(totals),
+            process_cpu_ms_per_frame: totals.process_cpu_ns as f64
+                / 1e6
+                / totals.frames.max(1) as f64,
             reorder_buffer_max: totals.pool.max_reordered,
             peak_rss_mib: peak_rss_mib(),
             events: totals.episodes.clone(),

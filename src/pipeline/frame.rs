@@ -3,12 +3,12 @@
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use geo::{Contains, Coord, LineString, Point, Polygon};
 use image::RgbImage;
 use serde::Serialize;
 
+use super::cpu_clock::ThreadCpu;
 use crate::annotation::{DissectionAnnotation, PointPx};
 use crate::corrupt::{Corruption, Severity, corrupt};
 use crate::ground_truth::{ConfidenceMap, GtOptions, GtSource, RenderOn, frame_ground_truth};
@@ -108,7 +108,7 @@ impl Event {
     }
 }
 
-/// Per-stage time of one frame (nanoseconds of this worker's thread).
+/// Per-stage time of one frame: CPU nanoseconds of the worker's thread ([`ThreadCpu`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct StageTimes {
     pub decode_ns: u64,
@@ -255,10 +255,6 @@ pub struct Processor {
     options: Arc<FrameOptions>,
     /// Model pair B, run on the same frames (A/B comparison).
     compare: Option<ComparePair>,
-}
-
-fn elapsed_ns(t: Instant) -> u64 {
-    t.elapsed().as_nanos() as u64
 }
 
 /// Stage 1: the frame decoded (and corrupted), and the trajectory model's frames at its input size.
@@ -480,10 +476,10 @@ impl Processor {
         share_context: bool,
         covering: (u32, u32),
     ) -> Result<Decoded, (Event, u64)> {
-        let t = Instant::now();
-        let failed = |e: PixelError, t: Instant| {
+        let t = ThreadCpu::start();
+        let failed = |e: PixelError, t: ThreadCpu| {
             let event = Event::new(EventKind::Decode, format!("image not decoded: {e}"));
-            (event, elapsed_ns(t))
+            (event, t.elapsed_ns())
         };
         let decoded = decode_image(
             &frame.image,
@@ -499,7 +495,7 @@ impl Processor {
             true if decoded.reduction == 1 => Some(Arc::clone(&decoded.rgb)),
             true => Some(Arc::new(frame.image.to_rgb().map_err(|e| failed(e, t))?)),
         };
-        let decode_ns = elapsed_ns(t);
+        let decode_ns = t.elapsed_ns();
         let stack = trajectory_stack(
             &self.models.trajectory_card,
             &self.cache,
@@ -563,9 +559,9 @@ fn trajectory_stack(
 ) -> Stack {
     let mut decode_ns = 0;
     let (w, h) = (card.width, card.height);
-    let t = Instant::now();
+    let t = ThreadCpu::start();
     let current = Arc::new(resize_bilinear(rgb, w, h));
-    let mut resize_ns = elapsed_ns(t);
+    let mut resize_ns = t.elapsed_ns();
     if share_context {
         cache.insert(frame.log_time_ns, Arc::clone(&current));
     }
@@ -596,7 +592,7 @@ fn trajectory_stack(
             stack.push(Arc::clone(pixels));
             continue;
         }
-        let d = Instant::now();
+        let d = ThreadCpu::start();
         let decoded = decode_image(
             &ctx.image,
             ctx.pixels.as_ref(),
@@ -604,12 +600,12 @@ fn trajectory_stack(
             corruption,
             covering,
         );
-        decode_ns += elapsed_ns(d);
+        decode_ns += d.elapsed_ns();
         match decoded {
             Ok(img) => {
-                let r = Instant::now();
+                let r = ThreadCpu::start();
                 let resized = Arc::new(resize_bilinear(&img.rgb, w, h));
-                resize_ns += elapsed_ns(r);
+                resize_ns += r.elapsed_ns();
                 if share_context {
                     cache.insert(ctx.log_time_ns, Arc::clone(&resized));
                 }
@@ -641,7 +637,7 @@ fn trajectory_stack(
 /// Stage 2: the confidence model on the frame.
 fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
     let card = &models.confidence_card;
-    let t = Instant::now();
+    let t = ThreadCpu::start();
     let input = resize_bilinear(rgb, card.width, card.height);
     let tensor = planes_of(
         std::iter::once(&input),
@@ -649,8 +645,8 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
         card.height,
         &card.normalization,
     );
-    let preprocess_ns = elapsed_ns(t);
-    let t = Instant::now();
+    let preprocess_ns = t.elapsed_ns();
+    let t = ThreadCpu::start();
     let (map, event) = match models.confidence.run(&tensor) {
         Ok(values) => (
             Some(PredictedMap {
@@ -668,22 +664,22 @@ fn run_confidence(models: &mut ModelPair, rgb: &RgbImage) -> ConfidenceOut {
         input,
         event,
         preprocess_ns,
-        infer_ns: elapsed_ns(t),
+        infer_ns: t.elapsed_ns(),
     }
 }
 
 /// Stage 3: the trajectory model on the stacked frames; the points mapped to image pixels.
 fn run_trajectory(models: &mut ModelPair, stack: &[Arc<RgbImage>], frame: &Frame) -> TrajectoryOut {
     let card = &models.trajectory_card;
-    let t = Instant::now();
+    let t = ThreadCpu::start();
     let tensor = planes_of(
         stack.iter().map(|f| f.as_ref()),
         card.width,
         card.height,
         &card.normalization,
     );
-    let preprocess_ns = elapsed_ns(t);
-    let t = Instant::now();
+    let preprocess_ns = t.elapsed_ns();
+    let t = ThreadCpu::start();
     let (points_px, event) = match models.trajectory.run(&tensor) {
         Ok(values) => {
             let pts: Vec<PointPx> = values
@@ -699,14 +695,14 @@ fn run_trajectory(models: &mut ModelPair, stack: &[Arc<RgbImage>], frame: &Frame
         points_px,
         event,
         preprocess_ns,
-        infer_ns: elapsed_ns(t),
+        infer_ns: t.elapsed_ns(),
     }
 }
 
 /// Stage 4: the ground truth at the confidence model's resolution (`card`), and the
 /// annotation's problems (found once, when the frame was assembled) as events.
 fn ground_truth(frame: &Frame, card: &ConfidenceCard, gt: &GtOptions) -> GroundTruthOut {
-    let t = Instant::now();
+    let t = ThreadCpu::start();
     let events = frame
         .annotation_problems
         .iter()
@@ -725,7 +721,7 @@ fn ground_truth(frame: &Frame, card: &ConfidenceCard, gt: &GtOptions) -> GroundT
         map,
         source,
         events,
-        gt_ns: elapsed_ns(t),
+        gt_ns: t.elapsed_ns(),
     }
 }
 
@@ -738,7 +734,7 @@ fn check(
     trajectory: &TrajectoryOut,
     gt: &GroundTruthOut,
 ) -> Checks {
-    let t = Instant::now();
+    let t = ThreadCpu::start();
     let mut events = Vec::new();
     let trajectory_metrics = match (&trajectory.points_px, &frame.annotation) {
         (Some(pred), Some(ann)) => {
@@ -808,7 +804,7 @@ fn check(
         confidence: confidence_metrics,
         tip_confidence,
         events,
-        metrics_ns: elapsed_ns(t),
+        metrics_ns: t.elapsed_ns(),
     }
 }
 

@@ -3,9 +3,11 @@
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crossbeam_channel::{bounded, select};
+
+use super::cpu_clock::ThreadCpu;
 
 /// Pool sizes.
 #[derive(Debug, Clone, Copy)]
@@ -89,9 +91,9 @@ where
                             break;
                         }
                     }
-                    let t = Instant::now();
+                    let t = ThreadCpu::start();
                     let Some(item) = items.next() else { break };
-                    read_ns += t.elapsed().as_nanos() as u64;
+                    read_ns += t.elapsed_ns();
                     if work_tx.send((index, item)).is_err() {
                         break;
                     }
@@ -151,9 +153,9 @@ where
                 let Some(out) = pending.remove(&next) else {
                     break;
                 };
-                let t = Instant::now();
+                let t = ThreadCpu::start();
                 let handled = sink(next, out);
-                stats.sink_ns += t.elapsed().as_nanos() as u64;
+                stats.sink_ns += t.elapsed_ns();
                 next += 1;
                 stats.delivered += 1;
                 let _ = token_tx.send(());

@@ -7,6 +7,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use super::cpu_clock::process_cpu_ns;
 use super::episodes::{DEFAULT_EPISODE_GAP_S, Episode, EpisodeTracker, sort_episodes};
 use super::frame::{
     ComparePair, ContextCache, EventKind, FrameOptions, FrameResult, Processor, StageTimes,
@@ -91,6 +92,8 @@ pub struct RunTotals {
     pub stages: StageTimes,
     pub pool: PoolStats,
     pub elapsed: Duration,
+    /// CPU time of the whole process while the frames ran (every thread), ns.
+    pub process_cpu_ns: u64,
     pub problems: ProblemLog,
     pub interrupted: bool,
 }
@@ -255,6 +258,7 @@ impl Prepared {
         frames.check_selection()?;
         on_start(frames.expected_frames());
         let started = Instant::now();
+        let cpu_started_ns = process_cpu_ns();
         let make_worker = |_w: usize| -> Result<Processor> {
             // Prepared::new loaded one pair per worker.
             let pair = models
@@ -304,6 +308,7 @@ impl Prepared {
         Ok(RunOutcome {
             pool,
             elapsed: started.elapsed(),
+            process_cpu_ns: process_cpu_ns().saturating_sub(cpu_started_ns),
             problems: frames.problems(),
         })
     }
@@ -314,6 +319,7 @@ impl Prepared {
 pub struct RunOutcome {
     pub pool: PoolStats,
     pub elapsed: Duration,
+    pub process_cpu_ns: u64,
     pub problems: ProblemLog,
 }
 
@@ -333,6 +339,7 @@ impl RunTotals {
         self.pool = outcome.pool;
         self.interrupted = outcome.pool.stopped;
         self.elapsed = outcome.elapsed;
+        self.process_cpu_ns = outcome.process_cpu_ns;
         self.problems = outcome.problems;
     }
 }
