@@ -134,7 +134,8 @@ pub struct Report {
     pub log_every: u32,
     pub elapsed_s: f64,
     pub frames_per_s: f64,
-    /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers).
+    /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers;
+    /// with more than one intra-op thread, ONNX Runtime's own threads are not in the model stages).
     pub stage_ms_per_frame: StageMs,
     /// CPU time of the whole process while the frames ran, per frame: the stages plus what no
     /// stage holds (Rerun's batcher and file writer, the channels, the progress bar).
