@@ -12,6 +12,8 @@ RCMNet (ETSM paper, section "Confidence Map-Based Safety Margin Prediction"):
 * decoder: SegFormer-style All-MLP head: per level a 1x1 conv (1536 -> 384) + ReLU, upsampled
   (bilinear) to 4x the patch grid, concatenated (4 x 384), fused by a 1x1 conv (-> 384) + ReLU, a 1x1
   conv to 1 channel, upsampled (bilinear) to the input size. Output: the raw 0..255 regression.
+  The graph evaluates the fusion conv on the patch grid before the upsampling (the same function,
+  1/16 of its cost: `AllMLPHead.forward`; `--self-test` checks it against SegFormer's order).
 
 Weights: random (fixed seed) by default. `--dinov2 PATH` loads DINOv2 ViT-B/14 weights (the official
 `dinov2_vitb14_pretrain.pth`, or a timm state dict / safetensors of `vit_base_patch14_dinov2`; the
@@ -71,16 +73,23 @@ class AllMLPHead(nn.Module):
         """feats: per level (patch tokens [B, C, h, w], class token [B, C]). The level's 1x1 conv sees
         [patches; class token broadcast over the map] (2C channels), computed without materialising
         the broadcast: conv(patches, W[:, :C]) + (W[:, C:] @ cls + b) (the same numbers; the graph
-        has no Expand/Concat, which tract-onnx 0.23's optimiser fails on)."""
+        has no Expand/Concat, which tract-onnx 0.23's optimiser fails on).
+
+        The fusion conv runs on the patch grid, before the upsampling, and its ReLU after it:
+        bilinear upsampling is linear, the same on every channel, with weights that sum to 1, so it
+        commutes with a 1x1 conv and its bias — fuse(cat(up(y_i))) == up(fuse(cat(y_i))), the same
+        function as SegFormer's order for 1/16 of the fusion's multiply-adds (at 224: 0.15 instead
+        of 2.4 GMAC), one upsampling instead of four and no 4 x 384-channel map at 4x the grid."""
         h, w = feats[0][0].shape[2:]
         size = (h * self.upsample, w * self.upsample)
-        ups = []
+        levels = []
         for conv, (patches, cls) in zip(self.convs, feats):
             c = patches.shape[1]
             weight = conv.conv.weight[:, :, 0, 0]
             y = F.conv2d(patches, conv.conv.weight[:, :c]) + (cls @ weight[:, c:].T + conv.conv.bias)[:, :, None, None]
-            ups.append(F.interpolate(F.relu(y), size=size, mode="bilinear", align_corners=False))
-        x = self.conv_seg(self.fusion_conv(torch.cat(ups, 1)))
+            levels.append(F.relu(y))
+        fused = F.interpolate(self.fusion_conv.conv(torch.cat(levels, 1)), size=size, mode="bilinear", align_corners=False)
+        x = self.conv_seg(F.relu(fused))
         return F.interpolate(x, size=out_hw, mode="bilinear", align_corners=False)
 
 
@@ -208,7 +217,7 @@ def self_test(size: int) -> None:
         ups.append(F.interpolate(conv(full), size=(20, 20), mode="bilinear", align_corners=False))
     ref = F.interpolate(head.conv_seg(head.fusion_conv(torch.cat(ups, 1))), size=(70, 70), mode="bilinear", align_corners=False)
     err = (got - ref).abs().max().item() / max(ref.abs().max().item(), 1e-6)
-    print(f"self-test: head with the split class-token conv vs concatenation: max relative difference {err:.2e}")
+    print(f"self-test: head (split class-token conv, fusion before the upsampling) vs SegFormer's order: max relative difference {err:.2e}")
     if err > 1e-4:
         sys.exit("self-test failed")
 
