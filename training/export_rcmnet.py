@@ -13,7 +13,8 @@ RCMNet (ETSM paper, section "Confidence Map-Based Safety Margin Prediction"):
   (bilinear) to 4x the patch grid, concatenated (4 x 384), fused by a 1x1 conv (-> 384) + ReLU, a 1x1
   conv to 1 channel, upsampled (bilinear) to the input size. Output: the raw 0..255 regression.
   The graph evaluates the fusion conv on the patch grid before the upsampling (the same function,
-  1/16 of its cost: `AllMLPHead.forward`; `--self-test` checks it against SegFormer's order).
+  1/16 of its cost: `AllMLPHead.forward`), and has the attention's scale and the LayerScale gammas
+  folded into the linear layers before them (`fold_for_inference`); `--self-test` checks both.
 
 Weights: random (fixed seed) by default. `--dinov2 PATH` loads DINOv2 ViT-B/14 weights (the official
 `dinov2_vitb14_pretrain.pth`, or a timm state dict / safetensors of `vit_base_patch14_dinov2`; the
@@ -33,6 +34,7 @@ import argparse
 import json
 import sys
 import time
+import types
 import warnings
 from pathlib import Path
 
@@ -166,6 +168,38 @@ def merge_lora(model: RCMNet, pairs: list[tuple[torch.Tensor, torch.Tensor]]) ->
         w[2 * EMBED:] += bv @ av
 
 
+def prescaled_attention(self, x: torch.Tensor, attn_mask=None, is_causal: bool = False) -> torch.Tensor:
+    """timm's `Attention.forward` (its unfused path) for q rows already scaled by 1/sqrt(head dim)
+    (`fold_for_inference`): softmax(q k^T) v, projected."""
+    assert attn_mask is None and not is_causal
+    b, n, _ = x.shape
+    q, k, v = self.qkv(x).reshape(b, n, 3, self.num_heads, self.head_dim).permute(2, 0, 3, 1, 4).unbind(0)
+    x = ((q @ k.transpose(-2, -1)).softmax(dim=-1) @ v).transpose(1, 2).reshape(b, n, self.attn_dim)
+    return self.proj(x)
+
+
+@torch.no_grad()
+def fold_for_inference(model: RCMNet) -> None:
+    """Folds the blocks' constant scalings into the linear layers before them, for the exported
+    graph: the attention's 1/sqrt(head dim) (1/8: a power of two) into the q rows of qkv, and
+    DINOv2's LayerScale gammas into the attention's output projection and the MLP's fc2
+    (g * (W x + b) == (diag(g) W) x + g * b). The same function without 48 elementwise
+    multiplications (4 a block; in the int8 graph each one sits between dequantised tensors)."""
+    for blk in model.vit.blocks:
+        a = blk.attn
+        assert isinstance(a.q_norm, nn.Identity) and isinstance(a.k_norm, nn.Identity)
+        assert isinstance(a.norm, nn.Identity) and a.gate is None
+        a.qkv.weight[: a.attn_dim] *= a.scale
+        if a.qkv.bias is not None:
+            a.qkv.bias[: a.attn_dim] *= a.scale
+        a.forward = types.MethodType(prescaled_attention, a)
+        for name, linear in (("ls1", a.proj), ("ls2", blk.mlp.fc2)):
+            gamma = getattr(blk, name).gamma
+            linear.weight *= gamma[:, None]
+            linear.bias *= gamma
+            setattr(blk, name, nn.Identity())
+
+
 def random_lora(gen: torch.Generator, r: int = LORA_RANK, b_std: float = 0.0) -> list[tuple[torch.Tensor, torch.Tensor]]:
     """As RCMNet initialises LoRA: A kaiming-uniform (a = sqrt(5): U(-1/sqrt(C), 1/sqrt(C))), B zero."""
     bound = 1.0 / EMBED ** 0.5
@@ -205,6 +239,22 @@ def self_test(size: int) -> None:
     if err > 1e-4:
         sys.exit("self-test failed")
 
+    # the inference folds against timm's own forward, on weights that make both matter: LayerScale
+    # gammas far from their 1e-5 init, q and k large enough for a peaked attention
+    f = RCMNet(size).eval()
+    gen = torch.Generator().manual_seed(3)
+    for blk in f.vit.blocks:
+        blk.attn.qkv.weight.normal_(0, 0.08, generator=gen)
+        blk.ls1.gamma.uniform_(0.5, 1.5, generator=gen)
+        blk.ls2.gamma.uniform_(0.5, 1.5, generator=gen)
+    ref = f(x)
+    fold_for_inference(f)
+    got = f(x)
+    err = (got - ref).abs().max().item() / max(ref.abs().max().item(), 1e-6)
+    print(f"self-test: attention scale and LayerScale folded vs timm's forward: max relative difference {err:.2e}")
+    if err > 1e-4:
+        sys.exit("self-test failed")
+
     # the head's split 1x1 conv vs the plain one on [patches; broadcast class token]
     head = m.head
     for p in head.parameters():
@@ -229,7 +279,8 @@ def main() -> None:
     ap.add_argument("--dinov2", type=Path, help="DINOv2 ViT-B/14 weights (.pth from the DINOv2 release, or timm .pth/.safetensors)")
     ap.add_argument("--checkpoint", type=Path, help="an RCMNet checkpoint: w_a_###/w_b_### LoRA keys + the head's state dict")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random weights")
-    ap.add_argument("--opset", type=int, default=17)
+    ap.add_argument("--opset", type=int, default=20,
+                    help="ONNX opset; 20 has GELU as one operator (ONNX Runtime and tract run it as one kernel; below 20 it is five)")
     ap.add_argument("--no-verify", action="store_true", help="skip the onnxruntime run that compares with PyTorch")
     ap.add_argument("--self-test", action="store_true", help="check the LoRA merge first (at 224)")
     ap.add_argument("--threads", type=int, default=2)
@@ -260,6 +311,7 @@ def main() -> None:
         else:
             merge_lora(model, random_lora(torch.Generator().manual_seed(args.seed)))  # B = 0: a no-op, as at init
         model.eval()
+        fold_for_inference(model)
 
         onnx_path = args.out_dir / f"rcmnet_{size}.onnx"
         x = torch.randn(1, 3, size, size, generator=torch.Generator().manual_seed(args.seed))
