@@ -223,8 +223,8 @@ fn pytorch_exported_models_load_and_give_pytorchs_numbers_on_every_engine() {
     }
 }
 
-/// Catches a session setting that breaks the session: the CPU arena turned off through ONNX
-/// Runtime's C API (`ort` has no wrapper: a wrong call or status handling fails the load), or a
+/// Catches a session setting that breaks the session: the CPU arena turned off (through `ort`'s
+/// CPU execution provider: a failing registration fails the load), or a
 /// setting that changes the numbers rather than the speed. Every setting the settings study
 /// varies loads the default confidence model and gives the default settings' outputs.
 #[test]

@@ -267,21 +267,16 @@ impl From<Optimization> for GraphOptimizationLevel {
     }
 }
 
-/// Turns ONNX Runtime's CPU memory arena off on `builder` (`ort` has no wrapper for it).
+/// Turns ONNX Runtime's CPU memory arena off on `builder` (`ort`'s CPU execution provider, which
+/// calls `DisableCpuMemArena`).
 fn disable_cpu_arena(
     builder: &mut ort::session::builder::SessionBuilder,
 ) -> Result<(), ModelError> {
-    use ort::AsPointer;
-    let api = ort::api();
-    let status = unsafe { (api.DisableCpuMemArena)(builder.ptr_mut()) };
-    if status.0.is_null() {
-        return Ok(());
-    }
-    let message = unsafe { CStr::from_ptr((api.GetErrorMessage)(status.0)) }
-        .to_string_lossy()
-        .into_owned();
-    unsafe { (api.ReleaseStatus)(status.0) };
-    Err(graph_err("configure a session for")(message))
+    use ort::ep::ExecutionProvider;
+    ort::ep::CPU::default()
+        .with_arena_allocator(false)
+        .register(builder)
+        .map_err(graph_err("configure a session for"))
 }
 
 pub struct OrtBackend {
