@@ -14,20 +14,11 @@ use std::time::Instant;
 
 use esd_replay::model::card::ModelCard;
 use esd_replay::model::onnxruntime::{Optimization, OrtSettings};
-use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
 use esd_replay::model::{BackendKind, Engine, EngineOptions, Model};
 
-fn input_for(card: &ModelCard, frame: &image::RgbImage) -> Vec<f32> {
-    let [_, c, h, w] = card.input_shape();
-    let norm = match card {
-        ModelCard::Trajectory(t) => t.normalization.clone(),
-        ModelCard::Confidence(c) => c.normalization.clone(),
-    };
-    let resized = resize_bilinear(frame, w as u32, h as u32);
-    let mut one = vec![0.0; 3 * w * h];
-    normalize_into(&resized, &norm, &mut one);
-    one.iter().cycle().take(c * h * w).copied().collect()
-}
+#[path = "common/mod.rs"]
+mod common;
+use common::{demo_frame, input_for};
 
 /// Median milliseconds per run over `runs` runs (after 3 warm-up runs).
 fn time(model: &mut Model, input: &[f32], runs: usize) -> f64 {
@@ -47,7 +38,7 @@ fn time(model: &mut Model, input: &[f32], runs: usize) -> f64 {
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let frame = demo_frame();
+    let frame = demo_frame(root);
     let mut cards: Vec<(String, PathBuf, usize)> = vec![
         (
             "trajectory (BC CNN-MLP, 3x128x128)".into(),
@@ -130,50 +121,15 @@ fn main() {
     }
 }
 
-/// Frames/s of `sessions` sessions of `engine` on `frame` running at once, `runs` runs each.
-fn throughput(
-    card: &Path,
-    engine: &Engine,
-    frame: &image::RgbImage,
-    sessions: usize,
-    runs: usize,
-) -> f64 {
-    let mut models: Vec<Model> = (0..sessions)
-        .map(|_| Model::load(card, engine).expect("the model loads"))
-        .collect();
-    let input = input_for(&models[0].card, frame);
-    for m in &mut models {
-        time(m, &input, 1);
-    }
-    let t = Instant::now();
-    std::thread::scope(|s| {
-        for m in &mut models {
-            let input = &input;
-            s.spawn(move || {
-                for _ in 0..runs {
-                    m.run(input).expect("the model runs");
-                }
-            });
-        }
-    });
-    (sessions * runs) as f64 / t.elapsed().as_secs_f64()
-}
-
-fn demo_frame() -> image::RgbImage {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    image::open(root.join("docs/demo-frame.png"))
-        .expect("docs/demo-frame.png")
-        .to_rgb8()
-}
-
 /// The ONNX Runtime settings study (see the module's doc).
 fn settings_study(cards: &[(String, PathBuf, usize)], ort: &Engine) {
     println!();
     println!("| model | setting | intra-op threads | ms/frame (median) | vs the default |");
     println!("|---|---|---|---|---|");
     let default = OrtSettings::default();
-    let frame = demo_frame();
+    let frame = demo_frame(Path::new(env!("CARGO_MANIFEST_DIR")));
     for (name, card, runs) in cards {
+        let input = input_for(&ModelCard::load(card).expect("the card loads"), &frame);
         let variants: Vec<(String, OrtSettings, usize)> = [
             Optimization::All,
             Optimization::Layout,
@@ -206,7 +162,6 @@ fn settings_study(cards: &[(String, PathBuf, usize)], ort: &Engine) {
             engine.ort = settings;
             engine.intra_threads = threads;
             let mut model = Model::load(card, &engine).expect("the model loads");
-            let input = input_for(&model.card, &frame);
             let ms = time(&mut model, &input, *runs);
             let base = *base_ms.get_or_insert(ms);
             println!(
@@ -214,13 +169,9 @@ fn settings_study(cards: &[(String, PathBuf, usize)], ort: &Engine) {
                 ms / base
             );
         }
-        let mut one = ort.clone();
-        one.intra_threads = 1;
-        let mut two = ort.clone();
-        two.intra_threads = 2;
         let runs = (*runs).max(20);
-        let parallel = throughput(card, &one, &frame, 2, runs);
-        let threaded = throughput(card, &two, &frame, 1, 2 * runs);
+        let parallel = common::model_only_fps(card, ort, &input, 2, 1, runs);
+        let threaded = common::model_only_fps(card, ort, &input, 1, 2, 2 * runs);
         println!(
             "{name}: 2 sessions x 1 thread at once {parallel:.1} frames/s, 1 session x 2 threads \
              {threaded:.1} frames/s ({:.2}x)",

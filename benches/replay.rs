@@ -18,9 +18,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use esd_replay::model::card::ModelCard;
-use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
 use esd_replay::model::{BackendKind, EngineOptions, ModelPaths};
 use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink};
+use esd_replay::pipeline::cpu_clock::process_cpu_ns;
 use esd_replay::pipeline::{FrameResult, Prepared, RunConfig};
 
 #[path = "common/mod.rs"]
@@ -82,14 +82,14 @@ fn stages_alone(
     // Rerun encoding alone: the same results logged to a file and flushed; its cost is the
     // process's CPU time (the SDK's batcher and file-writer threads included).
     let _ = t;
-    let cpu0 = common::cpu_time_s();
+    let cpu0_ns = process_cpu_ns();
     let mut sink =
         RerunSink::open(RerunOptions::new(Destination::File(dir.join("stages.rrd")))).unwrap();
     for r in &results {
         sink.log_frame(r).unwrap();
     }
     sink.finish("", &[], &Default::default()).unwrap();
-    let log_ms = (common::cpu_time_s() - cpu0) * 1e3 / n;
+    let log_ms = (process_cpu_ns() - cpu0_ns) as f64 / 1e6 / n;
     let work_ms = (s.total_ns() + totals.pool.read_ns) as f64 / 1e6 / n;
     let breakdown = format!(
         "read {read_ms:.2}, decode {:.2}, preprocess {:.2}, trajectory {:.2}, confidence {:.2}, GT {:.2}, metrics {:.2}, log {log_ms:.2} ms/frame",
@@ -213,20 +213,11 @@ fn main() {
             // The model alone: one session per core, all running at once, on a real frame.
             let card_path = PathBuf::from(&card);
             let rcm_card = esd_replay::model::card::ModelCard::load(&card_path).unwrap();
-            let frame = image::open(root.join("docs/demo-frame.png"))
-                .unwrap()
-                .to_rgb8();
-            let [_, _, h, w] = rcm_card.input_shape();
-            let ModelCard::Confidence(c) = &rcm_card else {
+            if !matches!(rcm_card, ModelCard::Confidence(_)) {
                 panic!("{card} is not a confidence model")
-            };
-            let mut input = vec![0.0; 3 * w * h];
-            normalize_into(
-                &resize_bilinear(&frame, w as u32, h as u32),
-                &c.normalization,
-                &mut input,
-            );
-            let model_fps = common::model_only_fps(&card_path, &engine, &input, cores, 12);
+            }
+            let input = common::input_for(&rcm_card, &common::demo_frame(&root));
+            let model_fps = common::model_only_fps(&card_path, &engine, &input, cores, 1, 12);
             let end = format!("{}", frames as f64 / 10.0 - 0.05);
             let (fps, _) = replay(
                 &exe,

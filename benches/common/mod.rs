@@ -1,10 +1,12 @@
 //! Shared by the benchmarks: their data folder, the demo repeated ten times, the release
-//! binary, a model's throughput on its own.
+//! binary, the demo frame as a model's input, a model's throughput on its own.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use esd_replay::model::card::ModelCard;
+use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
 use esd_replay::model::{Engine, Model};
 use esd_replay::recording::messages::Message;
 use esd_replay::recording::source::{McapFile, ReadOptions, Source};
@@ -86,17 +88,40 @@ pub fn binary() -> PathBuf {
     bin
 }
 
-/// Frames/s of the model of `card` alone on `input`: `sessions` sessions (one thread each)
-/// running at once, `runs` runs each after a warm-up run.
+/// The committed example frame of the demo recording's kind.
+pub fn demo_frame(root: &Path) -> image::RgbImage {
+    image::open(root.join("docs/demo-frame.png"))
+        .expect("docs/demo-frame.png")
+        .to_rgb8()
+}
+
+/// `frame` as the input of `card`'s model: resized, normalised, repeated over the input's
+/// channels (a trajectory model's context frames).
+pub fn input_for(card: &ModelCard, frame: &image::RgbImage) -> Vec<f32> {
+    let [_, c, h, w] = card.input_shape();
+    let norm = match card {
+        ModelCard::Trajectory(t) => t.normalization.clone(),
+        ModelCard::Confidence(c) => c.normalization.clone(),
+    };
+    let resized = resize_bilinear(frame, w as u32, h as u32);
+    let mut one = vec![0.0; 3 * w * h];
+    normalize_into(&resized, &norm, &mut one);
+    one.iter().cycle().take(c * h * w).copied().collect()
+}
+
+/// Frames/s of the model of `card` alone on `input`: `sessions` sessions of
+/// `threads_per_session` intra-op threads each, running at once, `runs` runs each after a
+/// warm-up run.
 pub fn model_only_fps(
     card: &Path,
     engine: &Engine,
     input: &[f32],
     sessions: usize,
+    threads_per_session: usize,
     runs: usize,
 ) -> f64 {
     let mut engine = engine.clone();
-    engine.intra_threads = 1;
+    engine.intra_threads = threads_per_session;
     let models: Vec<Model> = (0..sessions)
         .map(|_| Model::load(card, &engine).unwrap())
         .collect();
@@ -116,16 +141,4 @@ pub fn model_only_fps(
         Instant::now()
     });
     (sessions * runs) as f64 / t.elapsed().as_secs_f64()
-}
-
-/// CPU seconds used by this process so far (all threads).
-pub fn cpu_time_s() -> f64 {
-    let mut usage = std::mem::MaybeUninit::<libc::rusage>::uninit();
-    // SAFETY: getrusage fills the struct it is given.
-    let usage = unsafe {
-        libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr());
-        usage.assume_init()
-    };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(usage.ru_utime) + tv(usage.ru_stime)
 }

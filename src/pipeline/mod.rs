@@ -2,7 +2,7 @@
 //! ordered sink. Memory is bounded by the frames in flight, never by the recording's length.
 
 pub mod compare;
-mod cpu_clock;
+pub mod cpu_clock;
 pub mod episodes;
 pub mod frame;
 mod pool;
