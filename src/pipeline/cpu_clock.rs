@@ -63,21 +63,26 @@ mod tests {
     }
 
     /// Catches a clock that does not move (an error read as 0, the wrong clock id): a thread
-    /// that works until the process clock has moved 20 ms has its own clock moved too, and the
-    /// process clock counts at least what this thread used.
+    /// that spins reads 20 ms of its own CPU (within 10 s of wall time: a stuck clock fails
+    /// rather than hangs), and the process clock counts at least what this thread used.
     #[test]
     fn a_working_thread_moves_its_clock_and_the_process_clock() {
         let cpu = ThreadCpu::start();
         let process0 = process_cpu_ns();
+        let wall = Instant::now();
         let mut x = 0u64;
-        while cpu.elapsed_ns() < 20_000_000 {
+        while cpu.elapsed_ns() < 20_000_000 && wall.elapsed() < Duration::from_secs(10) {
             for i in 0..10_000u64 {
                 x = x.wrapping_mul(6364136223846793005).wrapping_add(i);
             }
         }
         std::hint::black_box(x);
         let used = cpu.elapsed_ns();
-        assert!(used >= 20_000_000);
+        assert!(
+            used >= 20_000_000,
+            "{used} ns of CPU after {:?}",
+            wall.elapsed()
+        );
         assert!(process_cpu_ns() - process0 >= used - 1_000_000);
     }
 }
