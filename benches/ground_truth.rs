@@ -11,8 +11,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use esd_replay::annotation::{DissectionAnnotation, PointPx};
-use esd_replay::ground_truth::{self, ConfidenceGenerator, GtOptions, oracle};
+use esd_core::annotation::{DissectionAnnotation, PointPx};
+use esd_core::ground_truth::{self, ConfidenceGenerator, GtOptions, oracle};
 
 const W: u32 = 1300;
 const H: u32 = 1024;
@@ -148,7 +148,7 @@ fn main() {
 }
 
 fn run_case(name: &str, ann: &DissectionAnnotation, args: &Args) {
-    let problems = esd_replay::annotation::validate(ann);
+    let problems = esd_core::annotation::validate(ann);
     assert!(problems.is_empty(), "bench annotation: {problems:?}");
     let opts = GtOptions::default();
 

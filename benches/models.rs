@@ -12,9 +12,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use esd_replay::model::card::ModelCard;
-use esd_replay::model::onnxruntime::{Optimization, OrtSettings};
-use esd_replay::model::{BackendKind, Engine, EngineOptions, Model};
+use esd_model::card::ModelCard;
+use esd_model::onnxruntime::{Optimization, OrtSettings};
+use esd_model::{BackendKind, Engine, EngineOptions, Model};
 
 #[path = "common/mod.rs"]
 mod common;

@@ -1,4 +1,4 @@
-"""The equivalent Python pipeline of `esd-replay replay`, for the speed comparison of DESIGN §9.
+"""The equivalent Python pipeline of `esd-replay replay`, for the speed comparison of docs/design.md#performance-rules.
 
     python benches/python_baseline.py REC.mcap --models models -o OUT.rrd [--frames N] [--threads T]
                                       [--report OUT.json]
@@ -9,8 +9,8 @@ PIL, build the trajectory input (the frames nearest t-2 s, t-1 s among those at 
 oldest first; resized once per frame with PIL BILINEAR and cached, as the Rust context cache does),
 the confidence input, run both ONNX models with onnxruntime (CPU, `--threads` intra-op threads),
 render the ground-truth confidence map of annotated frames at the confidence model's resolution
-with the angular-difference algorithm (DESIGN §6, vectorised in numpy over pixels x segments),
-compute the metrics of §7, and log the layout of §8 to Rerun with rerun-sdk into OUT.rrd.
+with the angular-difference algorithm (docs/design.md#ground-truth, vectorised in numpy over pixels x segments),
+compute the metrics of docs/design.md#metrics, and log the layout of docs/design.md#rerun-layout to Rerun with rerun-sdk into OUT.rrd.
 
 Single process, single thread outside onnxruntime. Prints one line of JSON at the end:
 {"frames", "elapsed_s", "frames_per_s", "stages_s": {read, decode, preprocess, infer, gt, log}}.
@@ -148,7 +148,7 @@ class Normalizer:
 
 
 # ---------------------------------------------------------------------------------------------
-# Ground truth (DESIGN §6), the oracle's algorithm vectorised over (pixels x segments)
+# Ground truth (docs/design.md#ground-truth), the oracle's algorithm vectorised over (pixels x segments)
 # ---------------------------------------------------------------------------------------------
 
 def segments(lines, closed):
@@ -302,7 +302,7 @@ def confidence_map(ann, width, height, kappa=KAPPA):
 
 
 # ---------------------------------------------------------------------------------------------
-# Metrics (DESIGN §7)
+# Metrics (docs/design.md#metrics)
 # ---------------------------------------------------------------------------------------------
 
 def resample_by_arc_length(line, n):

@@ -17,11 +17,11 @@ use std::process::Command;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use esd_replay::model::card::ModelCard;
-use esd_replay::model::{BackendKind, EngineOptions, ModelPaths};
-use esd_replay::output::rerun::{Destination, RerunOptions, RerunSink};
-use esd_replay::pipeline::cpu_clock::process_cpu_ns;
-use esd_replay::pipeline::{FrameResult, Prepared, RunConfig};
+use esd_core::cpu_clock::process_cpu_ns;
+use esd_model::card::ModelCard;
+use esd_model::{BackendKind, EngineOptions, ModelPaths};
+use esd_pipeline::{FrameResult, Prepared, RunConfig};
+use esd_rerun::{Destination, RerunOptions, RerunSink};
 
 #[path = "common/mod.rs"]
 mod common;
@@ -53,11 +53,8 @@ fn stages_alone(
         cfg.assemble = cfg.assemble.with_range(
             None,
             Some(
-                esd_replay::recording::assemble::TimeBound::parse(&format!(
-                    "{}",
-                    n as f64 / 10.0 - 0.05
-                ))
-                .unwrap(),
+                esd_recording::assemble::TimeBound::parse(&format!("{}", n as f64 / 10.0 - 0.05))
+                    .unwrap(),
             ),
         );
     }
@@ -66,7 +63,7 @@ fn stages_alone(
     let stop = AtomicBool::new(false);
     let t = Instant::now();
     let totals = prepared
-        .run(
+        .run::<esd_pipeline::Error>(
             &stop,
             |_| {},
             |r| {
@@ -212,7 +209,7 @@ fn main() {
             let frames = 40u64;
             // The model alone: one session per core, all running at once, on a real frame.
             let card_path = PathBuf::from(&card);
-            let rcm_card = esd_replay::model::card::ModelCard::load(&card_path).unwrap();
+            let rcm_card = esd_model::card::ModelCard::load(&card_path).unwrap();
             if !matches!(rcm_card, ModelCard::Confidence(_)) {
                 panic!("{card} is not a confidence model")
             }

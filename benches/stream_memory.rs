@@ -7,8 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use esd_replay::recording::assemble::{AssembleOptions, Frames};
-use esd_replay::recording::stream::Recording;
+use esd_recording::assemble::{AssembleOptions, Frames};
+use esd_recording::stream::Recording;
 
 #[path = "common/mod.rs"]
 mod common;
@@ -29,9 +29,7 @@ fn stream(path: &Path) {
     let (mut n, mut bytes) = (0u64, 0u64);
     for f in frames.by_ref() {
         n += 1;
-        if let esd_replay::recording::messages::ImagePayload::Compressed { data, .. } =
-            &f.image.payload
-        {
+        if let esd_recording::messages::ImagePayload::Compressed { data, .. } = &f.image.payload {
             bytes += data
                 .iter()
                 .step_by(4096)

@@ -4,7 +4,7 @@ The descriptors come from the official `foxglove-schemas-protobuf` package (PyPI
 recordings carry exactly the schemas Foxglove's own writers embed.
 
     pip install foxglove-schemas-protobuf==0.4.0
-    python tools/foxglove_fdset.py src/recording/schemas/foxglove.fdset
+    python tools/foxglove_fdset.py crates/esd-recording/src/schemas/foxglove.fdset
 """
 
 import sys

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Render a screenshot of the real Rerun Viewer showing an .rrd, headless, in software (DESIGN §11).
+# Render a screenshot of the real Rerun Viewer showing an .rrd, headless, in software (docs/design.md#seeing-the-output).
 #
 #   tools/screenshot.sh [OPTIONS] OUT.rrd SHOT.png [WIDTHxHEIGHT]      (size default 1600x1000)
 #
@@ -14,12 +14,12 @@
 # for a small recording, 20 s for 270 MB, on 2 busy cores. The top bar shows the viewer's
 # "Software rasterizer" / "Docker" warning chips.
 #
-# --quick: the viewer's own `--screenshot-to`, as DESIGN §11 writes it but headless. Styled for
+# --quick: the viewer's own `--screenshot-to`, as docs/design.md#seeing-the-output writes it but headless. Styled for
 # screenshots (no warning chips), 5-10 s, but the viewer takes the picture 10 UI frames after start-up,
 # whatever has loaded by then (even a 6 MB recording shows half-empty views), and it has started
 # *playing* the recording, so the time cursor is wherever playback got to.
 #
-# --xvfb: --quick with the windowed viewer under xvfb-run, exactly DESIGN §11's command. Slower
+# --xvfb: --quick with the windowed viewer under xvfb-run, exactly the command of docs/design.md#seeing-the-output. Slower
 # (20-40 s on 2 busy cores); the X pointer sits at the screen's centre and raises a hover tooltip
 # over whatever view is there; the viewer exits non-zero (a panic on quit) after the picture.
 #

@@ -25,7 +25,7 @@ loads the authors' RCMNet checkpoint: `w_a_###` / `w_b_###` LoRA weights (index 
 backbone with the trained LoRA and head: it warns.
 
 Usage: python export_rcmnet.py --out-dir DIR [--sizes 224 532] [--dinov2 F] [--checkpoint F]
-Writes DIR/rcmnet_<size>.onnx and a model card DIR/rcmnet_<size>.json (DESIGN.md section 5).
+Writes DIR/rcmnet_<size>.onnx and a model card DIR/rcmnet_<size>.json (docs/design.md#model-contract).
 The files are ~350 MB each: do not commit them.
 """
 from __future__ import annotations

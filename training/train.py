@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Trains the default esd-replay models on `esd-replay export` output, exports them to ONNX and
-writes their model cards (DESIGN.md section 5).
+writes their model cards (docs/design.md#model-contract).
 
 * trajectory: the paper's behaviour-cloning CNN-MLP. Input `frames` [1, 9, 128, 128]: the frames at
   t-2 s, t-1 s and t (oldest first) stacked on channels; output `points` [1, 6, 2]: the 6 points of the
@@ -48,7 +48,7 @@ VERSION = "1"
 
 
 # --------------------------------------------------------------------------------------------------
-# preprocessing (must match src/model/preprocess.rs)
+# preprocessing (must match crates/esd-model/src/preprocess.rs)
 
 def load_resized(path: Path, width: int, height: int) -> np.ndarray:
     """The frame at `path` as RGB, resized with PIL bilinear to width x height: uint8 [H, W, 3]."""
@@ -382,7 +382,7 @@ def eval_confidence(model: nn.Module, split) -> dict:
         wmse += weighted_mse(p, g).item() * len(idx)
         mse += F.mse_loss(p, g).item() * len(idx)
         mae += (p - g).abs().mean().item() * len(idx)
-        pm, gm = p > 0.5 * 255, g > 0.5 * 255  # margin IoU as DESIGN section 7: both above half confidence
+        pm, gm = p > 0.5 * 255, g > 0.5 * 255  # margin IoU as docs/design.md#metrics: both above half confidence
         inter += (pm & gm).sum().item()
         union += (pm | gm).sum().item()
     return {"val_weighted_mse": wmse / n, "val_mse": mse / n, "val_mae": mae / n, "val_iou": inter / max(union, 1)}

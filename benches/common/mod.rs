@@ -5,11 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use esd_replay::model::card::ModelCard;
-use esd_replay::model::preprocess::{normalize_into, resize_bilinear};
-use esd_replay::model::{Engine, Model};
-use esd_replay::recording::messages::Message;
-use esd_replay::recording::source::{McapFile, ReadOptions, Source};
+use esd_core::image::resize_bilinear;
+use esd_model::card::ModelCard;
+use esd_model::preprocess::normalize_into;
+use esd_model::{Engine, Model};
+use esd_recording::messages::Message;
+use esd_recording::source::{McapFile, ReadOptions, Source};
 
 /// The demo repeated `times` times, each copy shifted by the demo's length.
 fn repeat(demo: &Path, out: &Path, times: u64) {
@@ -33,13 +34,13 @@ fn repeat(demo: &Path, out: &Path, times: u64) {
                     .unwrap()
             });
             let mut data = m.data.clone();
-            if c.schema_name == esd_replay::annotation::SCHEMA_NAME {
-                let mut a: esd_replay::annotation::DissectionAnnotation =
+            if c.schema_name == esd_core::annotation::SCHEMA_NAME {
+                let mut a: esd_core::annotation::DissectionAnnotation =
                     serde_json::from_slice(&data).unwrap();
                 a.image_timestamp_ns += k * span;
-                data = esd_replay::recording::codec::encode(
+                data = esd_recording::codec::encode(
                     &Message::Annotation(a),
-                    esd_replay::recording::profile::WireEncoding::Json,
+                    esd_recording::profile::WireEncoding::Json,
                 )
                 .unwrap();
             }

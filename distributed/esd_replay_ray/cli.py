@@ -81,7 +81,8 @@ def parser() -> argparse.ArgumentParser:
                      help="GPUs per procedure: esd-replay runs with --device cuda on the "
                           "GPU Ray assigns (default: 0)")
     run.add_argument("--retries", type=_non_negative_int, default=3,
-                     help="retries of a procedure whose esd-replay died of a signal or whose "
+                     help="retries of a procedure whose esd-replay died of a signal, exited 3 "
+                          "(the environment) or 4 (internal), or whose "
                           "Ray worker was lost (default: 3)")
     run.add_argument("--bin", default="esd-replay",
                      help="the esd-replay binary (default: the one on PATH)")

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .manifest import Procedure
-from .task import ChildKilled, Job, Outcome, done_key, is_done, ray_task
+from .task import ChildFailed, ChildKilled, Job, Outcome, done_key, is_done, ray_task
 
 #: What the driver writes in ``OUT/`` besides the per-procedure folders.
 DATASET_JSON = "dataset.json"
@@ -55,6 +55,17 @@ def _task_error(e: BaseException, retries: int) -> str:
     return f"task failed: {' '.join(text.split())[:500]}"
 
 
+def _elsewhere(nodes: list[str | None]):
+    """A scheduling strategy that prefers (soft: where the cluster has no other node, the same
+    one) any node but those in ``nodes``."""
+    from ray.util.scheduling_strategies import NodeLabelSchedulingStrategy, NotIn
+
+    avoid = [n for n in nodes if n]
+    if not avoid:
+        return "DEFAULT"
+    return NodeLabelSchedulingStrategy(hard={}, soft={"ray.io/node-id": NotIn(*avoid)})
+
+
 def _start_ray(opts: RunOptions):
     import ray
 
@@ -85,25 +96,49 @@ def _run_jobs(jobs: list[Job], opts: RunOptions, outcomes: dict[str, Outcome], t
     from tqdm import tqdm
 
     ray = _start_ray(opts)
-    task = ray.remote(ray_task).options(
+    remote = ray.remote(ray_task)
+    placement = dict(
         num_cpus=opts.cpus_per_task,
         num_gpus=opts.gpus_per_task,
         max_retries=opts.retries,
         retry_exceptions=[ChildKilled],
     )
+    task = remote.options(**placement)
     bar = tqdm(total=total, initial=total - len(jobs), desc="recordings", unit="rec",
                disable=None, file=sys.stderr)
     failed = sum(o.status == "failed" for o in outcomes.values())
     bar.set_postfix(failed=failed)
     refs = {task.remote(job): job for job in jobs}
     pending = list(refs)
+    # Exit 3 (the environment) or 4 (internal) on a node: the driver runs the procedure again,
+    # preferring the nodes where it has not failed yet (Ray's own retries, of a child killed or a
+    # worker lost, may land anywhere). Exit 2 (bad arguments) is never retried.
+    failed_on: dict[str, list[str]] = {}
     try:
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                job = refs[ref]
+                job = refs.pop(ref)
                 try:
                     outcome = ray.get(ref)
+                except ray.exceptions.RayTaskError as e:
+                    cause = getattr(e, "cause", None)
+                    if not isinstance(cause, ChildFailed):
+                        outcome = Outcome(job.id, job.files, "failed",
+                                          error=_task_error(e, opts.retries))
+                    else:
+                        nodes = failed_on.setdefault(job.id, [])
+                        nodes.append(cause.node_id)
+                        if len(nodes) <= opts.retries:
+                            retry = remote.options(**placement,
+                                                   scheduling_strategy=_elsewhere(nodes))
+                            ref = retry.remote(job)
+                            refs[ref] = job
+                            pending.append(ref)
+                            continue
+                        outcome = Outcome(job.id, job.files, "failed", exit_code=None,
+                                          error=f"failed {len(nodes)} attempts: "
+                                                f"{str(cause).splitlines()[0]}")
                 except ray.exceptions.RayError as e:
                     outcome = Outcome(job.id, job.files, "failed",
                                       error=_task_error(e, opts.retries))

@@ -19,15 +19,37 @@ REPORT = "report.json"
 #: The record of a complete result in ``OUT/<id>/``.
 DONE = "done.json"
 
-#: esd-replay's exit codes (README): 1 finished with problems in the data, 2 bad arguments,
-#: 130 interrupted.
+#: esd-replay's exit codes (README, docs/design.md#exit-codes): 1 finished with problems in the
+#: data, 2 bad arguments or cards, 3 the environment (I/O, a busy port, a missing library),
+#: 4 an internal failure, 130 interrupted.
 EXIT_PROBLEMS = 1
 EXIT_USAGE = 2
+EXIT_ENVIRONMENT = 3
+EXIT_INTERNAL = 4
 EXIT_INTERRUPTED = 130
+#: What a Rust program that panicked exits with: an internal failure too.
+EXIT_PANIC = 101
 
 
 class ChildKilled(Exception):
     """The ``esd-replay`` child died of a signal (killed, out of memory): Ray retries the task."""
+
+
+class ChildFailed(Exception):
+    """The ``esd-replay`` child exited 3 (the environment) or 4 (an internal failure): the driver
+    runs the procedure again, on another node where the cluster has one (``node_id``: where it
+    failed, when it ran on Ray)."""
+
+    def __init__(self, message: str, node_id: str | None = None):
+        # Both in args, so that they survive the pickling that carries them to the driver.
+        super().__init__(message, node_id)
+
+    @property
+    def node_id(self) -> str | None:
+        return self.args[1]
+
+    def __str__(self) -> str:
+        return self.args[0]
 
 
 @dataclass
@@ -148,8 +170,9 @@ def run_job(job: Job, gpu_ids: list[str] | None = None) -> Outcome:
     """Runs ``esd-replay`` on one procedure.
 
     Returns the outcome for a report (exit 0, or 1: problems found in the data), for bad
-    arguments (exit 2, not retried) and for any other failure of the child; raises
-    :class:`ChildKilled` when the child died of a signal, for Ray to retry.
+    arguments (exit 2, never retried) and for an interrupted child; raises :class:`ChildKilled`
+    when the child died of a signal, for Ray to retry, and :class:`ChildFailed` when it exited 3
+    (the environment) or 4 (internal; or 101, a panic), for the driver to retry elsewhere.
     """
     out = Outcome(job.id, list(job.files), "failed")
     missing = [f for f in job.files if not os.path.isfile(f)]
@@ -206,6 +229,10 @@ def run_job(job: Job, gpu_ids: list[str] | None = None) -> Outcome:
         out.error = f"bad arguments (exit 2): {stderr}"
     elif rc == EXIT_INTERRUPTED:
         out.error = f"interrupted (exit 130): {stderr}"
+    elif rc == EXIT_ENVIRONMENT:
+        raise ChildFailed(f"esd-replay exited 3 (the environment): {stderr}".strip())
+    elif rc in (EXIT_INTERNAL, EXIT_PANIC):
+        raise ChildFailed(f"esd-replay exited {rc} (an internal failure): {stderr}".strip())
     else:
         out.error = f"esd-replay exited {rc} without a report: {stderr}"
     return out
@@ -215,4 +242,7 @@ def ray_task(job: Job) -> Outcome:
     """The body of the Ray task (``ray.remote(ray_task)``): the job on the GPUs Ray assigned."""
     import ray
 
-    return run_job(job, [str(g) for g in ray.get_gpu_ids()] if job.use_gpu else None)
+    try:
+        return run_job(job, [str(g) for g in ray.get_gpu_ids()] if job.use_gpu else None)
+    except ChildFailed as e:
+        raise ChildFailed(str(e), ray.get_runtime_context().get_node_id()) from None

@@ -1,5 +1,5 @@
 """esd-replay-ray on a real local Ray cluster (127.0.0.1) with the real esd-replay binary
-($ESD_REPLAY_BIN, set by `cargo test --release --test distributed`): four small synthetic
+($ESD_REPLAY_BIN, set by `cargo test --release --test it distributed::`): four small synthetic
 recordings, merged by the Ray run and by hand, checked against aggregates computed here with
 numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume."""
 
@@ -37,7 +37,7 @@ ESD_ARGS = ["--backend", "tract", "--models", str(REPO / "models")]
 def esd_bin() -> str:
     b = os.environ.get("ESD_REPLAY_BIN")
     if not b:
-        pytest.fail("ESD_REPLAY_BIN is not set: run these via `cargo test --release --test distributed`")
+        pytest.fail("ESD_REPLAY_BIN is not set: run these via `cargo test --release --test it distributed::`")
     return b
 
 
@@ -286,6 +286,61 @@ exec {esd_bin} "$@"
     assert [e["recording"] for e in dataset["recordings"]] == \
         [str(data["recordings"][0]), str(data["recordings"][2])]
     assert dataset["failures"] == failures
+
+
+@pytest.mark.parametrize("code", [3, 4])
+def test_an_environment_or_internal_failure_is_retried(data, baseline, esd_bin, tmp_path, code):
+    """Catches: a procedure whose esd-replay exited 3 (the environment: I/O, a busy port, a
+    missing library) or 4 (an internal failure) on one attempt recorded as failed instead of run
+    again, or a half-written result of that attempt left or counted."""
+    log = tmp_path / "invocations.log"
+    armed = tmp_path / "armed"
+    wrapper = tmp_path / "esd-replay"
+    # The first run on rec2 writes a partial output and exits `code`; every other run is real.
+    wrapper.write_text(f"""#!/usr/bin/env bash
+echo "run $$ $1 $*" >> {log}
+if [ "$1" = eval ] && [[ " $* " == *"/rec2.mcap "* ]] && mkdir {armed} 2>/dev/null; then
+  for a in "$@"; do case "$prev" in --json) echo '{{"partial":' > "$a";; esac; prev=$a; done
+  echo "error: a failure of class {code}" >&2; exit {code}
+fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    out = tmp_path / "out"
+    r = ray_run(data["manifest"], out, str(wrapper))
+    assert r.returncode == 0, r.stderr
+    runs = [line for line in log.read_text().splitlines() if "/rec2.mcap" in line]
+    assert len(runs) == 2, f"one failed attempt and one retry: {runs}"
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done"] * 4
+    assert without_report_paths(load(out / "dataset.json")) == \
+        without_report_paths(baseline["dataset"])
+    assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary folders left"
+
+
+def test_bad_arguments_are_never_retried_and_failures_on_every_attempt_end(data, esd_bin, tmp_path):
+    """Catches: a run with bad arguments (exit 2) retried (it can never succeed), or an exit 3
+    on every attempt retried without end or recorded without its error."""
+    log = tmp_path / "invocations.log"
+    wrapper = tmp_path / "esd-replay"
+    wrapper.write_text(f"""#!/usr/bin/env bash
+echo "run $$ $1 $*" >> {log}
+if [ "$1" = eval ] && [[ " $* " == *"/rec1.mcap "* ]]; then echo "error: bad" >&2; exit 2; fi
+if [ "$1" = eval ] && [[ " $* " == *"/rec2.mcap "* ]]; then echo "error: no disk" >&2; exit 3; fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in data["recordings"][:3]))
+    out = tmp_path / "out"
+    r = ray_run(manifest, out, str(wrapper), "--retries", "2")
+    assert r.returncode == 1, r.stderr
+    lines = log.read_text().splitlines()
+    assert len([x for x in lines if "/rec1.mcap" in x]) == 1, "exit 2 is not retried"
+    assert len([x for x in lines if "/rec2.mcap" in x]) == 3, "exit 3: one run and two retries"
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "failed"]
+    errors = [f["error"] for f in load(out / "failures.json")]
+    assert errors[0].startswith("bad arguments (exit 2)"), errors
+    assert errors[1].startswith("failed 3 attempts: esd-replay exited 3 (the environment)"), errors
 
 
 def test_damaged_and_missing_recordings_are_failures(data, esd_bin, tmp_path):

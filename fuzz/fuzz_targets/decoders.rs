@@ -8,9 +8,9 @@
 
 use std::sync::OnceLock;
 
-use esd_replay::recording::codec::{Decoder, MessageKind, channel_spec};
-use esd_replay::recording::messages::Message;
-use esd_replay::recording::profile::WireEncoding;
+use esd_recording::codec::{Decoder, MessageKind, channel_spec};
+use esd_recording::messages::Message;
+use esd_recording::profile::WireEncoding;
 use esd_replay_fuzz::{CHANNELS, channel_of, check_annotation, check_message};
 use libfuzzer_sys::fuzz_target;
 
@@ -50,7 +50,7 @@ fuzz_target!(|data: &[u8]| {
     let decoder = &decoders()[usize::from(selector) % CHANNELS];
     if let Ok(message) = decoder.decode(payload) {
         assert_eq!(
-            esd_replay::recording::codec::MessageKind::of(&message),
+            esd_recording::codec::MessageKind::of(&message),
             decoder.kind(),
             "decoded to another kind"
         );

@@ -4,7 +4,7 @@
 
 #![no_main]
 
-use esd_replay::recording::source::{ChannelInfo, ReadOptions, SchemaRegistry, Source};
+use esd_recording::source::{ChannelInfo, ReadOptions, SchemaRegistry, Source};
 use esd_replay_fuzz::check_message;
 use libfuzzer_sys::fuzz_target;
 

@@ -1,12 +1,12 @@
 //! Shared by the fuzz targets and the seed generator: how the first byte of a `decoders` input
 //! picks the channel it is decoded as, and the checks run on whatever decodes.
 
-use esd_replay::ground_truth::{self, GtOptions};
-use esd_replay::annotation::DissectionAnnotation;
-use esd_replay::recording::assemble::image_size;
-use esd_replay::recording::codec::MessageKind;
-use esd_replay::recording::messages::Message;
-use esd_replay::recording::profile::WireEncoding;
+use esd_core::ground_truth::{self, GtOptions};
+use esd_core::annotation::DissectionAnnotation;
+use esd_recording::assemble::image_size;
+use esd_recording::codec::MessageKind;
+use esd_recording::messages::Message;
+use esd_recording::profile::WireEncoding;
 
 pub const KINDS: [MessageKind; 6] = [
     MessageKind::CompressedImage,
@@ -53,7 +53,7 @@ pub const MAP_HEIGHT: u32 = 24;
 
 /// What the replay does with an annotation before trusting it: validate it and render its map.
 pub fn check_annotation(ann: &DissectionAnnotation) {
-    let problems = esd_replay::annotation::validate(ann);
+    let problems = esd_core::annotation::validate(ann);
     for p in &problems {
         std::hint::black_box(p.to_string());
     }

@@ -6,12 +6,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use strum::VariantArray as _;
 
-use esd_replay::model::ModelPaths;
-use esd_replay::model::card::ModelCard;
-use esd_replay::pipeline::Processor;
-use esd_replay::recording::assemble::TimeBound;
-use esd_replay::recording::clip::{ClipOptions, write_clip};
-use esd_replay::recording::profile::Role;
+use esd_model::ModelPaths;
+use esd_model::card::ModelCard;
+use esd_pipeline::Processor;
+use esd_recording::assemble::TimeBound;
+use esd_recording::clip::{ClipOptions, write_clip};
+use esd_recording::profile::Role;
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::output::npy_inputs::InputDump;
-use esd_replay::output::report::{Report, frames_csv, frames_table, terminal_tables};
+use esd_report::npy_inputs::InputDump;
+use esd_report::report::{Report, frames_csv, frames_table, terminal_tables};
 
 use super::review_args::ReviewArgs;
 use super::run_args::{RunArgs, config, finish, prepare, run_with_progress, setup, stop_flag};
@@ -49,7 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let stop = stop_flag();
     let (totals, frames) = run_with_progress(&prepared, "eval", &stop, |r| match &dump {
-        Some(d) => d.write(r),
+        Some(d) => Ok(d.write(r)?),
         None => Ok(()),
     })?;
     let report = args.review.compared(

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::dataset::{ExportOptions, SplitBy, export_mmseg};
-use esd_replay::recording::stream::Recording;
+use esd_dataset::{ExportOptions, SplitBy, export_mmseg};
+use esd_recording::stream::Recording;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -14,7 +14,7 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Split whole clips (held-out clips, as the paper holds out videos) or single frames.
-    #[arg(long, value_enum, default_value_t = SplitBy::Clip)]
+    #[arg(long, value_parser = super::choice::choice::<SplitBy>(), default_value_t = SplitBy::Clip)]
     split_by: SplitBy,
     /// Share of clips (or frames) for validation.
     #[arg(long, default_value_t = 0.2, value_parser = parse_fraction)]

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::dataset::export_gt;
-use esd_replay::ground_truth::GtOptions;
-use esd_replay::recording::stream::Recording;
+use esd_core::ground_truth::GtOptions;
+use esd_dataset::export_gt;
+use esd_recording::stream::Recording;
 
 #[derive(clap::Args)]
 pub struct Args {

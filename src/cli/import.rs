@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::dataset::{ImportOptions, import_etsm};
-use esd_replay::output::atomic::AtomicFile;
-use esd_replay::recording::profile::WireEncoding;
+use esd_core::atomic::AtomicFile;
+use esd_dataset::{ImportOptions, import_etsm};
+use esd_recording::profile::WireEncoding;
 
 #[derive(clap::Subcommand)]
 pub enum Format {
@@ -24,7 +24,7 @@ pub struct EtsmArgs {
     #[arg(long, default_value = "1", value_parser = super::parse_positive)]
     fps: f64,
     /// Message encoding of the recording.
-    #[arg(long, value_enum, default_value_t = WireEncoding::Protobuf)]
+    #[arg(long, value_parser = super::choice::choice::<WireEncoding>(), default_value_t = WireEncoding::Protobuf)]
     encoding: WireEncoding,
 }
 

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::recording::inspect::{inspect, render_text};
-use esd_replay::recording::stream::Recording;
+use esd_recording::inspect::{inspect, render_text};
+use esd_recording::stream::Recording;
 
 #[derive(clap::Args)]
 pub struct Args {

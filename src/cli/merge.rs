@@ -5,9 +5,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::Error;
-use esd_replay::metrics::Metric;
-use esd_replay::output::merge::{Failure, MergeOptions, Merged, Report};
+use esd_core::metrics::Metric;
+use esd_report::Error;
+use esd_report::merge::{Failure, MergeOptions, Merged, Report};
 
 use super::UsageError;
 

@@ -1,7 +1,9 @@
 //! The command line: clap definitions and dispatch, one module per subcommand.
 
+mod choice;
 mod clip;
 mod eval;
+mod exit;
 mod export;
 mod gt;
 mod import;
@@ -102,15 +104,7 @@ pub fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let usage = e.downcast_ref::<UsageError>().is_some()
-                || matches!(
-                    e.downcast_ref::<esd_replay::Error>(),
-                    Some(
-                        esd_replay::Error::InvalidArgument(_)
-                            | esd_replay::Error::OnnxRuntime { .. }
-                    )
-                );
-            ExitCode::from(if usage { 2 } else { 1 })
+            ExitCode::from(exit::class_of(&e).code())
         }
     }
 }
@@ -134,10 +128,9 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 /// Writes `text` to `path` atomically (a temporary file renamed when complete).
 pub fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    let file = esd_replay::output::atomic::AtomicFile::create(path)?;
+    let file = esd_core::atomic::AtomicFile::create(path)?;
     let mut w = file.writer()?;
-    std::io::Write::write_all(&mut w, text.as_bytes())
-        .map_err(|e| esd_replay::Error::io(path, e))?;
+    std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| esd_core::Error::io(path, e))?;
     file.commit(w)?;
     Ok(())
 }
@@ -160,7 +153,7 @@ pub fn write_texts(
 pub fn check_output(path: Option<&std::path::Path>) -> anyhow::Result<()> {
     if let Some(path) = path {
         // dropped uncommitted: the temporary file is removed, nothing is left
-        esd_replay::output::atomic::AtomicFile::create(path)?;
+        esd_core::atomic::AtomicFile::create(path)?;
     }
     Ok(())
 }
@@ -182,7 +175,7 @@ pub fn parse_non_negative(s: &str) -> Result<f64, String> {
 }
 
 /// Prints the problems met while reading: a count per kind, then the first occurrences.
-pub fn print_problems(problems: &esd_replay::recording::source::problems::ProblemLog) {
+pub fn print_problems(problems: &esd_recording::source::problems::ProblemLog) {
     if problems.is_empty() {
         return;
     }

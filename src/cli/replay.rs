@@ -6,10 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
-use esd_replay::output::report::{Report, markdown_summary, terminal_tables};
-use esd_replay::output::rerun::{
-    Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOutput,
-};
+use esd_report::report::{Report, markdown_summary, terminal_tables};
+use esd_rerun::{Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOutput};
 
 use super::UsageError;
 use super::review_args::ReviewArgs;
@@ -62,17 +60,14 @@ pub struct Args {
     /// Apply one corruption of the robustness protocol to every frame, NAME:SEVERITY (e.g.
     /// fog:3), to review the models' behaviour under it.
     #[arg(long, value_name = "NAME:SEVERITY", value_parser = parse_corruption)]
-    corrupt: Option<(
-        esd_replay::corrupt::Corruption,
-        esd_replay::corrupt::Severity,
-    )>,
+    corrupt: Option<(esd_core::corrupt::Corruption, esd_core::corrupt::Severity)>,
     /// Seed of the corruption's randomness.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// How the endoscope view is logged: as recorded (H.264 video as a VideoStream, its samples
     /// passed through; JPEG/PNG/raw as images), always H.264 video (compact; what cannot be
     /// passed through is encoded), or always JPEG images.
-    #[arg(long, value_enum, default_value_t = VideoMode::Auto)]
+    #[arg(long, value_parser = super::choice::choice::<VideoMode>(), default_value_t = VideoMode::Auto)]
     video: VideoMode,
     #[command(flatten)]
     encode: super::video::EncodeArgs,
@@ -165,7 +160,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         _ => "Rerun".to_owned(),
     })?;
     let stop = stop_flag();
-    let (totals, frames) = run_with_progress(&prepared, "replay", &stop, |r| sink.log_frame(r))?;
+    let (totals, frames) =
+        run_with_progress(&prepared, "replay", &stop, |r| Ok(sink.log_frame(r)?))?;
     let logged = sink.logged_frames();
     let report = args.review.compared(
         &prepared,
@@ -206,10 +202,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// With `--serve-web`: the web viewer started (and announced) before the run, for a replay
 /// whose logged data a browser can hold.
 #[cfg(feature = "web")]
-fn serve_web(args: &Args) -> anyhow::Result<Option<esd_replay::output::serve::WebViewer>> {
+fn serve_web(args: &Args) -> anyhow::Result<Option<esd_rerun::serve::WebViewer>> {
     let options = args.serve.options();
     if !args.serve_web {
-        if options != esd_replay::output::serve::ServeOptions::default() {
+        if options != esd_rerun::serve::ServeOptions::default() {
             return Err(UsageError(
                 "--port, --grpc-port, --bind and --memory-limit set up --serve-web; add it".into(),
             )
@@ -219,11 +215,11 @@ fn serve_web(args: &Args) -> anyhow::Result<Option<esd_replay::output::serve::We
     }
     // What the viewer will hold, at most: the recordings' bytes, for the frames logged, at the
     // logged scale (an upper estimate: the logged JPEGs are no larger than the recorded images).
-    let recorded_bytes = esd_replay::output::serve::file_bytes(&args.run.select.recordings)?;
+    let recorded_bytes = esd_rerun::serve::file_bytes(&args.run.select.recordings)?;
     let scale = f64::from(args.log_scale);
     let estimate = (recorded_bytes as f64 * scale * scale / f64::from(args.log_every)) as u64;
     options.check_size(estimate, "the replay (an estimate of what it logs)")?;
-    let viewer = esd_replay::output::serve::WebViewer::start(&options)?;
+    let viewer = esd_rerun::serve::WebViewer::start(&options)?;
     super::serve::announce(&viewer, &options);
     Ok(Some(viewer))
 }

@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use esd_replay::model::ModelPaths;
-use esd_replay::output::report::Report;
-use esd_replay::pipeline::compare::Thresholds;
-use esd_replay::pipeline::{DEFAULT_EPISODE_GAP_S, Prepared, RunConfig};
+use esd_model::ModelPaths;
+use esd_pipeline::compare::Thresholds;
+use esd_pipeline::{DEFAULT_EPISODE_GAP_S, Prepared, RunConfig};
+use esd_report::report::Report;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct ReviewArgs {

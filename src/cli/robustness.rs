@@ -1,13 +1,13 @@
-//! `esd-replay robustness`: parses the protocol's options, runs it (`esd_replay::robustness`)
+//! `esd-replay robustness`: parses the protocol's options, runs it (`esd_pipeline::robustness`)
 //! with a progress bar, prints and writes the table, and logs the conditions to Rerun with
 //! `--rrd`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::corrupt::{parse_list, parse_severities};
-use esd_replay::output::rerun::RobustnessRecording;
-use esd_replay::robustness::RobustnessOptions;
+use esd_core::corrupt::{parse_list, parse_severities};
+use esd_pipeline::robustness::RobustnessOptions;
+use esd_rerun::RobustnessRecording;
 
 use super::UsageError;
 use super::run_args::{RunArgs, config, exit_code, prepare, stop_flag};
@@ -64,15 +64,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .transpose()?;
     let stop = stop_flag();
     let bar = super::progress_bar(0, "robustness");
-    let run = esd_replay::robustness::run(&prepared, &options, &stop, |frames| {
-        if let Some(rec) = &mut rrd {
-            for f in frames {
-                rec.log(f)?;
+    let run =
+        esd_pipeline::robustness::run::<anyhow::Error>(&prepared, &options, &stop, |frames| {
+            if let Some(rec) = &mut rrd {
+                for f in frames {
+                    rec.log(f)?;
+                }
             }
-        }
-        bar.inc(1);
-        Ok(())
-    })?;
+            bar.inc(1);
+            Ok(())
+        })?;
     bar.finish_and_clear();
     let table = &run.table;
     println!("{}", table.terminal());

@@ -6,11 +6,12 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use esd_replay::corrupt::{Corruption, Severity};
-use esd_replay::ground_truth::GtOptions;
-use esd_replay::model::{BackendKind, Device, EngineOptions, ModelPaths};
-use esd_replay::output::report::{FrameReport, Report, RunSetup};
-use esd_replay::pipeline::{FrameOptions, Prepared, RunConfig, RunTotals, default_workers};
+use esd_core::corrupt::{Corruption, Severity};
+use esd_core::ground_truth::GtOptions;
+use esd_core::pool::default_workers;
+use esd_model::{BackendKind, Device, EngineOptions, ModelPaths};
+use esd_pipeline::{FrameOptions, Prepared, RunConfig, RunTotals};
+use esd_report::report::{FrameReport, Report, RunSetup};
 
 use super::UsageError;
 
@@ -27,13 +28,13 @@ pub struct ModelArgs {
     #[arg(long)]
     pub confidence_model: Option<PathBuf>,
     /// The engine: ONNX Runtime when its library is found (`auto`), or the embedded tract.
-    #[arg(long, value_enum, default_value_t = BackendKind::Auto)]
+    #[arg(long, value_parser = super::choice::choice::<BackendKind>(), default_value_t = BackendKind::Auto)]
     pub backend: BackendKind,
     /// The ONNX Runtime library (else ORT_DYLIB_PATH, else an installed `onnxruntime` wheel).
     #[arg(long)]
     pub ort_lib: Option<PathBuf>,
     /// Where ONNX Runtime runs (cuda needs the `cuda` build feature; falls back to the CPU).
-    #[arg(long, value_enum, default_value_t = Device::Cpu)]
+    #[arg(long, value_parser = super::choice::choice::<Device>(), default_value_t = Device::Cpu)]
     pub device: Device,
     /// Intra-op threads per model session (ONNX Runtime).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
@@ -106,7 +107,7 @@ pub fn parse_corruption(s: &str) -> Result<(Corruption, Severity), String> {
     let (name, level) = s
         .split_once(':')
         .ok_or_else(|| format!("expected NAME:SEVERITY (e.g. fog:3), got {s:?}"))?;
-    let list = esd_replay::corrupt::parse_list(name).map_err(|e| e.to_string())?;
+    let list = esd_core::corrupt::parse_list(name).map_err(|e| e.to_string())?;
     let [c] = list.as_slice() else {
         return Err(format!("one corruption at a time, got {name:?}"));
     };
@@ -181,11 +182,11 @@ pub fn run_with_progress(
     prepared: &Prepared,
     what: &str,
     stop: &AtomicBool,
-    mut on_frame: impl FnMut(&esd_replay::pipeline::FrameResult) -> esd_replay::Result<()>,
+    mut on_frame: impl FnMut(&esd_pipeline::FrameResult) -> anyhow::Result<()>,
 ) -> anyhow::Result<(RunTotals, Vec<FrameReport>)> {
     let bar = super::progress_bar(0, what);
     let mut frames = Vec::new();
-    let totals = prepared.run(
+    let totals = prepared.run::<anyhow::Error>(
         stop,
         |expected| bar.set_length(expected.unwrap_or(0)),
         |r| {

@@ -4,8 +4,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use strum::VariantArray as _;
 
-use esd_replay::recording::assemble::{AssembleOptions, TimeBound};
-use esd_replay::recording::profile::Role;
+use esd_recording::assemble::{AssembleOptions, TimeBound};
+use esd_recording::profile::Role;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct Selection {

@@ -7,9 +7,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use esd_replay::output::serve::{
-    ServeOptions, WebViewer, check_rrd, file_bytes, parse_memory_limit,
-};
+use esd_rerun::serve::{ServeOptions, WebViewer, check_rrd, file_bytes, parse_memory_limit};
 
 /// Where the web viewer listens.
 #[derive(clap::Args, Debug, Clone)]

@@ -3,10 +3,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_replay::output::atomic::AtomicFile;
-use esd_replay::pipeline::default_workers;
-use esd_replay::recording::profile::WireEncoding;
-use esd_replay::recording::synth::{SynthOptions, synthesize};
+use esd_core::atomic::AtomicFile;
+use esd_core::pool::default_workers;
+use esd_recording::profile::WireEncoding;
+use esd_synth::{SynthOptions, synthesize};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -26,7 +26,7 @@ pub struct Args {
     #[arg(long, default_value = "1300x1024", value_parser = super::parse_size)]
     size: (u32, u32),
     /// Message encoding of the recording.
-    #[arg(long, value_enum, default_value_t = WireEncoding::Protobuf)]
+    #[arg(long, value_parser = super::choice::choice::<WireEncoding>(), default_value_t = WireEncoding::Protobuf)]
     encoding: WireEncoding,
     /// Seconds between annotated frames (0: none).
     #[arg(long, default_value_t = 1.0)]

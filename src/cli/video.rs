@@ -1,6 +1,6 @@
 //! The H.264 encoder's options, shared by `replay --video h264` and `synth --video h264`.
 
-use esd_replay::recording::video::EncodeOptions;
+use esd_recording::video::EncodeOptions;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct EncodeArgs {

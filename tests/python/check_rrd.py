@@ -2,7 +2,7 @@
 
     python tests/python/check_rrd.py OUT.rrd REPORT.json [--allow-missing ENTITY ...] [--index]
 
-Checks (DESIGN §8, §11):
+Checks (docs/design.md#rerun-layout, #seeing-the-output):
 * `rerun rrd verify OUT.rrd` passes (the `rerun` CLI of the same environment);
 * every entity of the layout is present (ground-truth entities, the safety margin and the metrics
   only where the report has annotated frames / values, `events` only where it has events);
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-# The layout of DESIGN §8, without the leading slash the reader adds.
+# The layout of docs/design.md#rerun-layout, without the leading slash the reader adds.
 IMAGE = "endoscope/image"
 IMAGE_ARCHETYPES = ("EncodedImage", "Image")  # recorded JPEG/PNG bytes, or raw frames
 ALWAYS = [

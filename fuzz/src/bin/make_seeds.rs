@@ -13,12 +13,12 @@ use std::fs;
 use std::io::Cursor;
 use std::path::Path;
 
-use esd_replay::recording::codec::{self, MessageKind};
-use esd_replay::recording::messages::{ImageMsg, ImagePayload, Message};
-use esd_replay::recording::profile::WireEncoding;
-use esd_replay::recording::source::{ReadOptions, SchemaRegistry, Source};
-use esd_replay::recording::synth::{SynthOptions, synthesize};
-use esd_replay::recording::writer::{RecordingWriter, WriterOptions};
+use esd_recording::codec::{self, MessageKind};
+use esd_recording::messages::{ImageMsg, ImagePayload, Message};
+use esd_recording::profile::WireEncoding;
+use esd_recording::source::{ReadOptions, SchemaRegistry, Source};
+use esd_synth::{SynthOptions, synthesize};
+use esd_recording::writer::{RecordingWriter, WriterOptions};
 use esd_replay_fuzz::{ENCODINGS, KINDS, selector_of};
 
 type Res<T> = Result<T, Box<dyn Error>>;

@@ -1,0 +1,59 @@
+//! Image utilities shared by every stage: the bilinear resize the models and the logged frames
+//! use (`fast_image_resize`), and a frame re-encoded as JPEG.
+
+use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer, images::Image};
+use image::RgbImage;
+
+use crate::error::{Error, Result};
+
+/// `image` resized to `width` x `height` with a bilinear (triangle) convolution, as PIL's
+/// `Image.resize(..., BILINEAR)` does.
+pub fn resize_bilinear(image: &RgbImage, width: u32, height: u32) -> RgbImage {
+    if image.dimensions() == (width, height) {
+        return image.clone();
+    }
+    let mut dst = Image::new(width, height, PixelType::U8x3);
+    let options = ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::Bilinear));
+    Resizer::new()
+        .resize(image, &mut dst, &options)
+        .expect("RGB to RGB with non-zero sizes always resizes");
+    RgbImage::from_raw(width, height, dst.into_vec()).expect("the buffer has width x height pixels")
+}
+
+/// A JPEG of a frame at `size_px` (scaled, or corrupted), drawn at the frame's size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jpeg {
+    pub bytes: Vec<u8>,
+    pub size_px: [u32; 2],
+}
+
+impl Jpeg {
+    /// `rgb` scaled by `scale` and encoded as JPEG (quality 90).
+    pub fn encode(rgb: &RgbImage, scale: f32) -> Result<Jpeg> {
+        let w = ((rgb.width() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
+        let h = ((rgb.height() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
+        let scaled;
+        let pixels = if (w, h) == rgb.dimensions() {
+            rgb
+        } else {
+            scaled = resize_bilinear(rgb, w, h);
+            &scaled
+        };
+        let mut bytes = Vec::new();
+        jpeg_encoder::Encoder::new(&mut bytes, 90)
+            .encode(
+                pixels.as_raw(),
+                w as u16,
+                h as u16,
+                jpeg_encoder::ColorType::Rgb,
+            )
+            .map_err(|err| Error::Encode {
+                what: "logged frame".into(),
+                message: err.to_string(),
+            })?;
+        Ok(Jpeg {
+            bytes,
+            size_px: [w, h],
+        })
+    }
+}

@@ -1,0 +1,66 @@
+//! The dataset crate's error.
+
+use std::path::PathBuf;
+
+use esd_core::ExitClass;
+
+/// Every failure of this crate: its own, and those of the crates below it (their messages
+/// unchanged; boxed, so that a result stays small).
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Core(#[from] esd_core::Error),
+    #[error(transparent)]
+    Recording(Box<esd_recording::Error>),
+    #[error(transparent)]
+    Synth(Box<esd_synth::Error>),
+}
+
+impl Error {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Core(esd_core::Error::io(path, source))
+    }
+
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Error::Core(esd_core::Error::invalid(message))
+    }
+
+    /// A broken invariant of the code itself (a bug), never of the input.
+    pub fn internal(message: impl Into<String>) -> Self {
+        Error::Core(esd_core::Error::Internal(message.into()))
+    }
+
+    pub fn exit_class(&self) -> ExitClass {
+        match self {
+            Error::Core(e) => e.exit_class(),
+            Error::Recording(e) => e.exit_class(),
+            Error::Synth(e) => e.exit_class(),
+        }
+    }
+}
+
+impl From<image::ImageError> for Error {
+    fn from(e: image::ImageError) -> Self {
+        Error::Core(e.into())
+    }
+}
+
+impl From<esd_recording::Error> for Error {
+    fn from(e: esd_recording::Error) -> Self {
+        Error::Recording(Box::new(e))
+    }
+}
+
+impl From<esd_synth::Error> for Error {
+    fn from(e: esd_synth::Error) -> Self {
+        Error::Synth(Box::new(e))
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl From<esd_recording::messages::PixelError> for Error {
+    fn from(e: esd_recording::messages::PixelError) -> Self {
+        Error::Recording(Box::new(e.into()))
+    }
+}

@@ -1,0 +1,17 @@
+//! esd-recording: recordings of ESD procedures — the MCAP profile, message codecs, the recording
+//! source, frame assembly, video, clips, inspection and the MCAP writer (docs/design.md#crates).
+
+pub mod assemble;
+pub mod clip;
+pub mod codec;
+pub mod error;
+pub mod inspect;
+pub mod jpeg;
+pub mod messages;
+pub mod profile;
+pub mod source;
+pub mod stream;
+pub mod video;
+pub mod writer;
+
+pub use error::{Error, Result};

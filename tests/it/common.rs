@@ -1,0 +1,244 @@
+//! Helpers shared by the integration tests: the binary, temporary folders, the Python tooling.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use esd_recording::codec::Unsupported;
+use esd_recording::messages::{ImagePayload, Message};
+use esd_recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
+
+/// The binary, with the test environment set up first: `--backend auto` then finds the pinned
+/// ONNX Runtime wheel in `.venv` on a fresh machine too, as it will in CI.
+pub fn bin() -> Command {
+    python();
+    Command::new(env!("CARGO_BIN_EXE_esd-replay"))
+}
+
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().expect("the binary runs");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({}):\nstdout: {}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Writes a small synthetic recording.
+pub fn synth(path: &Path, extra: &[&str]) {
+    run_ok(
+        bin()
+            .arg("synth")
+            .arg("-o")
+            .arg(path)
+            .args(["--frames", "12", "--size", "160x128", "--seed", "3"])
+            .args(extra),
+    );
+}
+
+/// Every decodable message of a file with its topic and log time, via the library.
+pub fn decode_all(path: &Path) -> Vec<(String, u64, Message)> {
+    let file = McapFile::open(path).expect("opens");
+    let mut registry = SchemaRegistry::default();
+    let mut out = Vec::new();
+    let mut source = Source::new(&file, ReadOptions::default());
+    for msg in source.by_ref() {
+        match registry.decoder(&msg.channel) {
+            Ok(d) => out.push((
+                msg.channel.topic.clone(),
+                msg.log_time_ns,
+                d.decode(&msg.data).expect("decodes"),
+            )),
+            Err(Unsupported::UnknownSchema) => {}
+            Err(Unsupported::Invalid(why)) => panic!("{}: {why}", msg.channel.topic),
+        }
+    }
+    assert!(source.problems().is_empty(), "{:?}", source.problems());
+    out
+}
+
+/// The video samples of a file (any video channel), in order: log time and bytes.
+pub fn video_samples(path: &Path) -> Vec<(u64, Vec<u8>)> {
+    decode_all(path)
+        .into_iter()
+        .filter_map(|(_, t, m)| match m {
+            Message::Image(img) => match img.payload {
+                ImagePayload::Video { data, .. } => Some((t, data)),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect()
+}
+
+/// The Python interpreter of the interop tests' environment (official MCAP/Rerun tooling),
+/// created by `tests/python/setup.sh` on first use; `ESD_REPLAY_PYTHON` overrides it.
+pub fn python() -> PathBuf {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            if let Ok(p) = std::env::var("ESD_REPLAY_PYTHON") {
+                return PathBuf::from(p);
+            }
+            let root = repo_root();
+            let status = Command::new("bash")
+                .arg(root.join("tests/python/setup.sh"))
+                .status()
+                .expect("bash runs");
+            assert!(status.success(), "tests/python/setup.sh failed");
+            root.join(".venv/bin/python")
+        })
+        .clone()
+}
+
+/// Runs a script of `tests/python/` with the interop environment; returns its stdout.
+/// What a recording holds on `timeline`, read by the official rerun-sdk (`rrd_contents.py`): rows
+/// per entity and archetype, image sizes, transform scales, TextLog levels, blueprint views;
+/// `pixels`: the entities whose decoded images' mean and spread to report.
+pub fn rrd_contents_on(rrd: &Path, timeline: &str, pixels: &[&str]) -> serde_json::Value {
+    let mut args: Vec<&std::ffi::OsStr> =
+        vec![rrd.as_os_str(), "--timeline".as_ref(), timeline.as_ref()];
+    for p in pixels {
+        args.extend(["--pixels".as_ref(), std::ffi::OsStr::new(p)]);
+    }
+    serde_json::from_str(&python_script("rrd_contents.py", &args))
+        .expect("rrd_contents prints JSON")
+}
+
+/// [`rrd_contents_on`] the frame timeline.
+pub fn rrd_contents(rrd: &Path, pixels: &[&str]) -> serde_json::Value {
+    rrd_contents_on(rrd, "frame", pixels)
+}
+
+/// The timeline values of an entity's rows of one archetype in `rrd_contents` (empty when it has
+/// none).
+pub fn rrd_rows(contents: &serde_json::Value, entity: &str, archetype: &str) -> Vec<u64> {
+    contents["rows"][entity][archetype]
+        .as_array()
+        .map_or_else(Vec::new, |a| {
+            a.iter().map(|v| v.as_u64().unwrap()).collect()
+        })
+}
+
+pub fn python_script(script: &str, args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(python())
+        .arg(repo_root().join("tests/python").join(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8")
+}
+
+/// One message for `write_mcap`: topic, the kind and encoding its channel is declared with,
+/// log time, and the payload (valid or not).
+pub struct RawOut {
+    pub topic: &'static str,
+    pub kind: esd_recording::codec::MessageKind,
+    pub encoding: esd_recording::profile::WireEncoding,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+impl RawOut {
+    /// A well-formed message, encoded as the recording encoding writes it.
+    pub fn valid(
+        topic: &'static str,
+        encoding: esd_recording::profile::WireEncoding,
+        log_time_ns: u64,
+        message: &Message,
+    ) -> RawOut {
+        RawOut {
+            topic,
+            kind: esd_recording::codec::MessageKind::of(message),
+            encoding,
+            log_time_ns,
+            data: esd_recording::codec::encode(message, encoding).expect("encodes"),
+        }
+    }
+}
+
+/// Writes messages as given (in this order) with the official Rust `mcap` writer; `None` as
+/// compression writes unchunked records.
+pub fn write_mcap(
+    path: &Path,
+    compression: Option<Option<mcap::Compression>>,
+    messages: &[RawOut],
+) {
+    use std::collections::BTreeMap;
+    let mut w = mcap::WriteOptions::new()
+        .use_chunks(compression.is_some())
+        .compression(compression.flatten())
+        .chunk_size(Some(64 * 1024))
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
+        .unwrap();
+    let mut channels = BTreeMap::new();
+    for (i, m) in messages.iter().enumerate() {
+        let key = (m.topic, format!("{:?}{:?}", m.kind, m.encoding));
+        let id = *channels.entry(key).or_insert_with(|| {
+            let spec = esd_recording::codec::channel_spec(m.kind, m.encoding).unwrap();
+            let schema = w
+                .add_schema(
+                    spec.schema_name,
+                    spec.schema_encoding.as_ref(),
+                    &spec.schema_data,
+                )
+                .unwrap();
+            w.add_channel(
+                schema,
+                m.topic,
+                spec.message_encoding.as_ref(),
+                &BTreeMap::new(),
+            )
+            .unwrap()
+        });
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: i as u32,
+                log_time: m.log_time_ns,
+                publish_time: m.log_time_ns,
+            },
+            &m.data,
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// The demo recording's path.
+pub fn demo() -> PathBuf {
+    repo_root().join("recordings/demo.mcap")
+}
+
+/// The metrics of every frame of a report (frame, log time, trajectory, confidence and tip
+/// metrics), comparable between runs.
+pub fn metrics_of(report: &serde_json::Value) -> Vec<serde_json::Value> {
+    report["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            serde_json::json!([
+                f["frame"],
+                f["log_time_ns"],
+                f["trajectory"],
+                f["confidence"],
+                f["tip_confidence"]
+            ])
+        })
+        .collect()
+}

@@ -1,0 +1,581 @@
+//! `esd-replay merge`: the dataset figures equal the aggregates of all the recordings' frames
+//! together (checked here against an independent computation from the reports' per-frame
+//! values), NaN metrics, clips of the same name in two recordings, events, failures (unreadable
+//! reports, failed frames, `--failures`), the same recording twice, and the CSV/markdown views.
+
+use crate::common;
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+use std::sync::OnceLock;
+
+use common::{bin, run_ok, synth};
+use serde_json::Value;
+
+/// Three `eval --json` reports: `a` (12 frames at 2 fps), `b` (20 frames, another scene) and `a2` (the
+/// scene of `a` in another file, so the same clip ids).
+struct Reports {
+    dir: tempfile::TempDir,
+    a: PathBuf,
+    b: PathBuf,
+    a2: PathBuf,
+}
+
+fn reports() -> &'static Reports {
+    static R: OnceLock<Reports> = OnceLock::new();
+    R.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let eval = |name: &str, extra: &[&str]| {
+            let rec = dir.path().join(format!("{name}.mcap"));
+            synth(&rec, extra);
+            let json = dir.path().join(format!("{name}.json"));
+            run_ok(
+                bin()
+                    .arg("eval")
+                    .arg(&rec)
+                    .args(["--backend", "tract", "--workers", "1", "--json"])
+                    .arg(&json),
+            );
+            json
+        };
+        let a = eval("a", &["--fps", "2"]);
+        let b = eval("b", &["--fps", "2", "--frames", "20", "--seed", "8"]);
+        let a2 = eval("a2", &["--fps", "2"]);
+        Reports { dir, a, b, a2 }
+    })
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// `merge REPORTS --json OUT` (and any `extra`); the dataset and the process's output.
+fn merge(reports: &[&Path], extra: &[&str]) -> (Value, Output) {
+    let out = tempfile::tempdir().unwrap();
+    let json = out.path().join("dataset.json");
+    let output = bin()
+        .arg("merge")
+        .args(reports)
+        .arg("--json")
+        .arg(&json)
+        .args(extra)
+        .output()
+        .unwrap();
+    let dataset = if json.exists() {
+        read_json(&json)
+    } else {
+        Value::Null
+    };
+    (dataset, output)
+}
+
+/// Writes `report` with `edit` applied, beside the originals.
+fn edited(from: &Path, name: &str, edit: impl FnOnce(&mut Value)) -> PathBuf {
+    let mut v = read_json(from);
+    edit(&mut v);
+    let path = reports().dir.path().join(name);
+    std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+    path
+}
+
+const METRICS: [(&str, &str, &str); 9] = [
+    ("ade", "trajectory", "image_px.ade"),
+    ("fde", "trajectory", "image_px.fde"),
+    ("frechet", "trajectory", "image_px.frechet"),
+    ("ade_128", "trajectory", "model_128.ade"),
+    ("fde_128", "trajectory", "model_128.fde"),
+    ("frechet_128", "trajectory", "model_128.frechet"),
+    ("mae", "confidence", "mae"),
+    ("mse", "confidence", "mse"),
+    ("iou", "confidence", "iou"),
+];
+
+/// A frame's value of a metric: `None` without it, NaN when written as `null`.
+fn value(frame: &Value, group: &str, path: &str) -> Option<f64> {
+    let mut v = frame.get(group)?;
+    for k in path.split('.') {
+        v = &v[k];
+    }
+    Some(v.as_f64().unwrap_or(f64::NAN))
+}
+
+/// numpy's default (linear) percentile, written here independently of the library.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let rank = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (rank.floor() as usize, rank.ceil() as usize);
+    sorted[lo] + (rank - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+}
+
+/// Checks `got` (a dataset's `metrics`) against the frames' values.
+fn assert_exact(got: &Value, frames: &[&Value], what: &str) {
+    for (name, group, path) in METRICS {
+        let values: Vec<f64> = frames
+            .iter()
+            .filter_map(|f| value(f, group, path))
+            .collect();
+        if values.is_empty() {
+            assert!(got.get(name).is_none(), "{what}: {name}");
+            continue;
+        }
+        let mut finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        finite.sort_by(f64::total_cmp);
+        let s = &got[name];
+        assert_eq!(s["count"], finite.len(), "{what} {name} count");
+        assert_eq!(
+            s["skipped"],
+            values.len() - finite.len(),
+            "{what} {name} skipped"
+        );
+        let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+        for (k, want) in [
+            ("mean", mean),
+            ("median", quantile(&finite, 0.5)),
+            ("p90", quantile(&finite, 0.9)),
+            ("max", *finite.last().unwrap()),
+        ] {
+            let have = s[k].as_f64().unwrap();
+            assert!(close(have, want), "{what} {name} {k}: {have} != {want}");
+        }
+    }
+}
+
+/// The frames of a report that carry a metric.
+fn scored(report: &Value) -> Vec<Value> {
+    report["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f.get("trajectory").is_some() || f.get("confidence").is_some())
+        .cloned()
+        .collect()
+}
+
+/// Catches: dataset figures computed as means of the per-recording means (the recordings have
+/// different frame counts, so the two differ), medians of medians, per-recording figures
+/// mixed up.
+#[test]
+fn dataset_figures_are_exact_over_every_frame() {
+    let r = reports();
+    let (dataset, out) = merge(&[&r.a, &r.b], &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (a, b) = (scored(&read_json(&r.a)), scored(&read_json(&r.b)));
+    assert!(
+        !a.is_empty() && a.len() != b.len(),
+        "needs two recordings of different annotated frame counts"
+    );
+    let all: Vec<&Value> = a.iter().chain(&b).collect();
+    assert_eq!(dataset["frames"], all.len());
+    assert_exact(&dataset["metrics"], &all, "dataset");
+    assert_exact(
+        &dataset["recordings"][0]["metrics"],
+        &a.iter().collect::<Vec<_>>(),
+        "a",
+    );
+    assert_exact(
+        &dataset["recordings"][1]["metrics"],
+        &b.iter().collect::<Vec<_>>(),
+        "b",
+    );
+    // The mean of the two means is not the dataset's mean: the test can tell them apart.
+    let mean = |m: &Value| m["ade_128"]["mean"].as_f64().unwrap();
+    let of_means = (mean(&dataset["recordings"][0]["metrics"])
+        + mean(&dataset["recordings"][1]["metrics"]))
+        / 2.0;
+    assert!(!close(of_means, mean(&dataset["metrics"])));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("Mean per recording and over the dataset"),
+        "{stdout}"
+    );
+}
+
+/// Catches: the worst frames ranked within one recording, or naming the wrong recording.
+#[test]
+fn worst_frames_are_ranked_across_the_dataset() {
+    let r = reports();
+    let (dataset, out) = merge(&[&r.a, &r.b], &["--worst", "5", "--worst-by", "mae"]);
+    assert!(out.status.success());
+    let mut all: Vec<(f64, String, u64)> = Vec::new();
+    for (path, frames) in [
+        (&r.a, scored(&read_json(&r.a))),
+        (&r.b, scored(&read_json(&r.b))),
+    ] {
+        let name = read_json(path)["recordings"][0]
+            .as_str()
+            .unwrap()
+            .to_string();
+        for f in frames {
+            if let Some(v) = value(&f, "confidence", "mae").filter(|v| v.is_finite()) {
+                all.push((v, name.clone(), f["frame"].as_u64().unwrap()));
+            }
+        }
+    }
+    all.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let want: Vec<(f64, String, u64)> = all.into_iter().take(5).collect();
+    let got: Vec<(f64, String, u64)> = dataset["worst"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| {
+            (
+                w["value"].as_f64().unwrap(),
+                w["recording"].as_str().unwrap().to_string(),
+                w["frame"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(got, want);
+    assert_eq!(dataset["worst_by"], "mae");
+}
+
+/// Catches: clips of the same id in two recordings merged into one row.
+#[test]
+fn clips_are_per_recording() {
+    let r = reports();
+    let (dataset, out) = merge(&[&r.a, &r.a2], &[]);
+    assert!(out.status.success());
+    let clips = dataset["clips"].as_array().unwrap();
+    let one = read_json(&r.a)["summary"]["clips"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert!(one > 0);
+    assert_eq!(clips.len(), 2 * one, "{clips:#?}");
+    for (c, want) in clips[..one]
+        .iter()
+        .zip(read_json(&r.a)["summary"]["clips"].as_array().unwrap())
+    {
+        assert_eq!(c["clip"], want["clip"]);
+        assert_eq!(c["frames"], want["frames"]);
+        assert_eq!(
+            c["metrics"], want["metrics"],
+            "one recording's clip = its report's"
+        );
+    }
+    assert_ne!(clips[0]["recording"], clips[one]["recording"]);
+}
+
+/// Catches: a NaN metric (written as `null`) making the report unreadable, or counted as 0.
+#[test]
+fn null_metrics_are_skipped_and_counted() {
+    let r = reports();
+    let mut nulled = 0;
+    let path = edited(&r.a, "a-nan.json", |v| {
+        for f in v["frames"].as_array_mut().unwrap() {
+            if f.get("trajectory").is_some() && nulled < 2 {
+                f["trajectory"]["model_128"]["ade"] = Value::Null;
+                nulled += 1;
+            }
+        }
+    });
+    let (dataset, out) = merge(&[&path, &r.b], &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (a, b) = (scored(&read_json(&path)), scored(&read_json(&r.b)));
+    let all: Vec<&Value> = a.iter().chain(&b).collect();
+    assert_eq!(dataset["metrics"]["ade_128"]["skipped"], 2);
+    assert_exact(&dataset["metrics"], &all, "dataset");
+}
+
+/// Catches: event counts not added up over the recordings (an older report's counts in
+/// `events`, a newer one's in `event_frames`), or the episodes of `events` breaking the merge
+/// instead of passing through with their recording.
+#[test]
+fn events_are_added_per_kind_and_other_entries_pass_through() {
+    let r = reports();
+    let a = edited(&r.a, "a-events.json", |v| {
+        v.as_object_mut().unwrap().remove("event_frames");
+        v["events"] = serde_json::json!({"TipLowConfidence": 2, "Model": 1});
+    });
+    let b = edited(&r.b, "b-events.json", |v| {
+        v["event_frames"] = serde_json::json!({"TipLowConfidence": 3});
+        v["events"] = serde_json::json!([{"kind": "x"}]);
+    });
+    let (dataset, out) = merge(&[&a, &b], &[]);
+    assert!(out.status.success());
+    assert_eq!(
+        dataset["events"],
+        serde_json::json!({"TipLowConfidence": 5, "Model": 1})
+    );
+    assert_eq!(
+        dataset["recordings"][1]["events"],
+        serde_json::json!([{"kind": "x"}])
+    );
+}
+
+/// Catches: an unreadable report stopping the merge (or vanishing without a word), failed
+/// frames and the driver's failures not listed, exit 0 with failures.
+#[test]
+fn failures_are_listed_and_the_others_merged() {
+    let r = reports();
+    let garbage = r.dir.path().join("garbage.json");
+    std::fs::write(&garbage, "{ not json").unwrap();
+    let failed = edited(&r.b, "b-failed.json", |v| v["frames_failed"] = 2.into());
+    let driver = r.dir.path().join("failures.json");
+    std::fs::write(
+        &driver,
+        r#"[{"source": "manifest.txt:3", "recordings": ["/x/missing.mcap"], "error": "not found"}]"#,
+    )
+    .unwrap();
+    let (dataset, out) = merge(
+        &[&r.a, &garbage, &failed],
+        &["--failures", driver.to_str().unwrap()],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let failures = dataset["failures"].as_array().unwrap();
+    assert_eq!(failures.len(), 3, "{failures:#?}");
+    assert_eq!(failures[0]["source"], "manifest.txt:3");
+    assert_eq!(failures[0]["error"], "not found");
+    assert_eq!(failures[1]["source"], garbage.display().to_string());
+    let error = failures[1]["error"].as_str().unwrap();
+    assert!(error.contains("not a report"), "{failures:#?}");
+    // Catches: the report's path said again in its error (the source names it).
+    assert!(!error.contains("garbage.json"), "{error}");
+    assert_eq!(failures[2]["source"], failed.display().to_string());
+    assert!(failures[2]["error"].as_str().unwrap().starts_with("2 of "));
+    assert_eq!(dataset["reports"], 2);
+    assert_eq!(dataset["frames_failed"], 2);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("failed: manifest.txt:3: not found"),
+        "{stdout}"
+    );
+}
+
+/// Catches: a report of which no frame could be read (esd-replay itself now refuses such a run,
+/// but a report from another version, or edited, can still say so) passing as a recording that
+/// merely had no annotations.
+#[test]
+fn a_recording_without_frames_is_a_failure() {
+    let r = reports();
+    let junk = r.dir.path().join("junk.mcap");
+    let mut report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&r.a).unwrap()).unwrap();
+    report["recordings"] = serde_json::json!([junk.display().to_string()]);
+    report["frames"] = serde_json::json!([]);
+    report["frames_total"] = 0.into();
+    report["frames_annotated"] = 0.into();
+    report["problems"] = serde_json::json!({"BadRecord": 3});
+    let json = r.dir.path().join("junk.json");
+    std::fs::write(&json, serde_json::to_vec(&report).unwrap()).unwrap();
+    let (dataset, out) = merge(&[&r.a, &json], &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let failures = dataset["failures"].as_array().unwrap();
+    assert_eq!(failures.len(), 1, "{failures:#?}");
+    assert_eq!(failures[0]["source"], json.display().to_string());
+    let error = failures[0]["error"].as_str().unwrap();
+    assert_eq!(error, "no frame could be read (damage: BadRecord 3)");
+    assert_eq!(dataset["damaged"][0], junk.display().to_string());
+}
+
+/// Catches: the same recording's frames counted twice.
+#[test]
+fn the_same_recording_twice_is_refused() {
+    let r = reports();
+    let (_, out) = merge(&[&r.a, &r.b, &r.a], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("would count twice"), "{stderr}");
+}
+
+/// Catches: the CSV or markdown views disagreeing with the JSON (rows lost, columns swapped).
+#[test]
+fn csv_and_markdown_carry_the_figures() {
+    let r = reports();
+    let dir = tempfile::tempdir().unwrap();
+    let (csv_path, md_path) = (dir.path().join("d.csv"), dir.path().join("d.md"));
+    let (dataset, out) = merge(
+        &[&r.a, &r.b],
+        &[
+            "--csv",
+            csv_path.to_str().unwrap(),
+            "--markdown",
+            md_path.to_str().unwrap(),
+        ],
+    );
+    assert!(out.status.success());
+    let mut csv = csv::Reader::from_path(&csv_path).unwrap();
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    let n = |v: &Value| v.as_object().unwrap().len();
+    let clips: usize = dataset["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| n(&c["metrics"]))
+        .sum();
+    let recs: usize = dataset["recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| n(&r["metrics"]))
+        .sum();
+    assert_eq!(rows.len(), n(&dataset["metrics"]) + recs + clips);
+    let ade = rows
+        .iter()
+        .find(|r| &r[0] == "dataset" && &r[4] == "ade_128")
+        .unwrap();
+    let s = &dataset["metrics"]["ade_128"];
+    assert_eq!(ade[5].parse::<u64>().unwrap(), s["count"].as_u64().unwrap());
+    for (i, k) in [(7, "mean"), (8, "median"), (9, "p90"), (10, "max")] {
+        assert_eq!(
+            ade[i].parse::<f64>().unwrap(),
+            s[k].as_f64().unwrap(),
+            "{k}"
+        );
+    }
+    let md = std::fs::read_to_string(&md_path).unwrap();
+    assert!(md.contains("## Mean per recording"), "{md}");
+    assert!(md.contains("## Mean per clip"), "{md}");
+    assert!(
+        md.contains(&format!("{:.2}", s["mean"].as_f64().unwrap())),
+        "{md}"
+    );
+}
+
+/// `robustness --json` tables (fog at severities 1 and 5) of the recordings `a` and `b` of
+/// [`reports`].
+fn robustness_tables() -> &'static (PathBuf, PathBuf) {
+    static R: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    R.get_or_init(|| {
+        let dir = reports().dir.path();
+        let table = |name: &str| {
+            let json = dir.join(format!("{name}-robustness.json"));
+            run_ok(
+                bin()
+                    .arg("robustness")
+                    .arg(dir.join(format!("{name}.mcap")))
+                    .args(["--corruptions", "fog", "--severities", "1,5"])
+                    .args(["--backend", "tract", "--workers", "1", "--json"])
+                    .arg(&json),
+            );
+            json
+        };
+        (table("a"), table("b"))
+    })
+}
+
+/// The cells of a robustness table: clean first, then each corruption's severities.
+fn cells(table: &Value) -> Vec<&Value> {
+    std::iter::once(&table["clean"])
+        .chain(
+            table["corruptions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|r| r["per_severity"].as_array().unwrap()),
+        )
+        .collect()
+}
+
+/// Catches: robustness tables not merged (listed as failures), a merged cell summarised as the
+/// mean of the tables' means (the recordings have different annotated frame counts) or from one
+/// table's frames only, the conditions' frames mixed up, the severity and corruption means not
+/// recomputed from the merged cells.
+#[test]
+fn robustness_cells_are_exact_over_every_recordings_frames() {
+    let (ra, rb) = robustness_tables();
+    let dir = tempfile::tempdir().unwrap();
+    let csv_path = dir.path().join("t.csv");
+    let (merged, out) = merge(&[ra, rb], &["--csv", csv_path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (ta, tb) = (read_json(ra), read_json(rb));
+    assert_ne!(ta["frames"], tb["frames"], "needs different frame counts");
+    assert_eq!(
+        merged["frames"].as_u64().unwrap(),
+        ta["frames"].as_u64().unwrap() + tb["frames"].as_u64().unwrap()
+    );
+    assert_eq!(merged["failures"], serde_json::json!([]));
+    assert_eq!(merged["reports"].as_array().unwrap().len(), 2);
+    let (ca, cb, cm) = (cells(&ta), cells(&tb), cells(&merged));
+    assert_eq!(cm.len(), 3, "clean, fog 1, fog 5");
+    for ((a, b), m) in ca.iter().zip(&cb).zip(&cm) {
+        assert_eq!(
+            (a["severity"].clone(), a.get("corruption")),
+            (m["severity"].clone(), m.get("corruption"))
+        );
+        let frames: Vec<&Value> = a["per_frame"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(b["per_frame"].as_array().unwrap())
+            .collect();
+        let what = format!("cell {} {}", m["corruption"], m["severity"]);
+        assert_eq!(m["frames"], frames.len(), "{what}");
+        assert_eq!(
+            m["per_frame"].as_array().unwrap().len(),
+            frames.len(),
+            "{what}"
+        );
+        assert_exact(&m["metrics"], &frames, &what);
+    }
+    // The corruption's mean over severities, and the table's mean, from the merged cells.
+    let mean = |cell: &Value| cell["metrics"]["mae"]["mean"].as_f64().unwrap();
+    let fog = &merged["corruptions"][0];
+    let over_severities = (mean(cm[1]) + mean(cm[2])) / 2.0;
+    let have = fog["mean_over_severities"]["mae"].as_f64().unwrap();
+    assert!(close(have, over_severities), "{have} != {over_severities}");
+    assert!(close(
+        merged["mean"]["mae"].as_f64().unwrap(),
+        over_severities
+    ));
+    // The mean of the two tables' means is not the merged mean: the test can tell them apart.
+    assert!(!close((mean(ca[0]) + mean(cb[0])) / 2.0, mean(cm[0])));
+    // The CSV is the robustness table's: one row per condition, with the merged means.
+    let mut csv = csv::Reader::from_path(&csv_path).unwrap();
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((&rows[2][0], &rows[2][2]), ("fog", "5"));
+    assert_eq!(
+        rows[2][3].parse::<usize>().unwrap(),
+        cm[2]["per_frame"].as_array().unwrap().len()
+    );
+    assert_eq!(rows[2][4].parse::<f64>().unwrap(), mean(cm[2]));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("mae by severity"), "{stdout}");
+}
+
+/// Catches: a robustness table merged into an eval dataset (or the other way round) instead of a
+/// clear refusal; tables of different conditions (here another seed) merged cell by cell.
+#[test]
+fn robustness_tables_are_not_mixed_with_reports_or_other_conditions() {
+    let r = reports();
+    let (ra, rb) = robustness_tables();
+    let (merged, out) = merge(&[&r.a, ra], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(merged, Value::Null, "nothing written");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot merge robustness tables") && stderr.contains("eval/replay reports"),
+        "{stderr}"
+    );
+    let other_seed = edited(rb, "b-robustness-seed.json", |v| v["seed"] = 7.into());
+    let (_, out) = merge(&[ra, &other_seed], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("different conditions"), "{stderr}");
+    // Catches: the same recording's table given twice, its frames counted twice.
+    let again = edited(ra, "a-robustness-again.json", |_| {});
+    let (merged, out) = merge(&[ra, &again], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(merged, Value::Null, "nothing written");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("robustness tables of the same recordings"),
+        "{stderr}"
+    );
+}

@@ -1,0 +1,515 @@
+//! The review workflow (issue #13 items 1-3): events joined into episodes with exact bounds, in
+//! the report and in the `.rrd` (read back by the official rerun-sdk); the worst frames listed
+//! with their frames; A/B comparison of two model pairs on the same frames.
+
+use crate::common;
+
+use std::path::{Path, PathBuf};
+
+use common::{bin, metrics_of, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
+use esd_recording::codec::{Unsupported, encode};
+use esd_recording::messages::{ImageMsg, ImagePayload, Message};
+use esd_recording::profile::WireEncoding;
+use esd_recording::source::{ChannelMeta, SchemaRegistry};
+use serde_json::Value;
+
+/// 10 fps: the frames of the synthetic recordings below are 100 ms apart.
+const FRAMES: u64 = 60;
+
+/// The frames made black (the mock confidence model gives ~0.17 at the knife tip there, below
+/// the default 0.3; every other frame is white, ~0.85). 9 -> 12 is 0.3 s: one episode with the
+/// default 0.5 s gap; 12 -> 30 is 1.8 s: a new one; 33 -> 40 is 0.7 s: a new one.
+const DARK: &[u64] = &[5, 6, 7, 8, 9, 12, 13, 30, 31, 32, 33, 40, 59];
+
+fn uniform_png(value: u8, w: u32, h: u32) -> Vec<u8> {
+    let img = image::RgbImage::from_pixel(w, h, image::Rgb([value; 3]));
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).unwrap();
+    out.into_inner()
+}
+
+/// A synthetic recording (tips, camera, annotations every second) whose frames are replaced by
+/// uniform images: black on the `dark` frames, white on the others. Written with the official
+/// Rust `mcap` writer; every other message is copied as recorded.
+fn recording_with_dark_frames(dir: &Path, dark: &[u64]) -> PathBuf {
+    let synth = dir.join("synth.mcap");
+    run_ok(
+        bin()
+            .arg("synth")
+            .arg("-o")
+            .arg(&synth)
+            .args(["--frames", &FRAMES.to_string(), "--fps", "10"])
+            .args(["--size", "160x128", "--seed", "5", "--annotate-every", "1"]),
+    );
+    let out = dir.join("dark.mcap");
+    let bytes = std::fs::read(&synth).unwrap();
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(&out).unwrap(),
+        ))
+        .unwrap();
+    let mut registry = SchemaRegistry::default();
+    let mut frame = 0u64;
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let mut msg = msg.unwrap();
+        let schema = msg.channel.schema.as_ref();
+        let channel = ChannelMeta {
+            id: msg.channel.id,
+            topic: msg.channel.topic.clone(),
+            schema_id: schema.map_or(0, |s| s.id),
+            schema_name: schema.map_or_else(String::new, |s| s.name.clone()),
+            schema_encoding: schema.map_or_else(String::new, |s| s.encoding.clone()),
+            schema_data: schema.map_or_else(|| Vec::new().into(), |s| s.data.to_vec().into()),
+            message_encoding: msg.channel.message_encoding.clone(),
+            metadata: msg.channel.metadata.clone(),
+        };
+        let decoded = match registry.decoder(&channel) {
+            Ok(d) => Some(d.decode(&msg.data).unwrap()),
+            Err(Unsupported::UnknownSchema) => None,
+            Err(Unsupported::Invalid(why)) => panic!("{why}"),
+        };
+        if let Some(Message::Image(img)) = decoded {
+            let value = if dark.contains(&frame) { 0 } else { 255 };
+            let new = Message::Image(ImageMsg {
+                stamp_ns: img.stamp_ns,
+                frame_id: img.frame_id.clone(),
+                payload: ImagePayload::Compressed {
+                    format: "png".into(),
+                    data: uniform_png(value, 160, 128),
+                },
+            });
+            msg.data = encode(&new, WireEncoding::Protobuf).unwrap().into();
+            frame += 1;
+        }
+        w.write(&msg).unwrap();
+    }
+    w.finish().unwrap();
+    assert_eq!(frame, FRAMES);
+    out
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+fn episodes_of(report: &Value, kind: &str) -> Vec<(u64, u64, u64)> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == kind)
+        .map(|e| {
+            (
+                e["start_frame"].as_u64().unwrap(),
+                e["end_frame"].as_u64().unwrap(),
+                e["frames"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Catches: one event per frame instead of episodes, wrong bounds (gap not joined, or joined
+/// past `--episode-gap`), episodes missing from the `.rrd` or logged at the wrong frame, and
+/// per-frame events or metrics lost on the way.
+#[test]
+fn low_confidence_runs_become_episodes_with_exact_bounds_in_the_report_and_the_rrd() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = recording_with_dark_frames(dir.path(), DARK);
+    let (rrd, report) = (dir.path().join("out.rrd"), dir.path().join("report.json"));
+    run_ok(
+        bin()
+            .arg("replay")
+            .arg(&rec)
+            .args(["--backend", "mock", "--workers", "2", "-o"])
+            .arg(&rrd)
+            .arg("--report")
+            .arg(&report),
+    );
+    let r = read_json(&report);
+    assert_eq!(r["frames_total"], FRAMES);
+    // The precondition: the tip is low on exactly the dark frames, per frame as before.
+    let low: Vec<u64> = r["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| {
+            f["events"]
+                .as_array()
+                .is_some_and(|e| e.iter().any(|e| e["kind"] == "tip_low_confidence"))
+        })
+        .map(|f| f["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        low, DARK,
+        "the mock's tip confidence does not follow the frames"
+    );
+    assert_eq!(r["event_frames"]["tip_low_confidence"], DARK.len());
+    // default gap 0.5 s: 5-13 joined over 10, 11 (0.3 s); 30-33; 40 alone (0.7 s after 33); 59
+    let want = [(5, 13, 7), (30, 33, 4), (40, 40, 1), (59, 59, 1)];
+    assert_eq!(episodes_of(&r, "tip_low_confidence"), want);
+    let first = r["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["kind"] == "tip_low_confidence")
+        .unwrap();
+    let ns = |f: u64| r["frames"][f as usize]["log_time_ns"].as_u64().unwrap();
+    assert_eq!(first["start_ns"].as_u64(), Some(ns(5)));
+    assert_eq!(first["end_ns"].as_u64(), Some(ns(13)));
+    let worst = first["worst"].as_f64().unwrap();
+    let lowest = (5..=13)
+        .filter_map(|f| r["frames"][f]["tip_confidence"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(worst, lowest);
+
+    // The .rrd: one TextLog row per episode at its start frame, and the 0/1 curve.
+    let contents = rrd_contents(&rrd, &[]);
+    let episodes = r["events"].as_array().unwrap();
+    let mut starts: Vec<u64> = episodes
+        .iter()
+        .map(|e| e["start_frame"].as_u64().unwrap())
+        .collect();
+    starts.sort();
+    let mut rows: Vec<u64> = contents["rows"]["events"]["TextLog"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    rows.sort();
+    assert_eq!(rows, starts, "one event row per episode, at its start");
+    let curve: Vec<u64> = contents["rows"]["episodes/tip_low_confidence"]["Scalars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let mut expected: Vec<u64> = want
+        .iter()
+        .flat_map(|&(s, e, _)| [s - 1, s, e, e + 1])
+        .collect();
+    let mut got = curve.clone();
+    got.sort();
+    expected.sort();
+    assert_eq!(got, expected);
+
+    // The worst frames (catches: a Summary without them, or rows at other frames than the
+    // ones listed): one `worst` row at each listed frame, ranked on the `worst` timeline.
+    let mut listed: Vec<u64> = r["worst_frames"]
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|w| w.as_array().unwrap().iter())
+        .map(|w| w["frame"].as_u64().unwrap())
+        .collect();
+    assert!(!listed.is_empty());
+    let mae: Vec<f64> = r["worst_frames"]["mae"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["value"].as_f64().unwrap())
+        .collect();
+    assert!(mae.windows(2).all(|w| w[0] >= w[1]), "worst first: {mae:?}");
+    listed.sort();
+    let mut worst_rows: Vec<u64> = contents["rows"]["worst"]["TextLog"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    worst_rows.sort();
+    assert_eq!(worst_rows, listed);
+    assert!(
+        contents["timelines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|t| t == "worst")
+    );
+
+    // A shorter gap splits 5-9 from 12-13 (0.3 s apart); per-frame metrics do not change.
+    let report0 = dir.path().join("report0.json");
+    run_ok(
+        bin()
+            .arg("eval")
+            .arg(&rec)
+            .args(["--backend", "mock", "--episode-gap", "0.2", "--json"])
+            .arg(&report0),
+    );
+    let r0 = read_json(&report0);
+    assert_eq!(
+        episodes_of(&r0, "tip_low_confidence"),
+        [
+            (5, 9, 5),
+            (12, 13, 2),
+            (30, 33, 4),
+            (40, 40, 1),
+            (59, 59, 1)
+        ]
+    );
+    assert_eq!(metrics_of(&r0), metrics_of(&r));
+}
+
+/// Catches: a `worst` timeline that holds only the *Worst frames* rows (every view empty when a
+/// reviewer steps through it: the bug found by hand in the viewer), views logged at the wrong
+/// step (another frame's image or overlay), a frame's views lost because it left one metric's
+/// list, and a video recording's worst frame logged as a lone H.264 sample (which does not
+/// decode without its GOP) instead of an image.
+#[test]
+fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut image_of_frame = Value::Null;
+    for video in [false, true] {
+        let rec = dir.path().join(format!("synth-{video}.mcap"));
+        let mut args = vec!["--frames", "40", "--fps", "10", "--seed", "9"];
+        args.extend(["--annotate-every", "1"]);
+        if video {
+            args.extend(["--video", "h264"]);
+        }
+        common::synth(&rec, &args);
+        let rrd = dir.path().join(format!("out-{video}.rrd"));
+        run_ok(
+            bin()
+                .arg("replay")
+                .arg(&rec)
+                .args(["--backend", "mock", "--workers", "2", "-o"])
+                .arg(&rrd),
+        );
+        let pixels = ["endoscope/image"];
+        let (by_frame, by_step) = (
+            rrd_contents_on(&rrd, "frame", &pixels),
+            rrd_contents_on(&rrd, "worst", &pixels),
+        );
+        // The rows of the Worst-frames log carry both timelines: step -> frame.
+        let frames = rrd_rows(&by_frame, "worst", "TextLog");
+        let steps = rrd_rows(&by_step, "worst", "TextLog");
+        assert_eq!(steps, (0..steps.len() as u64).collect::<Vec<_>>());
+        assert!(
+            frames.len() >= 20,
+            "six metrics, five frames each: {frames:?}"
+        );
+        // Every step has the frame, and whatever that frame has of the overlays, the
+        // trajectories and the tips on the frame timeline.
+        assert_eq!(rrd_rows(&by_step, "endoscope/image", "EncodedImage"), steps);
+        for (entity, archetype) in [
+            ("endoscope/confidence/predicted", "EncodedImage"),
+            ("endoscope/confidence/ground_truth", "EncodedImage"),
+            ("endoscope/trajectory/predicted", "LineStrips2D"),
+            ("endoscope/trajectory/ground_truth", "LineStrips2D"),
+            ("endoscope/tip/right", "Points2D"),
+        ] {
+            let on_frames = rrd_rows(&by_frame, entity, archetype);
+            let want: Vec<u64> = steps
+                .iter()
+                .zip(&frames)
+                .filter(|(_, f)| on_frames.contains(f))
+                .map(|(s, _)| *s)
+                .collect();
+            assert!(want.len() * 2 >= steps.len(), "{entity}: {want:?}");
+            assert_eq!(
+                rrd_rows(&by_step, entity, archetype),
+                want,
+                "{entity} {archetype} (video {video})"
+            );
+        }
+        // ... and is that frame: the JPEG run's image of the same frame (the recorded bytes,
+        // passed through: exactly equal; from the video, within its compression).
+        if !video {
+            image_of_frame = by_frame["pixels"]["endoscope/image"].clone();
+        }
+        for (step, frame) in steps.iter().zip(&frames) {
+            let at_step = &by_step["pixels"]["endoscope/image"][step.to_string()];
+            let want = &image_of_frame[frame.to_string()];
+            let (got, want) = (at_step.as_array().unwrap(), want.as_array().unwrap());
+            for (g, w) in got.iter().zip(want) {
+                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+                if video {
+                    assert!((g - w).abs() < 3.0, "step {step} frame {frame}: {g} vs {w}");
+                } else {
+                    assert_eq!(g, w, "step {step} is frame {frame}");
+                }
+            }
+        }
+        // The frame timeline is as before: the video still a VideoStream, one sample per frame.
+        let view = if video { "VideoStream" } else { "EncodedImage" };
+        assert_eq!(
+            rrd_rows(&by_frame, "endoscope/image", view).len(),
+            40,
+            "video {video}"
+        );
+    }
+}
+
+/// A copy of the checkout's models with another normalisation in both cards (the mock's
+/// outputs depend on its normalised input): model pair B.
+fn models_b(dir: &Path) -> PathBuf {
+    let b = dir.join("models_b");
+    std::fs::create_dir(&b).unwrap();
+    for task in ["trajectory", "confidence"] {
+        let src = common::repo_root().join("models");
+        std::fs::copy(
+            src.join(format!("{task}.onnx")),
+            b.join(format!("{task}.onnx")),
+        )
+        .unwrap();
+        let mut card: Value =
+            serde_json::from_slice(&std::fs::read(src.join(format!("{task}.json"))).unwrap())
+                .unwrap();
+        card["name"] = Value::from(format!("{task}-b"));
+        card["normalization"]["mean"] = serde_json::json!([0.2, 0.3, 0.6]);
+        std::fs::write(
+            b.join(format!("{task}.json")),
+            serde_json::to_vec(&card).unwrap(),
+        )
+        .unwrap();
+    }
+    b
+}
+
+fn eval(rec: &Path, extra: &[&std::ffi::OsStr], json: &Path) -> Value {
+    run_ok(
+        bin()
+            .arg("eval")
+            .arg(rec)
+            .args(["--backend", "mock", "--workers", "2", "--json"])
+            .arg(json)
+            .args(extra),
+    );
+    read_json(json)
+}
+
+/// Catches: B − A not exactly 0 for a model against itself (B run on other inputs, another
+/// ground truth, or its metrics mixed with A's).
+#[test]
+fn a_model_compared_with_itself_gives_exactly_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    common::synth(&rec, &["--annotate-every", "0.2"]);
+    let models = common::repo_root().join("models");
+    let r = eval(
+        &rec,
+        &["--compare-models".as_ref(), models.as_os_str()],
+        &dir.path().join("self.json"),
+    );
+    let mut deltas = 0;
+    for f in r["frames"].as_array().unwrap() {
+        let c = &f["compare"];
+        assert_eq!(c["trajectory"], f["trajectory"]);
+        assert_eq!(c["confidence"], f["confidence"]);
+        for m in ["ade_128", "fde_128", "mae", "iou"] {
+            if let Some(d) = c["delta"][m].as_f64() {
+                assert_eq!(d, 0.0, "frame {} {m}", f["frame"]);
+                deltas += 1;
+            }
+        }
+    }
+    assert!(deltas > 0, "no annotated frame: nothing compared");
+    for m in ["ade_128", "fde_128", "mae", "iou"] {
+        assert_eq!(r["compare"]["run"]["delta"][m].as_f64(), Some(0.0), "{m}");
+    }
+    assert_eq!(r["compare"]["verdict"], "better");
+    assert!(r["compare"]["regressions"].as_array().unwrap().is_empty());
+}
+
+/// Catches: B's metrics not B's (A's again, or of other frames), deltas of the wrong sign or
+/// frames, and a comparison that changes A's own metrics; the `.rrd` without B's overlays,
+/// the delta curves or B's view.
+#[test]
+fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    common::synth(&rec, &["--annotate-every", "0.2"]);
+    let b = models_b(dir.path());
+    let single_a = eval(&rec, &[], &dir.path().join("a.json"));
+    let single_b = eval(
+        &rec,
+        &["--models".as_ref(), b.as_os_str()],
+        &dir.path().join("b.json"),
+    );
+    let ab = eval(
+        &rec,
+        &["--compare-models".as_ref(), b.as_os_str()],
+        &dir.path().join("ab.json"),
+    );
+    assert_eq!(
+        metrics_of(&ab),
+        metrics_of(&single_a),
+        "A's metrics changed"
+    );
+    let metric = |rec: &Value, m: &str| -> Option<f64> {
+        match m {
+            "ade_128" => rec["trajectory"]["model_128"]["ade"].as_f64(),
+            "fde_128" => rec["trajectory"]["model_128"]["fde"].as_f64(),
+            "mae" => rec["confidence"]["mae"].as_f64(),
+            _ => rec["confidence"]["iou"].as_f64(),
+        }
+    };
+    let mut nonzero = 0;
+    let frames = ab["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), single_b["frames"].as_array().unwrap().len());
+    for (i, f) in frames.iter().enumerate() {
+        let (fa, fb) = (&single_a["frames"][i], &single_b["frames"][i]);
+        let c = &f["compare"];
+        assert_eq!(c["trajectory"], fb["trajectory"], "frame {i}");
+        assert_eq!(c["confidence"], fb["confidence"], "frame {i}");
+        assert_eq!(c["tip_confidence"], fb["tip_confidence"], "frame {i}");
+        for m in ["ade_128", "fde_128", "mae", "iou"] {
+            let want = match (metric(fa, m), metric(fb, m)) {
+                (Some(a), Some(b)) => Some(b - a),
+                _ => None,
+            };
+            assert_eq!(c["delta"][m].as_f64(), want, "frame {i} {m}");
+            nonzero += usize::from(want.is_some_and(|d| d != 0.0));
+        }
+    }
+    assert!(
+        nonzero > 0,
+        "B gives the same metrics as A: nothing was tested"
+    );
+    let verdict = ab["compare"]["verdict"].as_str().unwrap();
+    assert!(["better", "worse", "mixed"].contains(&verdict));
+
+    // The .rrd: B's overlays beside A's on the frames, the delta curves, B's view.
+    let rrd = dir.path().join("ab.rrd");
+    let out = run_ok(
+        bin()
+            .arg("replay")
+            .arg(&rec)
+            .args(["--backend", "mock", "--compare-models"])
+            .arg(&b)
+            .arg("-o")
+            .arg(&rrd),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("A/B") && stdout.contains("Verdict: "),
+        "{stdout}"
+    );
+    let contents = rrd_contents(&rrd, &[]);
+    let rows = |entity: &str, archetype: &str| -> usize {
+        contents["rows"][entity][archetype]
+            .as_array()
+            .map_or(0, Vec::len)
+    };
+    let n = frames.len();
+    assert_eq!(rows("endoscope/confidence/predicted", "EncodedImage"), n);
+    assert_eq!(rows("endoscope/compare/confidence", "EncodedImage"), n);
+    assert_eq!(rows("endoscope/trajectory/predicted", "LineStrips2D"), n);
+    assert_eq!(rows("endoscope/compare/trajectory", "LineStrips2D"), n);
+    let with_delta = frames
+        .iter()
+        .filter(|f| f["compare"]["delta"]["mae"].is_number())
+        .count();
+    assert!(with_delta > 0);
+    assert_eq!(rows("metrics/delta/mae", "Scalars"), with_delta);
+    let views: Vec<String> = contents["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v[0].as_str().unwrap_or_default().to_string())
+        .collect();
+    for view in ["Endoscope (A)", "Endoscope (B)", "A/B delta (B − A)"] {
+        assert!(views.iter().any(|v| v == view), "{view} not in {views:?}");
+    }
+}

@@ -1,0 +1,284 @@
+//! `esd-replay serve` (issue #13 item 4): the Rerun web viewer's page and Wasm over HTTP from
+//! 127.0.0.1 with their content types, the gRPC server beside it, refusals of recordings a
+//! browser cannot hold, and a real browser (headless Chromium) that shows the endoscope view with
+//! its overlays — skipped with a message where Chromium is missing, required where
+//! `ESD_REPLAY_REQUIRE_BROWSER=1` (.ci/run).
+
+use crate::common;
+
+use std::io::{BufRead, BufReader, Read};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+
+use common::{bin, python_script, run_ok};
+
+/// A port nobody listens on now.
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A replay of a small recording, as `.rrd`.
+fn replay_rrd(dir: &Path, extra: &[&str]) -> PathBuf {
+    let rec = dir.join("rec.mcap");
+    run_ok(
+        bin()
+            .arg("synth")
+            .arg("-o")
+            .arg(&rec)
+            .args([
+                "--frames", "20", "--fps", "5", "--size", "320x256", "--seed", "5",
+            ])
+            .args(["--annotate-every", "0.4"]),
+    );
+    let rrd = dir.join("rec.rrd");
+    run_ok(
+        bin()
+            .arg("replay")
+            .arg(&rec)
+            .arg("-o")
+            .arg(&rrd)
+            .args(["--workers", "2"])
+            .args(extra),
+    );
+    rrd
+}
+
+/// A running `serve`, killed when dropped.
+struct Server {
+    child: Child,
+    url: String,
+    stderr: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `serve` and reads the URL it prints once the recordings are loaded.
+fn serve(args: &[&std::ffi::OsStr]) -> Server {
+    let mut child = bin()
+        .arg("serve")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut url = String::new();
+    stdout.read_line(&mut url).unwrap();
+    let mut stderr = String::new();
+    // what it said before the URL (where it listens)
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    while !stderr.contains("serving on") {
+        let mut line = String::new();
+        if err.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        stderr.push_str(&line);
+    }
+    assert!(
+        url.starts_with("http://"),
+        "no URL from serve: {url:?}\n{stderr}"
+    );
+    // keep reading what it says (a closed pipe would fail its next line)
+    std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = err.read_to_string(&mut rest);
+        let _ = stdout.read_to_string(&mut rest);
+    });
+    Server {
+        child,
+        url: url.trim().to_owned(),
+        stderr,
+    }
+}
+
+fn get(url: &str) -> (String, Vec<u8>) {
+    let mut response = ureq::get(url).call().unwrap();
+    assert_eq!(response.status(), 200, "{url}");
+    let content_type = response
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_owned())
+        .unwrap_or_default();
+    let body = response
+        .body_mut()
+        .with_config()
+        .limit(256 << 20)
+        .read_to_vec()
+        .unwrap();
+    (content_type, body)
+}
+
+/// Bugs caught: the page or the Wasm not served (a build without the viewer's assets), served
+/// with content types a browser refuses (Wasm streaming compilation needs application/wasm), the
+/// URL not pointing the page at the gRPC server, listening beyond 127.0.0.1 without --bind.
+#[test]
+fn serve_hosts_the_page_and_the_wasm_on_loopback() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = replay_rrd(dir.path(), &["--backend", "mock"]);
+    let grpc = free_port();
+    let grpc_arg = grpc.to_string();
+    let server = serve(&[
+        rrd.as_os_str(),
+        "--port".as_ref(),
+        "0".as_ref(),
+        "--grpc-port".as_ref(),
+        grpc_arg.as_ref(),
+    ]);
+    let (base, query) = server.url.split_once("/?").unwrap();
+    assert!(base.starts_with("http://127.0.0.1:"), "{}", server.url);
+    assert_eq!(
+        query,
+        format!("url=rerun%2Bhttp%3A%2F%2F127%2E0%2E0%2E1%3A{grpc}%2Fproxy")
+    );
+    assert!(server.stderr.contains("127.0.0.1"), "{}", server.stderr);
+
+    let (page_type, page) = get(&format!("{base}/"));
+    assert_eq!(page_type, "text/html");
+    let page = String::from_utf8(page).unwrap();
+    assert!(
+        page.contains("re_viewer_bg.wasm"),
+        "the page loads the viewer"
+    );
+    let (js_type, js) = get(&format!("{base}/re_viewer.js"));
+    assert_eq!(js_type, "text/javascript");
+    assert!(!js.is_empty());
+    let (wasm_type, wasm) = get(&format!("{base}/re_viewer_bg.wasm"));
+    assert_eq!(wasm_type, "application/wasm");
+    assert!(wasm.starts_with(b"\0asm"), "a WebAssembly module");
+    assert!(wasm.len() > 1 << 20);
+
+    // the gRPC server the URL names listens on loopback only
+    TcpStream::connect(("127.0.0.1", grpc)).expect("gRPC server on 127.0.0.1");
+    let port: u16 = base.rsplit(':').next().unwrap().parse().unwrap();
+    let outside = local_non_loopback_ip();
+    if let Some(ip) = outside {
+        assert!(
+            TcpStream::connect((ip, port)).is_err(),
+            "the page is reachable on {ip}:{port} without --bind"
+        );
+    }
+}
+
+/// This machine's first address that is not loopback (to check nothing listens there).
+fn local_non_loopback_ip() -> Option<std::net::IpAddr> {
+    // the address a UDP socket would send from (no packet is sent)
+    let socket = std::net::UdpSocket::bind("0.0.0.0:0").ok()?;
+    socket.connect("192.0.2.1:9").ok()?;
+    let ip = socket.local_addr().ok()?.ip();
+    (!ip.is_loopback()).then_some(ip)
+}
+
+/// Bugs caught: a recording larger than a 32-bit Wasm viewer holds served anyway (the tab dies
+/// out of memory) or refused without saying what to do (--split, --log-every); one larger than
+/// --memory-limit served with its oldest data silently dropped by the server.
+#[test]
+fn serve_refuses_recordings_a_browser_cannot_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    // a sparse file of 3 GiB: only its size is looked at before it is refused
+    let big = dir.path().join("big.rrd");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(3 << 30)
+        .unwrap();
+    let o = bin()
+        .arg("serve")
+        .arg(&big)
+        .args(["--grpc-port", &free_port().to_string()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("too large for the web viewer"), "{err}");
+    assert!(
+        err.contains("--split") && err.contains("--log-every"),
+        "{err}"
+    );
+
+    let rrd = replay_rrd(dir.path(), &["--backend", "mock"]);
+    let o = bin()
+        .arg("serve")
+        .arg(&rrd)
+        .args([
+            "--memory-limit",
+            "1kB",
+            "--grpc-port",
+            &free_port().to_string(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("raise --memory-limit"), "{err}");
+
+    // replay --serve-web estimates what it would log, and refuses before the run
+    let o = bin()
+        .arg("replay")
+        .arg(dir.path().join("rec.mcap"))
+        .args(["--backend", "mock", "--serve-web", "--memory-limit", "1kB"])
+        .args(["--grpc-port", &free_port().to_string()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("raise --memory-limit"), "{err}");
+}
+
+/// Bugs caught: a page that does not start in a real browser (Wasm refused, assets missing), a
+/// page not pointed at the gRPC server or a server that does not feed it (an empty viewer), a
+/// recording served without its blueprint (no endoscope view), overlays missing from it.
+#[test]
+fn chromium_shows_the_endoscope_view_with_its_overlays() {
+    let chromium = Path::new("/usr/bin/chromium");
+    let required = std::env::var("ESD_REPLAY_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
+    if !chromium.exists() {
+        assert!(
+            !required,
+            "ESD_REPLAY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing (apt-get install \
+             chromium)"
+        );
+        eprintln!("skipped: no /usr/bin/chromium (apt-get install chromium to run it)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = replay_rrd(dir.path(), &["--backend", "tract"]);
+    let grpc = free_port().to_string();
+    let server = serve(&[
+        rrd.as_os_str(),
+        "--port".as_ref(),
+        "0".as_ref(),
+        "--grpc-port".as_ref(),
+        grpc.as_ref(),
+    ]);
+    let shot = std::env::var_os("ESD_REPLAY_SCREENSHOT")
+        .map_or_else(|| dir.path().join("viewer.png"), PathBuf::from);
+    let stats: serde_json::Value = serde_json::from_str(&python_script(
+        "web_viewer.py",
+        &[server.url.as_ref(), shot.as_os_str()],
+    ))
+    .unwrap();
+    eprintln!("{stats}");
+    let jet = stats["jet_fraction"].as_f64().unwrap();
+    let tissue = stats["tissue_fraction"].as_f64().unwrap();
+    assert!(tissue > 0.02, "no endoscope image on screen: {stats}");
+    assert!(jet > 0.0003, "no JET confidence overlay on screen: {stats}");
+    // Bug caught: the overlays not drawn over the frame (not logged, wrong entity, hidden by the
+    // blueprint). The recorded frames hold no JET-coloured pixel at all; the committed screenshot
+    // holds 310 inside the endoscope view (the trajectory's margin band).
+    let jet_in_view = stats["jet_in_endoscope_px"].as_u64().unwrap();
+    assert!(
+        jet_in_view >= 100,
+        "no JET overlay inside the endoscope view: {stats}"
+    );
+    assert!(stats["distinct_colours"].as_u64().unwrap() > 500, "{stats}");
+    drop(server);
+}

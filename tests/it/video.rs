@@ -1,0 +1,596 @@
+//! Video in and out (#12): H.264 recordings written by an outside encoder (FFmpeg's libx264 and
+//! libx265 through PyAV, `tests/python/make_video.py`) decoded to FFmpeg's own pictures, their
+//! damage, mid-GOP starts, B-frames and H.265 handled as the profile says; the replay's
+//! `VideoStream` read back with rerun-sdk and its samples decoded by FFmpeg
+//! (`tests/python/rrd_video.py`); synth's video recordings read by the official MCAP readers.
+
+use crate::common;
+
+use std::path::{Path, PathBuf};
+
+use esd_recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
+use esd_recording::messages::Message;
+use esd_recording::source::problems::{ProblemKind, ProblemLog};
+use esd_recording::stream::Recording;
+use image::RgbImage;
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+
+use common::{bin, decode_all, metrics_of, python_script, rrd_contents, run_ok, synth};
+
+/// A JPEG recording of `frames` frames at 10 fps, 160x128, annotated every second.
+fn jpeg_recording(dir: &Path, frames: u32) -> PathBuf {
+    let path = dir.join(format!("jpeg{frames}.mcap"));
+    run_ok(bin().arg("synth").arg("-o").arg(&path).args([
+        "--frames",
+        &frames.to_string(),
+        "--size",
+        "160x128",
+        "--seed",
+        "3",
+    ]));
+    path
+}
+
+/// A video fixture made by FFmpeg from `src`'s frames, and FFmpeg's decode of its samples.
+struct Fixture {
+    path: PathBuf,
+    info: Value,
+    reference: Vec<RgbImage>,
+}
+
+impl Fixture {
+    fn new(src: &Path, name: &str, args: &[&str]) -> Fixture {
+        let path = src.with_file_name(format!("{name}.mcap"));
+        let reference_path = src.with_file_name(format!("{name}.rgb"));
+        let mut all: Vec<&std::ffi::OsStr> = vec![
+            src.as_os_str(),
+            path.as_os_str(),
+            "--reference".as_ref(),
+            reference_path.as_os_str(),
+        ];
+        all.extend(args.iter().map(std::ffi::OsStr::new));
+        let info: Value = serde_json::from_str(&python_script("make_video.py", &all)).unwrap();
+        let (w, h) = (
+            info["width"].as_u64().unwrap() as u32,
+            info["height"].as_u64().unwrap() as u32,
+        );
+        let reference = read_frames(&reference_path, w, h);
+        Fixture {
+            path,
+            info,
+            reference,
+        }
+    }
+
+    fn sample_times(&self) -> Vec<u64> {
+        self.info["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["log_time_ns"].as_u64().unwrap())
+            .collect()
+    }
+
+    fn keyframes(&self) -> Vec<bool> {
+        self.info["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["keyframe"].as_bool().unwrap())
+            .collect()
+    }
+
+    /// FFmpeg's picture of the sample at `log_time_ns`.
+    fn reference_at(&self, log_time_ns: u64) -> &RgbImage {
+        let i = self.info["reference_log_time_ns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .position(|t| t.as_u64() == Some(log_time_ns))
+            .expect("FFmpeg decoded that sample");
+        &self.reference[i]
+    }
+}
+
+fn read_frames(path: &Path, w: u32, h: u32) -> Vec<RgbImage> {
+    let bytes = std::fs::read(path).unwrap();
+    let size = (w * h * 3) as usize;
+    assert_eq!(bytes.len() % size, 0);
+    bytes
+        .chunks_exact(size)
+        .map(|c| RgbImage::from_raw(w, h, c.to_vec()).unwrap())
+        .collect()
+}
+
+fn psnr_db(a: &RgbImage, b: &RgbImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let mse = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
+        .sum::<f64>()
+        / a.as_raw().len() as f64;
+    if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    }
+}
+
+/// Every frame the library assembles from `path` (with `options`), and the problems found.
+fn frames_of(path: &Path, options: AssembleOptions) -> (Vec<Frame>, ProblemLog) {
+    let recording = Recording::open(&[path]).unwrap();
+    let mut frames = Frames::new(&recording, options);
+    let out: Vec<Frame> = frames.by_ref().collect();
+    (out, frames.problems())
+}
+
+fn pixels(frame: &Frame) -> &RgbImage {
+    frame.pixels.as_deref().expect("a video frame has pixels")
+}
+
+fn details(problems: &ProblemLog, kind: ProblemKind) -> Vec<String> {
+    problems
+        .first
+        .iter()
+        .filter(|p| p.kind == kind)
+        .map(|p| p.detail.clone())
+        .collect()
+}
+
+/// Catches a wrong colour conversion, a frame given another sample's picture, frames dropped
+/// or duplicated: every sample of a libx264 High-profile stream is one frame at its time, within
+/// 40 dB of FFmpeg's decode of the same sample.
+#[test]
+fn h264_written_by_ffmpeg_decodes_to_ffmpegs_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "h264", &["--gop", "10"]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert!(problems.is_empty(), "{problems:?}");
+    let times: Vec<u64> = frames.iter().map(|f| f.log_time_ns).collect();
+    assert_eq!(times, fx.sample_times());
+    for f in &frames {
+        assert_eq!((f.width, f.height), (160, 128));
+        let db = psnr_db(pixels(f), fx.reference_at(f.log_time_ns));
+        assert!(db >= 40.0, "frame {} at {:.1} dB", f.index, db);
+        // the context frames are decoded pictures too (kept whole without a model size)
+        for ctx in &f.context {
+            assert!(ctx.pixels.is_some());
+        }
+    }
+}
+
+/// Catches a damaged sample that panics, is decoded into garbage, or leaves the decoder lost:
+/// it is a BadImage problem, the samples up to the next keyframe are too, and from the keyframe
+/// on the frames are FFmpeg's pictures again.
+#[test]
+fn a_damaged_sample_is_a_bad_image_and_decoding_resumes_at_the_next_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "damaged", &["--gop", "10", "--damage", "13"]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    let times = fx.sample_times();
+    let got: Vec<u64> = frames.iter().map(|f| f.log_time_ns).collect();
+    let want: Vec<u64> = times[..13].iter().chain(&times[20..]).copied().collect();
+    assert_eq!(got, want, "{problems:?}");
+    assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
+    let bad = details(&problems, ProblemKind::BadImage);
+    assert!(bad[0].contains("damaged"), "{bad:?}");
+    assert!(bad[1].contains("next keyframe"), "{bad:?}");
+    for f in frames.iter().filter(|f| f.log_time_ns >= times[20]) {
+        let db = psnr_db(pixels(f), fx.reference_at(f.log_time_ns));
+        assert!(db >= 40.0, "frame at {} ns: {db:.1} dB", f.log_time_ns);
+    }
+}
+
+/// Catches samples before the first keyframe fed to the decoder (garbage or a failed run):
+/// they are counted as BeforeKeyframe, not fatal, and the frames start at the keyframe.
+#[test]
+fn a_recording_that_starts_mid_gop_starts_at_its_first_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "midgop", &["--gop", "10", "--start-at", "5"]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    let times = fx.sample_times();
+    assert_eq!(times.len(), 25);
+    assert_eq!(
+        problems.count(ProblemKind::BeforeKeyframe),
+        5,
+        "{problems:?}"
+    );
+    // the only other problem: the annotation of the first frame, which the cut left out
+    assert_eq!(
+        problems.count(ProblemKind::UnmatchedAnnotation),
+        1,
+        "{problems:?}"
+    );
+    assert_eq!(problems.total(), 6, "{problems:?}");
+    assert_eq!(frames.len(), 20);
+    assert_eq!(frames[0].log_time_ns, times[5]);
+    let db = psnr_db(pixels(&frames[0]), fx.reference_at(times[5]));
+    assert!(db >= 40.0, "{db:.1} dB");
+}
+
+/// Catches `--start` that reads from `start - context` and so misses the keyframe: the frames
+/// start exactly at `--start`, decoded from the keyframe before it (40 frames earlier here, more
+/// than the trajectory model's context window of 2.5 s), with no frame lost to a missing keyframe.
+#[test]
+fn start_seeks_to_the_keyframe_before_and_delivers_from_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 60);
+    let fx = Fixture::new(&src, "seek", &["--gop", "50"]);
+    let times = fx.sample_times();
+    let keyframes = fx.keyframes();
+    assert!(keyframes[0] && keyframes[50] && !keyframes[1..50].contains(&true));
+    let options =
+        AssembleOptions::default().with_range(Some(TimeBound::AbsoluteNs(times[45])), None);
+    let (frames, problems) = frames_of(&fx.path, options);
+    assert_eq!(
+        problems.count(ProblemKind::BeforeKeyframe),
+        0,
+        "{problems:?}"
+    );
+    assert_eq!(frames.len(), 15);
+    assert_eq!(frames[0].log_time_ns, times[45]);
+    let db = psnr_db(pixels(&frames[0]), fx.reference_at(times[45]));
+    assert!(db >= 40.0, "{db:.1} dB");
+    // its context (2 s and 1 s earlier) is there, decoded
+    let ctx: Vec<u64> = frames[0].context.iter().map(|c| c.log_time_ns).collect();
+    assert_eq!(ctx, vec![times[25], times[35]]);
+}
+
+/// Catches a B-frame stream decoded into frames at the wrong times, or a panic: it is an
+/// UnsupportedVideo problem that names B-frames, and decoding stops.
+#[test]
+fn b_frames_are_a_problem_that_names_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "bframes", &["--gop", "30", "--bframes", "2"]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    let unsupported = details(&problems, ProblemKind::UnsupportedVideo);
+    assert!(!unsupported.is_empty(), "{problems:?}");
+    assert!(unsupported[0].contains("B-frames"), "{unsupported:?}");
+    assert!(frames.len() < 3, "{} frames", frames.len());
+    assert_eq!(
+        frames.len() as u64 + problems.count(ProblemKind::UnsupportedVideo),
+        30
+    );
+}
+
+/// Catches H.265 fed to the H.264 decoder or a panic: every sample is a problem naming the
+/// format, and the replay says so.
+#[test]
+fn h265_is_a_problem_that_names_the_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 10);
+    let fx = Fixture::new(&src, "h265", &["--codec", "h265"]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert!(frames.is_empty());
+    assert_eq!(problems.count(ProblemKind::UnsupportedVideo), 10);
+    let unsupported = details(&problems, ProblemKind::UnsupportedVideo);
+    assert!(unsupported[0].contains("\"h265\""), "{unsupported:?}");
+    let out = bin()
+        .arg("replay")
+        .arg(&fx.path)
+        .args(["--backend", "mock", "-o"])
+        .arg(dir.path().join("h265.rrd"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("h265"), "{stderr}");
+}
+
+fn rrd_video(rrd: &Path, decoded: Option<&Path>) -> Value {
+    let mut args: Vec<&std::ffi::OsStr> = vec![rrd.as_os_str()];
+    if let Some(d) = decoded {
+        args.extend(["--decoded".as_ref(), d.as_os_str()]);
+    }
+    serde_json::from_str(&python_script("rrd_video.py", &args)).unwrap()
+}
+
+fn replay(rec: &Path, rrd: &Path, args: &[&str]) -> Value {
+    let report = rrd.with_extension("json");
+    run_ok(
+        bin()
+            .arg("replay")
+            .arg(rec)
+            .arg("-o")
+            .arg(rrd)
+            .arg("--report")
+            .arg(&report)
+            .args(args),
+    );
+    serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap()
+}
+
+fn video_samples(path: &Path) -> Vec<Vec<u8>> {
+    common::video_samples(path)
+        .into_iter()
+        .map(|(_, data)| data)
+        .collect()
+}
+
+fn hex_sha256(data: &[u8]) -> String {
+    Sha256::digest(data)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Catches samples re-encoded instead of passed through, a sample per frame missing, wrong
+/// times or keyframe flags, a codec other than H.264: rerun-sdk reads one sample per frame, the
+/// recorded bytes, at the frames' times, keyframes flagged as FFmpeg made them; FFmpeg decodes
+/// every one of them from the .rrd.
+#[test]
+fn the_replay_passes_recorded_h264_through_as_a_video_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "pass", &["--gop", "10"]);
+    let rrd = dir.path().join("pass.rrd");
+    replay(&fx.path, &rrd, &["--backend", "mock"]);
+    let v = rrd_video(&rrd, None);
+    assert_eq!(v["codec"], "H264");
+    let rows = v["samples"].as_array().unwrap();
+    let recorded = video_samples(&fx.path);
+    assert_eq!(rows.len(), recorded.len());
+    let times = fx.sample_times();
+    let keyframes = fx.keyframes();
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row["frame"], i as u64);
+        assert_eq!(row["capture_time_ns"], times[i]);
+        assert_eq!(row["keyframe"], keyframes[i], "sample {i}");
+        assert_eq!(row["sha256"], hex_sha256(&recorded[i]), "sample {i}");
+    }
+    assert_eq!(v["decoded"]["frames"], 30);
+}
+
+/// Catches `--video h264` that logs images, loses frames, never or always puts keyframes, leaves
+/// SPS/PPS off an IDR, or encodes badly: FFmpeg decodes every sample of the .rrd into frames
+/// within 35 dB of the recorded JPEGs, with an IDR (SPS, PPS) each second of frame time.
+#[test]
+fn video_h264_encodes_jpeg_input_that_ffmpeg_decodes_within_35_db() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let rrd = dir.path().join("encoded.rrd");
+    let decoded = dir.path().join("encoded.rgb");
+    replay(
+        &src,
+        &rrd,
+        &[
+            "--backend",
+            "mock",
+            "--video",
+            "h264",
+            "--keyframe-every",
+            "1",
+        ],
+    );
+    let v = rrd_video(&rrd, Some(&decoded));
+    assert_eq!(v["codec"], "H264");
+    let rows = v["samples"].as_array().unwrap();
+    assert_eq!(rows.len(), 30);
+    for (i, row) in rows.iter().enumerate() {
+        let idr = i % 10 == 0;
+        assert_eq!(row["keyframe"], idr, "sample {i}");
+        let nals: Vec<u64> = row["nal_types"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_u64().unwrap())
+            .collect();
+        assert_eq!(nals.contains(&5), idr, "sample {i}: {nals:?}");
+        if idr {
+            assert!(
+                nals.contains(&7) && nals.contains(&8),
+                "sample {i}: {nals:?}"
+            );
+        }
+    }
+    let frames = read_frames(&decoded, 160, 128);
+    assert_eq!(frames.len(), 30);
+    let inputs: Vec<RgbImage> = decode_all(&src)
+        .into_iter()
+        .filter_map(|(_, _, m)| match m {
+            Message::Image(img) => Some(img.to_rgb().unwrap()),
+            _ => None,
+        })
+        .collect();
+    for (i, (a, b)) in frames.iter().zip(&inputs).enumerate() {
+        let db = psnr_db(a, b);
+        assert!(db >= 35.0, "frame {i}: {db:.1} dB");
+    }
+}
+
+/// Catches the models seeing different pixels through the two outputs (`--video jpeg` decoding
+/// otherwise than passthrough) or with more workers (video decoded in the workers, out of order,
+/// or context frames taken from another sample): the per-frame metrics are identical for H.264
+/// passthrough with 1 and 4 workers and for `--video jpeg`; the JPEG run logs images, not video.
+#[test]
+fn metrics_are_the_same_through_passthrough_or_video_jpeg_and_with_1_or_4_workers() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "metrics", &["--gop", "10"]);
+    let a = replay(&fx.path, &dir.path().join("a.rrd"), &["--workers", "1"]);
+    let b = replay(&fx.path, &dir.path().join("b.rrd"), &["--workers", "4"]);
+    let c = replay(
+        &fx.path,
+        &dir.path().join("c.rrd"),
+        &["--workers", "1", "--video", "jpeg"],
+    );
+    let ma = metrics_of(&a);
+    assert_eq!(ma.len(), 30);
+    assert!(ma.iter().any(|m| !m[3].is_null()), "some frames annotated");
+    assert_eq!(ma, metrics_of(&b), "1 vs 4 workers");
+    assert_eq!(ma, metrics_of(&c), "passthrough vs --video jpeg");
+    let jpeg = rrd_video(&dir.path().join("c.rrd"), None);
+    assert!(jpeg["samples"].as_array().unwrap().is_empty());
+    for rrd in ["a.rrd", "b.rrd"] {
+        let v = rrd_video(&dir.path().join(rrd), None);
+        assert_eq!(v["samples"].as_array().unwrap().len(), 30, "{rrd}");
+    }
+}
+
+/// Catches `--log-every` thinning the video (the viewer could not decode a stream with samples
+/// missing): every frame's sample is logged, the overlays every 5th frame.
+#[test]
+fn log_every_thins_the_overlays_not_the_video() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 20);
+    let fx = Fixture::new(&src, "thin", &["--gop", "10"]);
+    let rrd = dir.path().join("thin.rrd");
+    replay(&fx.path, &rrd, &["--backend", "mock", "--log-every", "5"]);
+    let v = rrd_video(&rrd, None);
+    assert_eq!(v["samples"].as_array().unwrap().len(), 20);
+    let contents = rrd_contents(&rrd, &[]);
+    let overlay = contents["rows"]["endoscope/confidence/predicted"]
+        .as_object()
+        .map(|a| a.values().next().unwrap().as_array().unwrap().len());
+    assert_eq!(overlay, Some(4), "{}", contents["rows"]);
+}
+
+/// Catches a synth video recording the official readers cannot read, or with other content
+/// than the JPEG one: in every encoding that has a video form, each frame is an H.264 sample at
+/// the JPEG frame's time that decodes to the same picture (within the two codecs' losses), and
+/// every other channel is the same; the file does not depend on `--workers` (frames encoded out
+/// of order would change it); ROS 1 is refused.
+#[test]
+fn synth_video_writes_the_same_scene_as_compressed_video_the_official_readers_read() {
+    let dir = tempfile::tempdir().unwrap();
+    for encoding in ["protobuf", "json", "ros2"] {
+        let jpeg = dir.path().join(format!("{encoding}-jpeg.mcap"));
+        let video = dir.path().join(format!("{encoding}-video.mcap"));
+        synth(&jpeg, &["--encoding", encoding]);
+        synth(&video, &["--encoding", encoding, "--video", "h264"]);
+        let official: Value =
+            serde_json::from_str(&python_script("read_mcap.py", &[video.as_os_str()])).unwrap();
+        let topic = &official["topics"]["/endoscope/video"];
+        assert_eq!(topic["count"], 12, "{encoding}");
+        assert!(topic["errors"].as_array().unwrap().is_empty(), "{encoding}");
+        let samples = video_samples(&video);
+        for (m, s) in topic["messages"].as_array().unwrap().iter().zip(&samples) {
+            assert_eq!(m["format"], "h264");
+            assert_eq!(m["sha256"], hex_sha256(s));
+            assert_eq!(m["stamp_ns"], m["log_time_ns"]);
+        }
+        let (video_frames, problems) = frames_of(&video, AssembleOptions::default());
+        assert!(problems.is_empty(), "{problems:?}");
+        let (jpeg_frames, _) = frames_of(&jpeg, AssembleOptions::default());
+        assert_eq!(video_frames.len(), 12);
+        for (v, j) in video_frames.iter().zip(&jpeg_frames) {
+            assert_eq!(v.log_time_ns, j.log_time_ns);
+            assert_eq!(v.annotation.is_some(), j.annotation.is_some());
+            let db = psnr_db(pixels(v), &j.image.to_rgb().unwrap());
+            assert!(db >= 30.0, "{encoding} frame {}: {db:.1} dB", v.index);
+        }
+        let others = |path: &Path| -> Vec<(String, u64, Message)> {
+            decode_all(path)
+                .into_iter()
+                .filter(|(_, _, m)| !matches!(m, Message::Image(_)))
+                .collect()
+        };
+        assert_eq!(others(&jpeg), others(&video), "{encoding}");
+    }
+    // The stream is encoded in frame order whatever the number of rendering threads.
+    let with_workers = |n: &str| {
+        let path = dir.path().join(format!("workers{n}.mcap"));
+        synth(&path, &["--video", "h264", "--workers", n]);
+        std::fs::read(path).unwrap()
+    };
+    assert!(with_workers("1") == with_workers("4"), "1 vs 4 workers");
+    // ROS 1 has no video form: refused before anything is written
+    let out = bin()
+        .arg("synth")
+        .arg("-o")
+        .arg(dir.path().join("ros1.mcap"))
+        .args(["--frames", "2", "--encoding", "ros1", "--video", "h264"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ROS 1"));
+    assert!(!dir.path().join("ros1.mcap").exists());
+}
+
+/// Catches `--split` that cuts a passed-through stream between keyframes (the segment re-encodes
+/// instead of passing the recorded samples through, or starts with samples nothing can decode:
+/// FFmpeg, reading the segment alone, gives fewer frames than it has samples), an encoded segment that does not open with an IDR (the encoder carried over), and
+/// frames lost or duplicated at the cuts. Windows of 1.29 s (`--split 0.0215` minutes) over 8 s
+/// at 5 fps with a keyframe each second: passed through, each cut waits for the next keyframe;
+/// encoded, each segment starts at its window's first frame.
+#[test]
+fn split_segments_of_a_video_replay_each_start_at_a_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let make = |name: &str, extra: &[&str]| -> PathBuf {
+        let path = dir.path().join(format!("{name}.mcap"));
+        run_ok(
+            bin()
+                .arg("synth")
+                .arg("-o")
+                .arg(&path)
+                .args([
+                    "--frames", "40", "--fps", "5", "--size", "160x128", "--seed", "3",
+                ])
+                .args(extra),
+        );
+        path
+    };
+    let video = make("video", &["--video", "h264", "--keyframe-every", "1"]);
+    let jpeg = make("jpeg", &[]);
+    let recorded = video_samples(&video);
+    assert_eq!(recorded.len(), 40);
+    for (name, input, extra, want_starts) in [
+        (
+            "passthrough",
+            &video,
+            &[][..],
+            vec![0u64, 10, 15, 20, 30, 35],
+        ),
+        (
+            "encoded",
+            &jpeg,
+            &["--video", "h264"][..],
+            vec![0, 7, 13, 20, 26, 33, 39],
+        ),
+    ] {
+        let out_dir = dir.path().join(name);
+        std::fs::create_dir(&out_dir).unwrap();
+        let mut args = vec!["--backend", "mock", "--split", "0.0215"];
+        args.extend(extra);
+        replay(input, &out_dir.join("run.rrd"), &args);
+        let mut segments: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run-"))
+            .collect();
+        segments.sort();
+        let (mut starts, mut frames) = (Vec::new(), Vec::new());
+        for segment in &segments {
+            let v = rrd_video(segment, None);
+            let rows = v["samples"].as_array().unwrap();
+            assert_eq!(v["codec"], "H264", "{name} {segment:?}");
+            assert_eq!(rows[0]["keyframe"], true, "{name} {segment:?}");
+            assert_eq!(
+                v["decoded"]["frames"],
+                rows.len(),
+                "{name} {segment:?}: FFmpeg decodes the segment on its own"
+            );
+            starts.push(rows[0]["frame"].as_u64().unwrap());
+            for row in rows {
+                let frame = row["frame"].as_u64().unwrap();
+                frames.push(frame);
+                if name == "passthrough" {
+                    assert_eq!(row["sha256"], hex_sha256(&recorded[frame as usize]));
+                }
+            }
+        }
+        assert_eq!(starts, want_starts, "{name}: the segments' first frames");
+        assert_eq!(
+            frames,
+            (0..40).collect::<Vec<u64>>(),
+            "{name}: every frame once"
+        );
+    }
+}
