@@ -42,7 +42,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    super::check_output(Some(&args.output))?;
+    // refused before any work if it cannot be written (dropped uncommitted: nothing is left)
+    esd_core::atomic::AtomicFile::create(&args.output)?;
     let context_s = match args.context {
         Some(s) => s,
         None => {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use esd_report::npy_inputs::InputDump;
-use esd_report::report::{Report, frames_csv, frames_table, terminal_tables};
+use esd_report::report::{Report, frames_table, terminal_tables};
 
 use super::review_args::ReviewArgs;
 use super::run_args::{RunArgs, config, finish, prepare, run_with_progress, setup, stop_flag};
@@ -16,12 +16,6 @@ pub struct Args {
     run: RunArgs,
     #[command(flatten)]
     review: ReviewArgs,
-    /// Write the report (per frame, per clip, run) as JSON (the same as --report).
-    #[arg(long, value_name = "F.json")]
-    json: Option<PathBuf>,
-    /// Write the per-frame metrics as CSV.
-    #[arg(long, value_name = "F.csv")]
-    csv: Option<PathBuf>,
     /// Also print the per-frame table (frames with a ground truth).
     #[arg(long)]
     per_frame: bool,
@@ -35,8 +29,6 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut cfg = config(&args.run)?;
     args.review.apply(&mut cfg);
-    super::check_output(args.json.as_deref())?;
-    super::check_output(args.csv.as_deref())?;
     cfg.frame.keep_inputs = args.dump_inputs.is_some();
     let prepared = prepare(cfg)?;
     let dump = match &args.dump_inputs {
@@ -60,11 +52,5 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", frames_table(&report));
     }
     println!("{}", terminal_tables(&report));
-    if let Some(path) = &args.json {
-        super::write_text(path, &report.to_json())?;
-    }
-    if let Some(path) = &args.csv {
-        super::write_text(path, &frames_csv(&report.frames))?;
-    }
-    finish(&report, args.run.checks.report.as_deref(), &totals)
+    finish(&report, &args.run.output, &totals)
 }

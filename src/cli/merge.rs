@@ -7,7 +7,8 @@ use std::process::ExitCode;
 
 use esd_core::metrics::Metric;
 use esd_report::Error;
-use esd_report::merge::{Failure, MergeOptions, Merged, Report};
+use esd_report::Export as _;
+use esd_report::merge::{AnyReport, Failure, MergeOptions, Merged};
 
 use super::UsageError;
 
@@ -17,17 +18,11 @@ pub struct Args {
     /// tables of `robustness --json` (of the same corruptions, severities and seed), not mixed.
     #[arg(required = true, value_name = "REPORT.json")]
     reports: Vec<PathBuf>,
-    /// Write the dataset (per recording, per clip, overall, failures) as JSON (robustness: the
-    /// merged table, with the tables merged and the failures).
-    #[arg(long, value_name = "F.json")]
-    json: Option<PathBuf>,
-    /// Write every summary as CSV, one row per scope (dataset, recording, clip) and metric
-    /// (robustness: one row per corruption and severity, as `robustness --csv`).
-    #[arg(long, value_name = "F.csv")]
-    csv: Option<PathBuf>,
-    /// Write the dataset as markdown.
-    #[arg(long, value_name = "F.md")]
-    markdown: Option<PathBuf>,
+    /// The dataset (per recording, per clip, overall, failures; robustness: the merged table)
+    /// as JSON, CSV (one row per scope and metric; robustness: per corruption and severity) and
+    /// markdown.
+    #[command(flatten)]
+    output: super::output_args::OutputArgs,
     /// Procedures that gave no report, listed among the failures: a JSON list of
     /// `{"source": ..., "recordings": [...], "error": ...}` (what `esd-replay-ray` writes).
     #[arg(long, value_name = "F.json")]
@@ -41,6 +36,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let output = args.output.checked()?;
     let mut failures: Vec<Failure> = match &args.failures {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -56,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let mut reports = Vec::new();
     for path in &args.reports {
-        match Report::read(path) {
+        match AnyReport::read(path) {
             Ok(r) => reports.push(r),
             Err(e) => failures.push(Failure {
                 source: path.display().to_string(),
@@ -74,11 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_worst_k(args.worst);
     let dataset = Merged::build(reports, failures, options)?;
     println!("{}", dataset.terminal());
-    super::write_texts(&[
-        (&args.json, &|| dataset.to_json()),
-        (&args.csv, &|| dataset.csv()),
-        (&args.markdown, &|| dataset.markdown()),
-    ])?;
+    output.write(&dataset)?;
     if !dataset.failures().is_empty() {
         eprintln!(
             "error: {} of the dataset's recordings or reports failed (listed above)",

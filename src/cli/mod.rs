@@ -10,6 +10,7 @@ mod import;
 mod inspect;
 mod merge;
 mod options_json;
+mod output_args;
 mod replay;
 mod review_args;
 mod robustness;
@@ -124,38 +125,6 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(format!("width and height must be positive, got {s:?}"));
     }
     Ok((w, h))
-}
-
-/// Writes `text` to `path` atomically (a temporary file renamed when complete).
-pub fn write_text(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    let file = esd_core::atomic::AtomicFile::create(path)?;
-    let mut w = file.writer()?;
-    std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| esd_core::Error::io(path, e))?;
-    file.commit(w)?;
-    Ok(())
-}
-
-/// Writes each text whose path was given (a table command's `--json`, `--csv`, `--markdown`),
-/// rendering only the ones asked for.
-pub fn write_texts(
-    outputs: &[(&Option<std::path::PathBuf>, &dyn Fn() -> String)],
-) -> anyhow::Result<()> {
-    for (path, text) in outputs {
-        if let Some(path) = path {
-            write_text(path, &text())?;
-        }
-    }
-    Ok(())
-}
-
-/// Refuses, before any work, an output file that cannot be written (its folder missing or
-/// read-only, the path a folder): otherwise a long run would fail only at its end.
-pub fn check_output(path: Option<&std::path::Path>) -> anyhow::Result<()> {
-    if let Some(path) = path {
-        // dropped uncommitted: the temporary file is removed, nothing is left
-        esd_core::atomic::AtomicFile::create(path)?;
-    }
-    Ok(())
 }
 
 /// Parses a positive, finite number.

@@ -190,7 +190,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             written.last().expect("not empty").display()
         );
     }
-    let code = finish(&report, args.run.checks.report.as_deref(), &totals)?;
+    let code = finish(&report, &args.run.output, &totals)?;
     #[cfg(feature = "web")]
     if web.is_some() {
         stop.store(false, std::sync::atomic::Ordering::SeqCst);

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use esd_core::corrupt::{parse_list, parse_severities};
 use esd_pipeline::robustness::RobustnessOptions;
+use esd_report::Export as _;
 use esd_rerun::RobustnessRecording;
 
 use super::UsageError;
@@ -30,15 +31,6 @@ pub struct Args {
     /// Seed of the random corruptions (the same seed gives the same table).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Write the table (per corruption and severity, with every frame's metrics) as JSON.
-    #[arg(long, value_name = "F.json")]
-    json: Option<PathBuf>,
-    /// Write the per-corruption, per-severity means as CSV.
-    #[arg(long, value_name = "F.csv")]
-    csv: Option<PathBuf>,
-    /// Write the table as markdown.
-    #[arg(long, value_name = "F.md")]
-    markdown: Option<PathBuf>,
     /// Also log the corrupted frames with their predictions and the MAE by severity to Rerun.
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
@@ -52,9 +44,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     .with_seed(args.seed)
     .with_keep_frames(args.rrd.is_some().then_some(RRD_FRAME_SCALE));
     let mut cfg = config(&args.run)?;
-    for path in [&args.json, &args.csv, &args.markdown] {
-        super::check_output(path.as_deref())?;
-    }
     options.configure(&mut cfg);
     let prepared = prepare(cfg)?;
     let mut rrd = args
@@ -77,11 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     let table = &run.table;
     println!("{}", table.terminal());
-    super::write_texts(&[
-        (&args.json, &|| table.to_json()),
-        (&args.csv, &|| table.csv()),
-        (&args.markdown, &|| table.markdown()),
-    ])?;
+    args.run.output.checked()?.write(table)?;
     if let Some(rec) = rrd
         && let Some(p) = rec.finish(table)?
     {

@@ -97,9 +97,6 @@ pub struct CheckArgs {
     /// The ground truth's distance threshold (the paper's kappa).
     #[arg(long, default_value_t = 2.0, value_parser = super::parse_positive)]
     pub kappa: f64,
-    /// Write the run report (metrics per frame, per clip, run; stage times; events) as JSON.
-    #[arg(long, value_name = "F.json")]
-    pub report: Option<PathBuf>,
 }
 
 /// `NAME:SEVERITY`, e.g. `fog:3`.
@@ -126,6 +123,8 @@ pub struct RunArgs {
     pub models: ModelArgs,
     #[command(flatten)]
     pub checks: CheckArgs,
+    #[command(flatten)]
+    pub output: super::output_args::OutputArgs,
 }
 
 /// Builds the run configuration (and checks that the report can be written).
@@ -138,7 +137,7 @@ pub fn config(args: &RunArgs) -> anyhow::Result<RunConfig> {
         ))
         .into());
     }
-    super::check_output(checks.report.as_deref())?;
+    args.output.checked()?;
     let mut cfg = RunConfig::new(select.recordings.clone(), models.paths());
     cfg.assemble = select.assemble_options();
     cfg.engine = models.engine();
@@ -227,12 +226,10 @@ pub fn setup(prepared: &Prepared) -> RunSetup {
 /// whether every frame was processed (1 when some failed, 130 when interrupted).
 pub fn finish(
     report: &Report,
-    report_path: Option<&Path>,
+    output: &super::output_args::OutputArgs,
     totals: &RunTotals,
 ) -> anyhow::Result<ExitCode> {
-    if let Some(path) = report_path {
-        super::write_text(path, &report.to_json())?;
-    }
+    output.checked()?.write(report)?;
     super::print_problems(&totals.problems);
     eprintln!(
         "{} frames ({} with ground truth) in {:.1} s: {:.1} frames/s on {} ({} workers){}",

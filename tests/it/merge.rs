@@ -288,30 +288,42 @@ fn null_metrics_are_skipped_and_counted() {
     assert_exact(&dataset["metrics"], &all, "dataset");
 }
 
-/// Catches: event counts not added up over the recordings (an older report's counts in
-/// `events`, a newer one's in `event_frames`), or the episodes of `events` breaking the merge
-/// instead of passing through with their recording.
+/// Catches: event counts not added up over the recordings, a recording's episodes not passed
+/// through with it, and a report whose episodes cannot be read merged without them (silent
+/// loss) instead of listed as a failure.
 #[test]
-fn events_are_added_per_kind_and_other_entries_pass_through() {
+fn events_are_added_per_kind_and_episodes_pass_through() {
     let r = reports();
+    let episode = serde_json::json!({
+        "kind": "tip_low_confidence", "start_frame": 3, "end_frame": 5, "start_ns": 3,
+        "end_ns": 5, "duration_s": 2e-9, "frames": 3, "worst": 0.1, "worst_frame": 4,
+        "message": "tip confidence below 0.3 for 3 frames",
+    });
     let a = edited(&r.a, "a-events.json", |v| {
-        v.as_object_mut().unwrap().remove("event_frames");
-        v["events"] = serde_json::json!({"TipLowConfidence": 2, "Model": 1});
+        v["event_frames"] = serde_json::json!({"tip_low_confidence": 2, "model": 1});
     });
     let b = edited(&r.b, "b-events.json", |v| {
-        v["event_frames"] = serde_json::json!({"TipLowConfidence": 3});
-        v["events"] = serde_json::json!([{"kind": "x"}]);
+        v["event_frames"] = serde_json::json!({"tip_low_confidence": 3});
+        v["events"] = serde_json::json!([episode.clone()]);
     });
     let (dataset, out) = merge(&[&a, &b], &[]);
     assert!(out.status.success());
     assert_eq!(
         dataset["events"],
-        serde_json::json!({"TipLowConfidence": 5, "Model": 1})
+        serde_json::json!({"model": 1, "tip_low_confidence": 5})
     );
     assert_eq!(
         dataset["recordings"][1]["events"],
-        serde_json::json!([{"kind": "x"}])
+        serde_json::json!([episode])
     );
+    let bad = edited(&r.b, "b-bad-events.json", |v| {
+        v["events"] = serde_json::json!([{"kind": "x"}]);
+    });
+    let (dataset, out) = merge(&[&a, &bad], &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let failure = dataset["failures"][0]["error"].as_str().unwrap();
+    assert!(failure.contains("events[0].kind"), "{failure}");
+    assert_eq!(dataset["reports"], 1);
 }
 
 /// Catches: an unreadable report stopping the merge (or vanishing without a word), failed
@@ -537,6 +549,8 @@ fn robustness_cells_are_exact_over_every_recordings_frames() {
     assert!(!close((mean(ca[0]) + mean(cb[0])) / 2.0, mean(cm[0])));
     // The CSV is the robustness table's: one row per condition, with the merged means.
     let mut csv = csv::Reader::from_path(&csv_path).unwrap();
+    let mae_column = csv.headers().unwrap().iter().position(|h| h == "mae");
+    let mae_column = mae_column.expect("a mae column");
     let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), 3);
     assert_eq!((&rows[2][0], &rows[2][2]), ("fog", "5"));
@@ -544,7 +558,7 @@ fn robustness_cells_are_exact_over_every_recordings_frames() {
         rows[2][3].parse::<usize>().unwrap(),
         cm[2]["per_frame"].as_array().unwrap().len()
     );
-    assert_eq!(rows[2][4].parse::<f64>().unwrap(), mean(cm[2]));
+    assert_eq!(rows[2][mae_column].parse::<f64>().unwrap(), mean(cm[2]));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("mae by severity"), "{stdout}");
 }

@@ -23,15 +23,20 @@ fn read_json(path: &Path) -> Value {
 }
 
 /// `check_rrd.py` on a recording and its report: its findings (the test fails on any failure).
-fn check_rrd(rrd: &Path, report: &Path) -> Value {
+pub(crate) fn check_rrd(rrd: &Path, report: &Path) -> Value {
     check_rrd_with(rrd, report, &[])
 }
 
 /// `check_rrd.py` on one recording against a report, with extra options (`--index`).
 fn check_rrd_with(rrd: &Path, report: &Path, extra: &[&str]) -> Value {
+    // the curves to check come from the one metric table (a file outside the run's folder)
+    let table = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(table.path(), esd_core::metrics::table_json()).unwrap();
     let out = Command::new(python())
         .arg(repo_root().join("tests/python/check_rrd.py"))
         .args([rrd, report])
+        .arg("--metric-table")
+        .arg(table.path())
         .args(extra)
         .output()
         .expect("python runs");
@@ -105,6 +110,12 @@ fn the_demo_replay_reads_back_with_the_official_rerun_sdk() {
     assert!(process_ms >= stages_ms * 0.99, "{process_ms} < {stages_ms}");
     let findings = check_rrd(&rrd, &report);
     eprintln!("{findings}");
+    // every episode curve's 0/1 values were read back and matched the report's episodes (an
+    // inverted curve or one on the wrong frames fails check_rrd)
+    let curves = findings["episodes"]
+        .as_object()
+        .expect("episode curves checked");
+    assert!(!curves.is_empty(), "{findings}");
     // The one "log or clear" rule (the bug: a ground truth left showing on the frames after its
     // annotated frame, or cleared again on every frame): each ground-truth entity is logged on
     // the annotated frames and cleared once, on the first frame without (the first frame of the
@@ -499,10 +510,11 @@ fn split_by_clip_writes_one_recording_per_clip_and_an_index() {
         check_rrd_with(
             &segment,
             &part,
+            // the episode curves are the index's
             if last {
-                &[]
+                &["--allow-missing", "episodes/"]
             } else {
-                &["--allow-missing", "summary"]
+                &["--allow-missing", "summary", "--allow-missing", "episodes/"]
             },
         );
     }
@@ -811,11 +823,12 @@ fn robustness_prints_table_one_for_a_subset() {
             .unwrap()
             .is_finite()
     );
-    assert!(
-        std::fs::read_to_string(&md)
-            .unwrap()
-            .contains("| metric | clean |")
-    );
+    assert!(std::fs::read_to_string(&md).unwrap().lines().any(|l| {
+        l.split('|')
+            .map(str::trim)
+            .take(3)
+            .eq(["", "metric", "clean"])
+    }));
 }
 
 #[test]

@@ -379,8 +379,12 @@ fn eval(rec: &Path, extra: &[&std::ffi::OsStr], json: &Path) -> Value {
     read_json(json)
 }
 
+/// The A/B metrics of the metric table, by report key.
+const AB_METRICS: [&str; 6] = ["ade_128", "fde_128", "frechet_128", "mae", "mse", "iou"];
+
 /// Catches: B − A not exactly 0 for a model against itself (B run on other inputs, another
-/// ground truth, or its metrics mixed with A's).
+/// ground truth, or its metrics mixed with A's), and a tie reported as "better" with an
+/// interval other than [0, 0].
 #[test]
 fn a_model_compared_with_itself_gives_exactly_zero() {
     let dir = tempfile::tempdir().unwrap();
@@ -397,7 +401,7 @@ fn a_model_compared_with_itself_gives_exactly_zero() {
         let c = &f["compare"];
         assert_eq!(c["trajectory"], f["trajectory"]);
         assert_eq!(c["confidence"], f["confidence"]);
-        for m in ["ade_128", "fde_128", "mae", "iou"] {
+        for m in AB_METRICS {
             if let Some(d) = c["delta"][m].as_f64() {
                 assert_eq!(d, 0.0, "frame {} {m}", f["frame"]);
                 deltas += 1;
@@ -405,10 +409,18 @@ fn a_model_compared_with_itself_gives_exactly_zero() {
         }
     }
     assert!(deltas > 0, "no annotated frame: nothing compared");
-    for m in ["ade_128", "fde_128", "mae", "iou"] {
+    for m in AB_METRICS {
         assert_eq!(r["compare"]["run"]["delta"][m].as_f64(), Some(0.0), "{m}");
+        let s = &r["compare"]["stats"][m];
+        assert_eq!(
+            s["interval"],
+            serde_json::json!({"low": 0.0, "high": 0.0}),
+            "{m}"
+        );
+        assert!(s["wilcoxon"].is_null(), "{m}: {s}");
     }
-    assert_eq!(r["compare"]["verdict"], "better");
+    // a tie is no change (it was reported "better")
+    assert_eq!(r["compare"]["verdict"], "no_change");
     assert!(r["compare"]["regressions"].as_array().unwrap().is_empty());
 }
 
@@ -441,7 +453,9 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
         match m {
             "ade_128" => rec["trajectory"]["model_128"]["ade"].as_f64(),
             "fde_128" => rec["trajectory"]["model_128"]["fde"].as_f64(),
+            "frechet_128" => rec["trajectory"]["model_128"]["frechet"].as_f64(),
             "mae" => rec["confidence"]["mae"].as_f64(),
+            "mse" => rec["confidence"]["mse"].as_f64(),
             _ => rec["confidence"]["iou"].as_f64(),
         }
     };
@@ -454,7 +468,7 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
         assert_eq!(c["trajectory"], fb["trajectory"], "frame {i}");
         assert_eq!(c["confidence"], fb["confidence"], "frame {i}");
         assert_eq!(c["tip_confidence"], fb["tip_confidence"], "frame {i}");
-        for m in ["ade_128", "fde_128", "mae", "iou"] {
+        for m in AB_METRICS {
             let want = match (metric(fa, m), metric(fb, m)) {
                 (Some(a), Some(b)) => Some(b - a),
                 _ => None,
@@ -468,10 +482,14 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
         "B gives the same metrics as A: nothing was tested"
     );
     let verdict = ab["compare"]["verdict"].as_str().unwrap();
-    assert!(["better", "worse", "mixed"].contains(&verdict));
+    assert!(
+        ["better", "worse", "mixed", "no_change", "too_few_clips"].contains(&verdict),
+        "{verdict}"
+    );
 
     // The .rrd: B's overlays beside A's on the frames, the delta curves, B's view.
     let rrd = dir.path().join("ab.rrd");
+    let ab_report = dir.path().join("ab-replay.json");
     let out = run_ok(
         bin()
             .arg("replay")
@@ -479,8 +497,20 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
             .args(["--backend", "mock", "--compare-models"])
             .arg(&b)
             .arg("-o")
-            .arg(&rrd),
+            .arg(&rrd)
+            .arg("--report")
+            .arg(&ab_report),
     );
+    // every curve's values, the delta curves B − A among them, read back with the official SDK
+    // against the report (an A − B or another frame's delta fails it)
+    let findings = crate::replay::check_rrd(&rrd, &ab_report);
+    for m in AB_METRICS {
+        let checked = &findings["metrics"][format!("metrics/delta/{m}")]["expected"];
+        assert!(
+            checked.as_u64().unwrap() > 0,
+            "no delta of {m} checked: {findings}"
+        );
+    }
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("A/B") && stdout.contains("Verdict: "),
@@ -512,4 +542,264 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
     for view in ["Endoscope (A)", "Endoscope (B)", "A/B delta (B − A)"] {
         assert!(views.iter().any(|v| v == view), "{view} not in {views:?}");
     }
+}
+
+/// Catches: a bootstrap interval that is not the percentiles of the resampled clips'
+/// frame-weighted means (frames resampled one by one, clip means averaged unweighted, another
+/// percentile rule), and a Wilcoxon p-value that is not scipy's (zeros kept, ties not averaged,
+/// the exact distribution or the tie correction wrong): checked against numpy fed the same
+/// resample indices and `scipy.stats.wilcoxon`.
+#[test]
+fn ab_statistics_match_numpy_and_scipy() {
+    use esd_core::stats::{
+        BootstrapOptions, ClipDeltas, bootstrap_interval, resample_indices, wilcoxon,
+    };
+    use rand::{Rng as _, SeedableRng as _};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let options = BootstrapOptions {
+        resamples: 2000,
+        ..BootstrapOptions::default()
+    };
+    // no ties (exact), ties and a zero (approximation), many clips (approximation), and a
+    // one-sided shift
+    let mut cases: Vec<Vec<ClipDeltas>> = Vec::new();
+    let random = |rng: &mut rand_chacha::ChaCha8Rng, n: usize, shift: f64| -> Vec<ClipDeltas> {
+        (0..n)
+            .map(|_| {
+                let frames = rng.random_range(1..12);
+                ClipDeltas {
+                    sum: (rng.random::<f64>() - 0.5 + shift) * frames as f64,
+                    frames,
+                }
+            })
+            .collect()
+    };
+    cases.push(random(&mut rng, 9, 0.0));
+    cases.push(random(&mut rng, 60, 0.1));
+    cases.push(random(&mut rng, 7, 0.6));
+    let tied: Vec<ClipDeltas> = [1.0, -1.0, 2.0, 2.0, 0.0, 3.0, -2.0, 1.0]
+        .iter()
+        .map(|&d| ClipDeltas {
+            sum: d * 2.0,
+            frames: 2,
+        })
+        .collect();
+    cases.push(tied);
+    let mut methods = Vec::new();
+    let json: Vec<Value> = cases
+        .iter()
+        .map(|clips| {
+            let means: Vec<f64> = clips.iter().map(ClipDeltas::mean).collect();
+            let w = wilcoxon(&means).expect("non-zero deltas");
+            methods.push(w.method);
+            serde_json::json!({
+                "clips": clips.iter().map(|c| serde_json::json!({"sum": c.sum, "frames": c.frames})).collect::<Vec<_>>(),
+                "indices": resample_indices(clips.len(), &options),
+                "level": options.level,
+                "interval": bootstrap_interval(clips, &options).unwrap(),
+                "wilcoxon": w,
+            })
+        })
+        .collect();
+    use esd_core::stats::WilcoxonMethod::{Approx, Exact};
+    assert_eq!(
+        methods,
+        [Exact, Approx, Exact, Approx],
+        "the cases cover both methods"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("cases.json");
+    std::fs::write(&input, serde_json::to_vec(&json).unwrap()).unwrap();
+    let out = std::process::Command::new(common::python())
+        .arg(common::repo_root().join("tests/python/check_ab_stats.py"))
+        .arg(&input)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "esd-replay's statistics differ from numpy/scipy:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Model pair B: A's graphs, with the trajectory card's normalisation mean moved to 0.95 (the
+/// real model then sees shifted inputs and predicts far worse) and, when given, its frame
+/// interval.
+fn shifted_models(dir: &Path, frame_interval_s: Option<f64>) -> PathBuf {
+    let b = dir.join(format!("shifted-{frame_interval_s:?}"));
+    std::fs::create_dir(&b).unwrap();
+    let src = common::repo_root().join("models");
+    for task in ["trajectory", "confidence"] {
+        std::fs::copy(
+            src.join(format!("{task}.onnx")),
+            b.join(format!("{task}.onnx")),
+        )
+        .unwrap();
+        let mut card: Value =
+            serde_json::from_slice(&std::fs::read(src.join(format!("{task}.json"))).unwrap())
+                .unwrap();
+        card["name"] = Value::from(format!("{task}-shifted"));
+        if task == "trajectory" {
+            card["normalization"]["mean"] = serde_json::json!([0.95, 0.95, 0.95]);
+            if let Some(s) = frame_interval_s {
+                card["frame_interval_s"] = s.into();
+            }
+        }
+        std::fs::write(
+            b.join(format!("{task}.json")),
+            serde_json::to_vec(&card).unwrap(),
+        )
+        .unwrap();
+    }
+    b
+}
+
+/// Catches, through the CLI with the real models on 8 clips: a worse model B not called worse
+/// (or its regressions not listed, or listed frames that are none), `--regression-ade` not
+/// moving the verdict, `--compare-trajectory-model` alone not comparing (or changing the
+/// confidence side), and a B whose card takes its context frames at another interval run
+/// anyway instead of refused as documented (exit 2, `CompareContext`).
+#[test]
+fn a_worse_model_b_is_worse_and_the_thresholds_and_cards_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    run_ok(bin().arg("synth").arg("-o").arg(&rec).args([
+        "--frames", "80", "--fps", "1", "--size", "650x512", "--seed", "3",
+    ]));
+    let b = shifted_models(dir.path(), None);
+    let ab = |extra: &[&std::ffi::OsStr], name: &str| -> (Value, String) {
+        let json = dir.path().join(name);
+        let out = run_ok(
+            bin()
+                .arg("eval")
+                .arg(&rec)
+                .args(["--workers", "2", "--json"])
+                .arg(&json)
+                .args(extra),
+        );
+        (
+            read_json(&json),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
+    };
+    let (worse, stdout) = ab(&["--compare-models".as_ref(), b.as_os_str()], "worse.json");
+    let c = &worse["compare"];
+    assert_eq!(c["verdict"], "worse", "{stdout}");
+    assert!(stdout.contains("Verdict: worse"), "{stdout}");
+    assert_eq!(c["clips"].as_array().unwrap().len(), 8);
+    let ade = &c["stats"]["ade_128"];
+    assert!(ade["interval"]["low"].as_f64().unwrap() > 0.0, "{ade}");
+    assert!(ade["wilcoxon"]["p_value"].as_f64().unwrap() < 0.05, "{ade}");
+    // the regressions are exactly the frames whose ΔADE (128) is over 1 px (ΔMAE is 0: B's
+    // confidence model is A's)
+    let over: Vec<u64> = worse["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| {
+            f["compare"]["delta"]["ade_128"]
+                .as_f64()
+                .is_some_and(|d| d > 1.0)
+        })
+        .map(|f| f["frame"].as_u64().unwrap())
+        .collect();
+    let listed: Vec<u64> = c["regressions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["frame"].as_u64().unwrap())
+        .collect();
+    assert!(
+        over.len() > 40,
+        "B is not much worse: {} frames",
+        over.len()
+    );
+    assert_eq!(listed, over);
+    assert_eq!(c["stats"]["mae"]["mean_delta"].as_f64(), Some(0.0));
+
+    // a regression the thresholds tolerate: measurably worse, not "worse"
+    let (tolerated, _) = ab(
+        &[
+            "--compare-models".as_ref(),
+            b.as_os_str(),
+            "--regression-ade".as_ref(),
+            "1000".as_ref(),
+        ],
+        "tolerated.json",
+    );
+    assert_eq!(tolerated["compare"]["verdict"], "mixed");
+    assert!(
+        tolerated["compare"]["regressions"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+
+    // B's trajectory model alone: the same trajectory deltas, the confidence side A's own
+    let (trajectory_only, _) = ab(
+        &[
+            "--compare-trajectory-model".as_ref(),
+            b.join("trajectory.onnx").as_os_str(),
+        ],
+        "trajectory-only.json",
+    );
+    let t = &trajectory_only["compare"];
+    assert_eq!(t["verdict"], "worse");
+    assert_eq!(t["confidence_model_b"], worse["confidence_model"]);
+    assert_eq!(t["run"]["delta"]["ade_128"], c["run"]["delta"]["ade_128"]);
+    assert_eq!(t["run"]["delta"]["mae"].as_f64(), Some(0.0));
+
+    // B's card takes its context frames every 0.5 s, A's every 1 s: refused before any frame
+    let other = shifted_models(dir.path(), Some(0.5));
+    let out = bin()
+        .arg("eval")
+        .arg(&rec)
+        .arg("--compare-models")
+        .arg(&other)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("every 0.5 s"), "{stderr}");
+
+    // two procedures of 4 clips each: too few alone; `merge` pools their 8 clips (ids prefixed
+    // by the recording) into the dataset's verdict
+    let mut reports = Vec::new();
+    for seed in ["4", "5"] {
+        let rec = dir.path().join(format!("half-{seed}.mcap"));
+        run_ok(bin().arg("synth").arg("-o").arg(&rec).args([
+            "--frames", "40", "--fps", "1", "--size", "650x512", "--seed", seed,
+        ]));
+        let json = dir.path().join(format!("half-{seed}.json"));
+        run_ok(
+            bin()
+                .arg("eval")
+                .arg(&rec)
+                .args(["--workers", "2", "--compare-models"])
+                .arg(&b)
+                .arg("--json")
+                .arg(&json),
+        );
+        assert_eq!(read_json(&json)["compare"]["verdict"], "too_few_clips");
+        reports.push(json);
+    }
+    let dataset = dir.path().join("dataset.json");
+    run_ok(
+        bin()
+            .arg("merge")
+            .args(&reports)
+            .arg("--json")
+            .arg(&dataset),
+    );
+    let pooled = &read_json(&dataset)["compare"];
+    assert_eq!(pooled["verdict"], "worse", "{pooled}");
+    let ids: Vec<&str> = pooled["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["clip"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 8, "{ids:?}");
+    assert!(ids[..4].iter().all(|c| c.starts_with("half-4/")), "{ids:?}");
+    assert!(ids[4..].iter().all(|c| c.starts_with("half-5/")), "{ids:?}");
 }

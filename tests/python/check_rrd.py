@@ -46,16 +46,24 @@ MARGIN = "endoscope/safety_margin"
 KINEMATICS_PREFIXES = ["kinematics/left/", "kinematics/right/"]
 VIEW_PREFIXES = ("endoscope/", "kinematics/", "inputs/")
 
-# metric entity -> path of keys into one element of the report's `frames`
-METRICS = {
-    "metrics/trajectory/ade": ("trajectory", "image_px", "ade"),
-    "metrics/trajectory/fde": ("trajectory", "image_px", "fde"),
-    "metrics/trajectory/frechet": ("trajectory", "image_px", "frechet"),
-    "metrics/confidence/mae": ("confidence", "mae"),
-    "metrics/confidence/mse": ("confidence", "mse"),
-    "metrics/confidence/iou": ("confidence", "iou"),
-    "metrics/tip_confidence": ("tip_confidence",),
-}
+# The A/B delta curves' folder (docs/design.md#rerun-layout).
+DELTA = "metrics/delta"
+# The knife-tip confidence's curve (not a metric of the table: a frame's own value).
+TIP_CONFIDENCE = ("metrics/tip_confidence", ("tip_confidence",))
+
+
+def metric_curves(table_path):
+    """metric entity -> path of keys into one element of the report's `frames`, from the metric
+    table (`esd_core::metrics::table_json`, written by the test): every metric with a curve."""
+    table = json.loads(Path(table_path).read_text())
+    curves = {m["series"]["path"]: tuple(m["frame_path"]) for m in table if m["series"]}
+    if not curves:
+        raise SystemExit(f"{table_path}: no metric has a curve")
+    # the A/B delta curves: B − A of each A/B metric, in the frame's `compare.delta`
+    deltas = {f"{DELTA}/{m['key']}": ("compare", "delta", m["key"]) for m in table if m["ab"]}
+    return dict([*curves.items(), *deltas.items(), TIP_CONFIDENCE])
+
+
 SCALAR_COLUMN = "{entity}:Scalars:scalars"
 REL_TOL = 1e-9
 ABS_TOL = 1e-12
@@ -161,6 +169,8 @@ def main():
     ap.add_argument("report", type=Path)
     ap.add_argument("--allow-missing", action="append", default=[], metavar="ENTITY",
                     help="an entity (or prefix ending in /) that may be absent, e.g. endoscope/tip/left")
+    ap.add_argument("--metric-table", type=Path, required=True,
+                    help="the metric table as JSON (esd_core::metrics::table_json)")
     ap.add_argument("--index", action="store_true",
                     help="the index of a --split run: curves, events and summary, no views")
     args = ap.parse_args()
@@ -225,7 +235,7 @@ def main():
         required.append(MARGIN)
     if has_events:
         required.append("events")
-    metric_expect = {e: expected_series(frames, keys) for e, keys in METRICS.items()}
+    metric_expect = {e: expected_series(frames, keys) for e, keys in metric_curves(args.metric_table).items()}
     required += [e for e, s in metric_expect.items() if s]
 
     def allowed(e):
@@ -323,6 +333,39 @@ def main():
         if diff:
             failures.append(f"{entity} ({col}): {diff} (columns seen: {columns})")
     findings["metrics"] = metric_findings
+
+    # 6b. the episode curves: per kind, 0 on the frame before each episode, 1 on its first and
+    # last frame, 0 on the frame after (later rows win on a shared frame, as in the viewer)
+    episodes = report.get("events") or []
+    want_episodes = {}
+    for ep in episodes:
+        curve = want_episodes.setdefault(f"episodes/{ep['kind']}", {})
+        if ep["start_frame"] > 0:
+            curve[ep["start_frame"] - 1] = 0.0
+        curve[ep["start_frame"]] = 1.0
+        curve[ep["end_frame"]] = 1.0
+        curve[ep["end_frame"] + 1] = 0.0
+    if want_episodes and allowed("episodes/") and not any(e.startswith("episodes/") for e in entities):
+        findings["episodes"] = "not in this recording (allowed)"
+    elif want_episodes:
+        try:
+            edf = store.reader(index="frame", contents="/episodes/**").to_pandas()
+        except Exception as e:  # noqa: BLE001
+            failures.append(f"reading /episodes/** on `frame` failed: {type(e).__name__}: {e}")
+            return finish(findings, failures)
+        episode_findings = {}
+        for entity, want in want_episodes.items():
+            col = SCALAR_COLUMN.format(entity="/" + entity)
+            if col not in edf.columns:
+                failures.append(f"{entity}: no column {col!r} (columns: {list(edf.columns)})")
+                continue
+            got = {int(fr): scalar_of(c) for fr, c in zip(edf["frame"].tolist(), edf[col].tolist())
+                   if scalar_of(c) is not None}
+            episode_findings[entity] = {"expected": len(want), "frames": len(got)}
+            diff = describe_diff(want, got)
+            if diff:
+                failures.append(f"{entity}: {diff}")
+        findings["episodes"] = episode_findings
 
     # 7. ground truth where the metrics say a frame was annotated
     for gt_entity, metric, archetypes in ((TRAJECTORY_GT, "metrics/trajectory/ade", ("LineStrips2D", "Points2D")),

@@ -14,5 +14,6 @@ pub mod ground_truth;
 pub mod image;
 pub mod metrics;
 pub mod pool;
+pub mod stats;
 
 pub use error::{Error, ExitClass, Result};

@@ -8,7 +8,6 @@ use esd_core::metrics::{
     TrajectoryMetrics, confidence_errors, resample_by_arc_length, summarize, trajectory_errors,
     trajectory_metrics, worst_k,
 };
-use strum::VariantArray as _;
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-9
@@ -405,7 +404,7 @@ fn per_clip_and_per_run_aggregates() {
 
 #[test]
 fn metric_names_round_trip() {
-    for &m in Metric::VARIANTS {
+    for m in Metric::all() {
         assert_eq!(m.name().parse::<Metric>(), Ok(m));
         assert_eq!(
             serde_json::to_string(&m).unwrap(),

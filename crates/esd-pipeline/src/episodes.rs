@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::frame::{EventKind, FrameResult};
 
@@ -69,7 +69,7 @@ fn is_worse(kind: EventKind, value: Option<f64>, worst: Option<f64>) -> bool {
 }
 
 /// Consecutive frames of one condition, as one event.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     pub kind: EventKind,
     pub start_frame: u64,

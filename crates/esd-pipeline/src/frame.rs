@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use geo::{Contains, Coord, LineString, Point, Polygon};
 use image::RgbImage;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use esd_core::annotation::{DissectionAnnotation, PointPx};
 use esd_core::corrupt::{Corruption, Severity, corrupt};
@@ -55,7 +55,9 @@ impl Default for FrameOptions {
 }
 
 /// What a frame's event is about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, strum::IntoStaticStr)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, strum::IntoStaticStr,
+)]
 #[serde(rename_all = "snake_case")]
 #[strum(serialize_all = "snake_case")]
 pub enum EventKind {
@@ -85,7 +87,7 @@ impl EventKind {
 }
 
 /// One event of a frame.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub kind: EventKind,
     pub message: String,

@@ -4,19 +4,17 @@
 //! corruption and severity, and the pure serialisers of the table (terminal, markdown, JSON, CSV).
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt::Write as _;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 use strum::VariantArray as _;
 
-use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Error;
 use crate::{FrameResult, Prepared, RunConfig, RunOutcome};
 use esd_core::corrupt::{Corruption, Group, Severity};
 use esd_core::image::Jpeg;
-use esd_core::metrics::{FrameRecord, Metric, Summary, summarize_metrics};
+use esd_core::metrics::{FrameRecord, Metric, Summary, paper_metrics, summarize_metrics};
 
 /// One condition a frame is run under: `None` for the clean frame.
 pub type Condition = Option<(Corruption, Severity)>;
@@ -175,7 +173,7 @@ impl ConditionRecords {
 }
 
 /// The metrics of one corruption at one severity (or of the clean frames).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Cell {
     /// `None` for the clean frames.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -190,7 +188,7 @@ pub struct Cell {
 }
 
 /// One corruption: its severities and their mean (the paper's number).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CorruptionRow {
     pub corruption: Corruption,
     pub group: Group,
@@ -200,7 +198,7 @@ pub struct CorruptionRow {
 }
 
 /// The whole table.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobustnessTable {
     /// The recordings whose frames the table holds (what a merge refuses to count twice).
     pub recordings: Vec<String>,
@@ -212,16 +210,6 @@ pub struct RobustnessTable {
     pub mean: BTreeMap<Metric, f64>,
     pub elapsed_s: f64,
 }
-
-/// The metrics the table reports (confidence first, the paper's Table I; then the trajectory).
-pub const TABLE_METRICS: [Metric; 6] = [
-    Metric::Mae,
-    Metric::Mse,
-    Metric::Iou,
-    Metric::Ade128,
-    Metric::Fde128,
-    Metric::Frechet128,
-];
 
 fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
     let v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
@@ -255,7 +243,7 @@ impl RobustnessTable {
                     .iter()
                     .map(|s| cell(Some((*c, *s))))
                     .collect();
-                let mean_over_severities = TABLE_METRICS
+                let mean_over_severities = paper_metrics()
                     .iter()
                     .filter_map(|m| {
                         mean_of(
@@ -274,7 +262,7 @@ impl RobustnessTable {
                 }
             })
             .collect();
-        let mean = TABLE_METRICS
+        let mean = paper_metrics()
             .iter()
             .filter_map(|m| {
                 mean_of(
@@ -300,8 +288,8 @@ impl RobustnessTable {
         serde_json::to_string_pretty(self).expect("the table serialises")
     }
 
-    /// The columns in the paper's order, grouped (Noise, Blur, Weather, Digital).
-    fn ordered(&self) -> Vec<&CorruptionRow> {
+    /// The corruptions in the paper's order, grouped (Noise, Blur, Weather, Digital).
+    pub fn ordered(&self) -> Vec<&CorruptionRow> {
         let mut rows: Vec<&CorruptionRow> = self.corruptions.iter().collect();
         rows.sort_by_key(|r| {
             (
@@ -310,186 +298,5 @@ impl RobustnessTable {
             )
         });
         rows
-    }
-
-    fn value(v: Option<f64>) -> String {
-        match v {
-            Some(v) if v.abs() >= 100.0 => format!("{v:.0}"),
-            Some(v) => format!("{v:.2}"),
-            None => "-".into(),
-        }
-    }
-
-    /// Rows: metrics; columns: clean, each corruption (grouped), the mean. Values averaged over
-    /// severities — the layout of the paper's Table I.
-    fn table_rows(&self) -> (Vec<String>, Vec<String>, Vec<Vec<String>>) {
-        let rows = self.ordered();
-        let groups: Vec<String> = std::iter::once(String::new())
-            .chain(std::iter::once(String::new()))
-            .chain(rows.iter().map(|r| r.group.name().to_string()))
-            .chain(std::iter::once(String::new()))
-            .collect();
-        let header: Vec<String> = std::iter::once("metric".to_string())
-            .chain(std::iter::once("clean".to_string()))
-            .chain(rows.iter().map(|r| r.corruption.name().to_string()))
-            .chain(std::iter::once("mean".to_string()))
-            .collect();
-        let body = TABLE_METRICS
-            .iter()
-            .map(|m| {
-                std::iter::once(m.name().to_string())
-                    .chain(std::iter::once(Self::value(
-                        self.clean.metrics.get(m).and_then(|s| s.mean),
-                    )))
-                    .chain(
-                        rows.iter()
-                            .map(|r| Self::value(r.mean_over_severities.get(m).copied())),
-                    )
-                    .chain(std::iter::once(Self::value(self.mean.get(m).copied())))
-                    .collect()
-            })
-            .collect();
-        (groups, header, body)
-    }
-
-    /// The per-severity MAE (and ADE in the 128 frame) of each corruption.
-    fn severity_rows(&self, metric: Metric) -> (Vec<String>, Vec<Vec<String>>) {
-        let severities: Vec<u8> = self.corruptions.first().map_or_else(Vec::new, |r| {
-            r.per_severity.iter().map(|c| c.severity).collect()
-        });
-        let header = std::iter::once(format!("{} by severity", metric.name()))
-            .chain(severities.iter().map(|s| s.to_string()))
-            .chain(std::iter::once("mean".to_string()))
-            .collect();
-        let body = self
-            .ordered()
-            .iter()
-            .map(|r| {
-                std::iter::once(r.corruption.name().to_string())
-                    .chain(
-                        r.per_severity
-                            .iter()
-                            .map(|c| Self::value(c.metrics.get(&metric).and_then(|s| s.mean))),
-                    )
-                    .chain(std::iter::once(Self::value(
-                        r.mean_over_severities.get(&metric).copied(),
-                    )))
-                    .collect()
-            })
-            .collect();
-        (header, body)
-    }
-
-    pub fn terminal(&self) -> String {
-        let mut out = String::new();
-        let (groups, header, body) = self.table_rows();
-        let mut t = Table::new();
-        t.load_preset(UTF8_FULL_CONDENSED);
-        t.set_header(header.iter().zip(&groups).map(|(h, g)| {
-            if g.is_empty() {
-                h.clone()
-            } else {
-                format!("{g}\n{h}")
-            }
-        }));
-        for row in body {
-            t.add_row(row);
-        }
-        let _ = writeln!(
-            out,
-            "Robustness ({} annotated frames, seed {}): mean over severities per corruption\n{t}",
-            self.frames, self.seed
-        );
-        for metric in [Metric::Mae, Metric::Ade128] {
-            let (header, body) = self.severity_rows(metric);
-            let mut t = Table::new();
-            t.load_preset(UTF8_FULL_CONDENSED);
-            t.set_header(header);
-            for row in body {
-                t.add_row(row);
-            }
-            let _ = writeln!(out, "{t}");
-        }
-        out
-    }
-
-    pub fn markdown(&self) -> String {
-        let mut md = String::new();
-        let (groups, header, body) = self.table_rows();
-        let _ = writeln!(
-            md,
-            "# Robustness ({} annotated frames, seed {})\n",
-            self.frames, self.seed
-        );
-        let _ = writeln!(
-            md,
-            "Mean over severities per corruption (the layout of the paper's Table I).\n"
-        );
-        let _ = writeln!(
-            md,
-            "| {} |",
-            groups
-                .iter()
-                .map(|g| if g.is_empty() {
-                    " ".to_string()
-                } else {
-                    g.clone()
-                })
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
-        let _ = writeln!(md, "|{}", "---|".repeat(groups.len()));
-        let _ = writeln!(md, "| {} |", header.join(" | "));
-        for row in body {
-            let _ = writeln!(md, "| {} |", row.join(" | "));
-        }
-        for metric in [Metric::Mae, Metric::Ade128] {
-            let (header, body) = self.severity_rows(metric);
-            let _ = writeln!(
-                md,
-                "\n| {} |\n|{}",
-                header.join(" | "),
-                "---|".repeat(header.len())
-            );
-            for row in body {
-                let _ = writeln!(md, "| {} |", row.join(" | "));
-            }
-        }
-        md
-    }
-
-    /// One row per corruption and severity (clean as severity 0), every metric's mean.
-    pub fn csv(&self) -> String {
-        let mut w = csv::Writer::from_writer(Vec::new());
-        let mut header = vec![
-            "corruption".to_string(),
-            "group".to_string(),
-            "severity".to_string(),
-            "frames".to_string(),
-        ];
-        header.extend(TABLE_METRICS.iter().map(|m| m.name().to_string()));
-        w.write_record(&header).expect("in memory");
-        let mut write = |name: &str, group: &str, cell: &Cell| {
-            let mut row = vec![
-                name.to_string(),
-                group.to_string(),
-                cell.severity.to_string(),
-                cell.frames.to_string(),
-            ];
-            row.extend(TABLE_METRICS.iter().map(|m| {
-                cell.metrics
-                    .get(m)
-                    .and_then(|s| s.mean)
-                    .map_or(String::new(), |v| v.to_string())
-            }));
-            w.write_record(&row).expect("in memory");
-        };
-        write("clean", "", &self.clean);
-        for r in self.ordered() {
-            for cell in &r.per_severity {
-                write(r.corruption.name(), r.group.name(), cell);
-            }
-        }
-        String::from_utf8(w.into_inner().expect("in memory")).expect("UTF-8")
     }
 }

@@ -8,18 +8,22 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
-use super::report::{
-    MeansRow, TABLE_METRICS, distribution_table, fmt, header, markdown_means, means_table,
+use crate::export::Export;
+use crate::report::{
+    MeansRow, Report, ab_clip_table, ab_run_table, distribution_table, means_table, verdict_reason,
 };
+use crate::table::TableModel;
 use crate::{Error, Result};
 use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::{
-    ClipSummary, ConfidenceErrors, FrameRecord, Metric, Summary, TrajectoryErrors,
-    TrajectoryMetrics, summarize, summarize_metrics, worst_k,
+    ClipSummary, FrameRecord, Metric, Summary, in_table_order, paper_metrics, summarize,
+    summarize_metrics, worst_k,
 };
+use esd_pipeline::compare::{AbFrame, Comparison, FrameDelta, Thresholds, compare};
 use esd_pipeline::robustness::{ConditionRecords, RobustnessOptions, RobustnessTable};
+use esd_pipeline::{Episode, EventKind};
 
 /// How the dataset is summarised.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,106 +55,6 @@ impl MergeOptions {
     }
 }
 
-/// A metric as a report writes it: JSON has no NaN, so a NaN metric is `null`.
-fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-#[derive(Deserialize)]
-struct ErrorsJson {
-    #[serde(deserialize_with = "nan_if_null")]
-    ade: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    fde: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    frechet: f64,
-}
-
-impl From<ErrorsJson> for TrajectoryErrors {
-    fn from(e: ErrorsJson) -> Self {
-        TrajectoryErrors {
-            ade: e.ade,
-            fde: e.fde,
-            frechet: e.frechet,
-        }
-    }
-}
-
-#[derive(Deserialize)]
-struct TrajectoryJson {
-    image_px: ErrorsJson,
-    model_128: ErrorsJson,
-    #[serde(default)]
-    gt_index: usize,
-}
-
-#[derive(Deserialize)]
-struct ConfidenceJson {
-    #[serde(deserialize_with = "nan_if_null")]
-    mae: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    mse: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    iou: f64,
-}
-
-/// A report's frame: its [`FrameRecord`] as JSON (NaN metrics as `null`).
-#[derive(Deserialize)]
-struct FrameJson {
-    frame: u64,
-    #[serde(default)]
-    clip: Option<String>,
-    #[serde(default)]
-    trajectory: Option<TrajectoryJson>,
-    #[serde(default)]
-    confidence: Option<ConfidenceJson>,
-}
-
-impl FrameJson {
-    /// The record, without the ground-truth points (the dataset does not need them).
-    fn into_record(self) -> FrameRecord {
-        FrameRecord {
-            frame: self.frame,
-            clip: self.clip,
-            trajectory: self.trajectory.map(|t| TrajectoryMetrics {
-                image_px: t.image_px.into(),
-                model_128: t.model_128.into(),
-                gt_index: t.gt_index,
-                gt_points: Vec::new(),
-            }),
-            confidence: self.confidence.map(|c| ConfidenceErrors {
-                mae: c.mae,
-                mse: c.mse,
-                iou: c.iou,
-            }),
-        }
-    }
-}
-
-/// What the dataset reads of an `eval --json` / `replay --report` report.
-#[derive(Deserialize)]
-struct ReportJson {
-    tool: String,
-    recordings: Vec<String>,
-    backend: String,
-    trajectory_model: String,
-    confidence_model: String,
-    #[serde(default)]
-    interrupted: bool,
-    frames_total: u64,
-    frames_failed: u64,
-    #[serde(default)]
-    frames_annotated: u64,
-    #[serde(default)]
-    events: serde_json::Value,
-    /// Frames with an event per kind (the counts; `events` lists the episodes since #13).
-    #[serde(default)]
-    event_frames: Option<BTreeMap<String, u64>>,
-    #[serde(default)]
-    problems: BTreeMap<String, u64>,
-    frames: Vec<FrameJson>,
-}
-
 /// One recording's report, as the dataset needs it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordingReport {
@@ -163,16 +67,25 @@ pub struct RecordingReport {
     pub frames_total: u64,
     pub frames_failed: u64,
     pub frames_annotated: u64,
-    /// The report's `events`, as written (its episodes; counts per kind in older reports),
-    /// passed through with its recording.
-    pub events: serde_json::Value,
-    /// Frames with an event per kind (`event_frames`, or the counts of an older report's
-    /// `events`), added up over the dataset.
-    pub event_frames: BTreeMap<String, u64>,
+    /// The report's episodes, passed through with its recording.
+    pub events: Vec<Episode>,
+    /// Frames with an event per kind, added up over the dataset.
+    pub event_frames: BTreeMap<EventKind, u64>,
     /// Damage found while reading the recordings, by kind.
     pub problems: BTreeMap<String, u64>,
     /// The frames with at least one metric, in order.
     pub records: Vec<FrameRecord>,
+    /// Model pair B's side of an A/B report.
+    pub ab: Option<AbRecords>,
+}
+
+/// An A/B report's model pair B and its frames: A's record, B's record, the log time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AbRecords {
+    pub trajectory_model_b: String,
+    pub confidence_model_b: String,
+    pub thresholds: Thresholds,
+    pub frames: Vec<(FrameRecord, FrameRecord, u64)>,
 }
 
 /// The models and engine of a run.
@@ -190,44 +103,64 @@ impl RecordingReport {
             path: path.to_path_buf(),
             message,
         };
-        let r: ReportJson = serde_json::from_str(json).map_err(|e| {
-            bad(format!(
-                "not a report of `esd-replay eval --json` or `replay --report`: {e}"
-            ))
+        let mut de = serde_json::Deserializer::from_str(json);
+        let r: Report = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let version = serde_json::from_str::<serde_json::Value>(json)
+                .ok()
+                .and_then(|v| v.get("version")?.as_str().map(str::to_string));
+            bad(match version {
+                Some(v) if v != env!("CARGO_PKG_VERSION") => format!(
+                    "a report of esd-replay {v}, which this {} cannot read: {e}",
+                    env!("CARGO_PKG_VERSION")
+                ),
+                _ => format!("not a report of `esd-replay eval --json` or `replay --report`: {e}"),
+            })
         })?;
         if r.tool != "esd-replay" {
             return Err(bad(format!("written by {:?}, not esd-replay", r.tool)));
         }
-        if r.recordings.is_empty() {
+        if r.setup.recordings.is_empty() {
             return Err(bad("names no recording".into()));
         }
+        let ab = r.compare.as_ref().map(|c| AbRecords {
+            trajectory_model_b: c.trajectory_model_b.clone(),
+            confidence_model_b: c.confidence_model_b.clone(),
+            thresholds: c.thresholds,
+            frames: r
+                .frames
+                .iter()
+                .filter_map(|f| Some((f.record.clone(), f.b_record()?, f.log_time_ns)))
+                .collect(),
+        });
         Ok(RecordingReport {
             source: path.display().to_string(),
-            recordings: r.recordings,
             setup: Setup {
-                backend: r.backend,
-                trajectory_model: r.trajectory_model,
-                confidence_model: r.confidence_model,
+                backend: r.setup.backend,
+                trajectory_model: r.setup.trajectory_model,
+                confidence_model: r.setup.confidence_model,
             },
+            recordings: r.setup.recordings,
             interrupted: r.interrupted,
             frames_total: r.frames_total,
             frames_failed: r.frames_failed,
             frames_annotated: r.frames_annotated,
-            event_frames: r.event_frames.unwrap_or_else(|| {
-                r.events
-                    .as_object()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|(kind, n)| Some((kind.clone(), n.as_u64()?)))
-                    .collect()
-            }),
             events: r.events,
+            event_frames: r.event_frames,
             problems: r.problems,
+            ab,
             records: r
                 .frames
                 .into_iter()
-                .filter(|f| f.trajectory.is_some() || f.confidence.is_some())
-                .map(FrameJson::into_record)
+                .map(|f| f.record)
+                .filter(|r| r.trajectory.is_some() || r.confidence.is_some())
+                .map(|r| FrameRecord {
+                    // the dataset does not need the ground-truth points
+                    trajectory: r.trajectory.map(|t| esd_core::metrics::TrajectoryMetrics {
+                        gt_points: Vec::new(),
+                        ..t
+                    }),
+                    ..r
+                })
                 .collect(),
         })
     }
@@ -274,8 +207,8 @@ pub struct RecordingEntry {
     pub metrics: BTreeMap<Metric, Summary>,
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub problems: BTreeMap<String, u64>,
-    #[serde(skip_serializing_if = "serde_json::Value::is_null")]
-    pub events: serde_json::Value,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<Episode>,
 }
 
 /// One clip of one recording (clip ids are only unique within a recording).
@@ -297,8 +230,8 @@ pub struct SetupUse {
 /// The dataset: every report's frames together.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Dataset {
-    pub tool: &'static str,
-    pub version: &'static str,
+    pub tool: String,
+    pub version: String,
     /// Reports merged.
     pub reports: usize,
     pub frames_total: u64,
@@ -313,7 +246,7 @@ pub struct Dataset {
     /// The model pairs and engines used (more than one: the figures mix models).
     pub setups: Vec<SetupUse>,
     /// The reports' event counts per kind, added up.
-    pub events: BTreeMap<String, u64>,
+    pub events: BTreeMap<EventKind, u64>,
     /// The recordings' damage by kind, added up.
     pub problems: BTreeMap<String, u64>,
     pub recordings: Vec<RecordingEntry>,
@@ -323,6 +256,76 @@ pub struct Dataset {
     /// Reports that could not be read, recordings without a frame, with failed frames or
     /// interrupted, and the procedures that gave no report.
     pub failures: Vec<Failure>,
+    /// The dataset's A/B comparison, when every report is one of the same model pair B: the
+    /// clips of every recording pooled (their ids prefixed by the recording).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compare: Option<Comparison>,
+}
+
+/// The A/B comparison over every report's clips, when each report is an A/B report of the same
+/// model pair B and thresholds (a report that differs is a failure).
+fn pooled_comparison(
+    reports: &[RecordingReport],
+    failures: &mut Vec<Failure>,
+) -> Option<Comparison> {
+    let first = reports.first()?.ab.as_ref()?;
+    let mut frames: Vec<(FrameRecord, FrameRecord, u64)> = Vec::new();
+    for r in reports {
+        let ab = r.ab.as_ref()?;
+        if (
+            &ab.trajectory_model_b,
+            &ab.confidence_model_b,
+            ab.thresholds,
+        ) != (
+            &first.trajectory_model_b,
+            &first.confidence_model_b,
+            first.thresholds,
+        ) {
+            failures.push(Failure {
+                source: r.source.clone(),
+                recordings: r.recordings.clone(),
+                error: format!(
+                    "compared against {} + {} (thresholds {:?}), the first report against {} + {} \
+                     ({:?}): left out of the dataset's A/B comparison",
+                    ab.trajectory_model_b,
+                    ab.confidence_model_b,
+                    ab.thresholds,
+                    first.trajectory_model_b,
+                    first.confidence_model_b,
+                    first.thresholds
+                ),
+            });
+            continue;
+        }
+        let prefixed = |rec: &FrameRecord| FrameRecord {
+            clip: Some(format!(
+                "{}/{}",
+                short_name(&r.name()),
+                rec.clip.as_deref().unwrap_or("(none)")
+            )),
+            ..rec.clone()
+        };
+        frames.extend(
+            ab.frames
+                .iter()
+                .map(|(a, b, t)| (prefixed(a), prefixed(b), *t)),
+        );
+    }
+    let ab_frames: Vec<AbFrame<'_>> = frames
+        .iter()
+        .map(|(a, b, t)| AbFrame {
+            a,
+            b,
+            log_time_ns: *t,
+            delta: FrameDelta::of(a, b),
+        })
+        .collect();
+    Some(compare(
+        &ab_frames,
+        first.thresholds,
+        first.trajectory_model_b.clone(),
+        first.confidence_model_b.clone(),
+    ))
 }
 
 impl Dataset {
@@ -373,7 +376,7 @@ impl Dataset {
             .collect();
 
         let mut setups: BTreeMap<&Setup, usize> = BTreeMap::new();
-        let mut events: BTreeMap<String, u64> = BTreeMap::new();
+        let mut events: BTreeMap<EventKind, u64> = BTreeMap::new();
         let mut problems: BTreeMap<String, u64> = BTreeMap::new();
         let mut damaged = Vec::new();
         let mut recordings = Vec::new();
@@ -381,7 +384,7 @@ impl Dataset {
         for r in reports {
             *setups.entry(&r.setup).or_default() += 1;
             for (kind, n) in &r.event_frames {
-                *events.entry(kind.clone()).or_default() += n;
+                *events.entry(*kind).or_default() += n;
             }
             for (kind, n) in &r.problems {
                 *problems.entry(kind.clone()).or_default() += n;
@@ -440,9 +443,10 @@ impl Dataset {
                 events: r.events.clone(),
             });
         }
+        let compare = pooled_comparison(reports, &mut failures);
         Ok(Dataset {
-            tool: "esd-replay",
-            version: env!("CARGO_PKG_VERSION"),
+            tool: "esd-replay".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
             reports: reports.len(),
             frames_total: reports.iter().map(|r| r.frames_total).sum(),
             frames_failed: reports.iter().map(|r| r.frames_failed).sum(),
@@ -464,6 +468,7 @@ impl Dataset {
             clips,
             damaged,
             failures,
+            compare,
         })
     }
 
@@ -552,7 +557,7 @@ impl Dataset {
             .collect();
         Some(format!(
             "Worst frames by {}: {}",
-            header(self.worst_by),
+            self.worst_by.header(),
             worst.join(", ")
         ))
     }
@@ -564,6 +569,7 @@ impl Dataset {
         let _ = writeln!(out, "{}", self.headline());
         let table = means_table(
             "recording",
+            in_table_order(),
             self.recording_rows().chain(std::iter::once((
                 "dataset".to_string(),
                 self.frames,
@@ -572,9 +578,14 @@ impl Dataset {
         );
         let _ = writeln!(
             out,
-            "Mean per recording and over the dataset (frames with a ground truth):\n{table}"
+            "Mean per recording and over the dataset (frames with a ground truth):\n{}",
+            table.terminal()
         );
-        let _ = writeln!(out, "Dataset:\n{}", distribution_table(&self.metrics));
+        let _ = writeln!(
+            out,
+            "Dataset:\n{}",
+            distribution_table(&self.metrics).terminal()
+        );
         if let Some(line) = self.worst_line() {
             let _ = writeln!(out, "{line}");
         }
@@ -587,6 +598,18 @@ impl Dataset {
         }
         if !self.damaged.is_empty() {
             let _ = writeln!(out, "Damaged recordings: {}", self.damaged.join(", "));
+        }
+        if let Some(c) = &self.compare {
+            let _ = writeln!(
+                out,
+                "A/B over the dataset's {} clips: B = {} + {} (B − A):\n{}\nVerdict: {} ({})",
+                c.clips.len(),
+                c.trajectory_model_b,
+                c.confidence_model_b,
+                ab_run_table(c).terminal(),
+                c.verdict.name(),
+                verdict_reason(c)
+            );
         }
         failure_lines(&mut out, &self.failures, "failed: ");
         out
@@ -608,45 +631,28 @@ impl Dataset {
         let mut md = String::new();
         let _ = writeln!(md, "# esd-replay {}: dataset\n", self.version);
         let _ = writeln!(md, "{}\n", self.headline());
-        let _ = writeln!(md, "| models | reports |\n|---|---|");
+        let mut setups = TableModel::new(["models", "reports"]);
         for s in &self.setups {
-            let _ = writeln!(
-                md,
-                "| {} + {} on {} | {} |",
-                s.setup.trajectory_model, s.setup.confidence_model, s.setup.backend, s.reports
-            );
+            setups.push([
+                format!(
+                    "{} + {} on {}",
+                    s.setup.trajectory_model, s.setup.confidence_model, s.setup.backend
+                ),
+                s.reports.to_string(),
+            ]);
         }
+        let _ = writeln!(md, "{}", setups.markdown());
         let _ = writeln!(
             md,
             "\n## Dataset (every frame with a ground truth; trajectory in the 128 x 128 frame)\n"
         );
-        let _ = writeln!(
-            md,
-            "| metric | count | skipped | mean | median | p90 | max |\n|---|---|---|---|---|---|---|"
-        );
-        for (m, s) in TABLE_METRICS
-            .iter()
-            .filter_map(|m| self.metrics.get(m).map(|s| (m, s)))
-        {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {} |",
-                header(*m),
-                s.count,
-                s.skipped,
-                fmt(s.mean),
-                fmt(s.median),
-                fmt(s.p90),
-                fmt(s.max)
-            );
-        }
+        let _ = writeln!(md, "{}", distribution_table(&self.metrics).markdown());
         if let Some(line) = self.worst_line() {
             let _ = writeln!(md, "\n{line}");
         }
-        let _ = writeln!(md, "\n## Mean per recording\n");
-        markdown_means(
-            &mut md,
+        let per_recording = means_table(
             "recording",
+            paper_metrics(),
             self.recordings
                 .iter()
                 .map(|r| (r.recording.clone(), r.frames, &r.metrics))
@@ -656,10 +662,14 @@ impl Dataset {
                     &self.metrics,
                 ))),
         );
-        let _ = writeln!(md, "\n## Mean per clip\n");
-        markdown_means(
-            &mut md,
+        let _ = writeln!(
+            md,
+            "\n## Mean per recording\n\n{}",
+            per_recording.markdown()
+        );
+        let per_clip = means_table(
             "clip",
+            paper_metrics(),
             self.clips.iter().map(|c| {
                 let s = &c.summary;
                 (
@@ -673,10 +683,11 @@ impl Dataset {
                 )
             }),
         );
+        let _ = writeln!(md, "\n## Mean per clip\n\n{}", per_clip.markdown());
         if !self.events.is_empty() {
             let _ = writeln!(md, "\n## Events\n");
             for (kind, n) in &self.events {
-                let _ = writeln!(md, "* {kind}: {n}");
+                let _ = writeln!(md, "* {}: {n}", <&str>::from(*kind));
             }
         }
         if !self.damaged.is_empty() {
@@ -690,67 +701,69 @@ impl Dataset {
                 let _ = writeln!(md, "* {}: {}", r.recording, kinds.join(", "));
             }
         }
+        if let Some(c) = &self.compare {
+            let _ = writeln!(
+                md,
+                "\n## A/B over the dataset: B = {} + {}\n\nB − A over {} clips; verdict: **{}** \
+                 ({}), {} regression frames.\n\n{}\n\nPer clip:\n\n{}",
+                c.trajectory_model_b,
+                c.confidence_model_b,
+                c.clips.len(),
+                c.verdict.name(),
+                verdict_reason(c),
+                c.regressions.len(),
+                ab_run_table(c).markdown(),
+                ab_clip_table(c).markdown()
+            );
+        }
         markdown_failures(&mut md, &self.failures);
         md
     }
 }
 
+impl Export for Dataset {
+    fn json(&self) -> String {
+        self.to_json()
+    }
+
+    fn csv(&self) -> String {
+        Dataset::csv(self)
+    }
+
+    fn markdown(&self) -> String {
+        Dataset::markdown(self)
+    }
+
+    fn terminal(&self) -> String {
+        Dataset::terminal(self)
+    }
+}
+
 /// One report of `esd-replay eval --json` / `replay --report` or `robustness --json`.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Report {
+pub enum AnyReport {
     Recording(RecordingReport),
     Robustness(RobustnessReport),
 }
 
-impl Report {
+impl AnyReport {
     /// Parses the JSON of a report read from `path`: a robustness table (it has `clean` and
     /// `corruptions`) or an eval/replay report.
-    pub fn parse(path: &Path, json: &str) -> Result<Report> {
+    pub fn parse(path: &Path, json: &str) -> Result<AnyReport> {
         let robustness = serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(json)
             .is_ok_and(|m| m.contains_key("clean") && m.contains_key("corruptions"));
         if robustness {
-            RobustnessReport::parse(path, json).map(Report::Robustness)
+            RobustnessReport::parse(path, json).map(AnyReport::Robustness)
         } else {
-            RecordingReport::parse(path, json).map(Report::Recording)
+            RecordingReport::parse(path, json).map(AnyReport::Recording)
         }
     }
 
     /// Reads and parses a report file.
-    pub fn read(path: &Path) -> Result<Report> {
+    pub fn read(path: &Path) -> Result<AnyReport> {
         let json = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Report::parse(path, &json)
+        AnyReport::parse(path, &json)
     }
-}
-
-/// A robustness table's cell as `robustness --json` writes it (its summaries are recomputed).
-#[derive(Deserialize)]
-struct CellJson {
-    per_frame: Vec<FrameJson>,
-}
-
-#[derive(Deserialize)]
-struct CorruptionRowJson {
-    corruption: Corruption,
-    per_severity: Vec<SeverityCellJson>,
-}
-
-#[derive(Deserialize)]
-struct SeverityCellJson {
-    severity: Severity,
-    #[serde(flatten)]
-    cell: CellJson,
-}
-
-/// What the merge reads of a `robustness --json` table.
-#[derive(Deserialize)]
-struct RobustnessJson {
-    #[serde(default)]
-    recordings: Vec<String>,
-    seed: u64,
-    #[serde(default)]
-    elapsed_s: f64,
-    clean: CellJson,
-    corruptions: Vec<CorruptionRowJson>,
 }
 
 /// One recording's robustness table, as the merge needs it: its conditions and every frame's
@@ -769,38 +782,46 @@ pub struct RobustnessReport {
 }
 
 impl RobustnessReport {
-    /// Parses the JSON of a `robustness --json` table read from `path`.
+    /// Parses the JSON of a `robustness --json` table read from `path` (its summaries are
+    /// recomputed from the per-frame records).
     pub fn parse(path: &Path, json: &str) -> Result<RobustnessReport> {
         let bad = |message: String| Error::Report {
             path: path.to_path_buf(),
             message,
         };
-        let t: RobustnessJson = serde_json::from_str(json).map_err(|e| {
+        let mut de = serde_json::Deserializer::from_str(json);
+        let t: RobustnessTable = serde_path_to_error::deserialize(&mut de).map_err(|e| {
             bad(format!(
                 "not a robustness table of `esd-replay robustness --json` with per-frame \
                  metrics: {e}"
             ))
         })?;
+        let severities_of = |cells: &[esd_pipeline::robustness::Cell]| {
+            cells
+                .iter()
+                .map(|c| Severity::try_from(c.severity).map_err(|e| bad(e.to_string())))
+                .collect::<Result<Vec<Severity>>>()
+        };
         let corruptions: Vec<Corruption> = t.corruptions.iter().map(|r| r.corruption).collect();
-        let severities: Vec<Severity> = t.corruptions.first().map_or_else(Vec::new, |r| {
-            r.per_severity.iter().map(|c| c.severity).collect()
-        });
+        let severities: Vec<Severity> = match t.corruptions.first() {
+            Some(r) => severities_of(&r.per_severity)?,
+            None => Vec::new(),
+        };
         let mut records = ConditionRecords::default();
         for f in t.clean.per_frame {
-            records.push(None, f.into_record());
+            records.push(None, f);
         }
         for row in t.corruptions {
-            let row_severities: Vec<Severity> =
-                row.per_severity.iter().map(|c| c.severity).collect();
+            let row_severities = severities_of(&row.per_severity)?;
             if row_severities != severities {
                 return Err(bad(format!(
                     "{} has severities {row_severities:?}, the table's first corruption {severities:?}",
                     row.corruption
                 )));
             }
-            for c in row.per_severity {
-                for f in c.cell.per_frame {
-                    records.push(Some((row.corruption, c.severity)), f.into_record());
+            for (c, severity) in row.per_severity.into_iter().zip(row_severities) {
+                for f in c.per_frame {
+                    records.push(Some((row.corruption, severity)), f);
                 }
             }
         }
@@ -815,13 +836,12 @@ impl RobustnessReport {
         })
     }
 }
-
 /// Many recordings' robustness tables as one: each cell (clean, every corruption at every
 /// severity) summarised from the frames of every recording under that condition together.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RobustnessDataset {
-    pub tool: &'static str,
-    pub version: &'static str,
+    pub tool: String,
+    pub version: String,
     /// The tables merged, in order.
     pub reports: Vec<String>,
     /// Tables that could not be read, and the procedures that gave none.
@@ -878,8 +898,8 @@ impl RobustnessDataset {
             .flat_map(|r| r.recordings.iter().cloned())
             .collect();
         Ok(RobustnessDataset {
-            tool: "esd-replay",
-            version: env!("CARGO_PKG_VERSION"),
+            tool: "esd-replay".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
             reports: reports.iter().map(|r| r.source.clone()).collect(),
             failures,
             table,
@@ -891,7 +911,7 @@ impl RobustnessDataset {
     }
 
     pub fn csv(&self) -> String {
-        self.table.csv()
+        crate::robustness::csv(&self.table)
     }
 
     pub fn terminal(&self) -> String {
@@ -899,14 +919,14 @@ impl RobustnessDataset {
             "{} robustness tables merged, {} failures\n{}",
             self.reports.len(),
             self.failures.len(),
-            self.table.terminal()
+            crate::robustness::terminal(&self.table)
         );
         failure_lines(&mut out, &self.failures, "failed: ");
         out
     }
 
     pub fn markdown(&self) -> String {
-        let mut md = self.table.markdown();
+        let mut md = crate::robustness::markdown(&self.table);
         let _ = writeln!(md, "\n{} robustness tables merged.", self.reports.len());
         markdown_failures(&mut md, &self.failures);
         md
@@ -917,15 +937,15 @@ impl RobustnessDataset {
 /// robustness table.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Merged {
-    Dataset(Dataset),
-    Robustness(RobustnessDataset),
+    Dataset(Box<Dataset>),
+    Robustness(Box<RobustnessDataset>),
 }
 
 impl Merged {
     /// Merges `reports`, all of one kind (mixing eval/replay reports and robustness tables is
     /// an error: they measure different things). Without any report, an empty dataset.
     pub fn build(
-        reports: Vec<Report>,
+        reports: Vec<AnyReport>,
         failures: Vec<Failure>,
         options: MergeOptions,
     ) -> Result<Merged> {
@@ -933,8 +953,8 @@ impl Merged {
         let mut robustness = Vec::new();
         for r in reports {
             match r {
-                Report::Recording(r) => recordings.push(r),
-                Report::Robustness(r) => robustness.push(r),
+                AnyReport::Recording(r) => recordings.push(r),
+                AnyReport::Robustness(r) => robustness.push(r),
             }
         }
         match (recordings.first(), robustness.first()) {
@@ -943,10 +963,11 @@ impl Merged {
                  kind on its own",
                 rob.source, rec.source
             ))),
-            (None, Some(_)) => {
-                RobustnessDataset::build(&robustness, failures).map(Merged::Robustness)
+            (None, Some(_)) => RobustnessDataset::build(&robustness, failures)
+                .map(|r| Merged::Robustness(Box::new(r))),
+            _ => {
+                Dataset::build(&recordings, failures, options).map(|d| Merged::Dataset(Box::new(d)))
             }
-            _ => Dataset::build(&recordings, failures, options).map(Merged::Dataset),
         }
     }
 
@@ -956,29 +977,31 @@ impl Merged {
             Merged::Robustness(r) => &r.failures,
         }
     }
+}
 
-    pub fn to_json(&self) -> String {
+impl Export for Merged {
+    fn json(&self) -> String {
         match self {
             Merged::Dataset(d) => d.to_json(),
             Merged::Robustness(r) => r.to_json(),
         }
     }
 
-    pub fn csv(&self) -> String {
+    fn csv(&self) -> String {
         match self {
             Merged::Dataset(d) => d.csv(),
             Merged::Robustness(r) => r.csv(),
         }
     }
 
-    pub fn markdown(&self) -> String {
+    fn markdown(&self) -> String {
         match self {
             Merged::Dataset(d) => d.markdown(),
             Merged::Robustness(r) => r.markdown(),
         }
     }
 
-    pub fn terminal(&self) -> String {
+    fn terminal(&self) -> String {
         match self {
             Merged::Dataset(d) => d.terminal(),
             Merged::Robustness(r) => r.terminal(),

@@ -4,27 +4,28 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::export::Export;
+use crate::table::{TableModel, fmt};
 use esd_core::metrics::{
-    ConfidenceErrors, FrameRecord, Metric, RunSummary, Summary, TrajectoryMetrics, summarize,
-    worst_k,
+    Better, ConfidenceErrors, FrameRecord, Metric, RunSummary, Summary, TrajectoryMetrics,
+    ab_metrics, in_table_order, paper_metrics, summarize, worst_k,
 };
 use esd_pipeline::compare::{
-    AB_METRICS, AbFrame, AbMeans, Comparison, FrameDelta, Thresholds, compare,
+    AbFrame, Comparison, FrameDelta, MIN_CLIPS, Thresholds, VERDICT_METRICS, Verdict, compare,
 };
 use esd_pipeline::{Episode, Event, EventKind, FrameResult, RunTotals};
 
 /// One frame in the report.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameReport {
     #[serde(flatten)]
     pub record: FrameRecord,
     pub log_time_ns: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tip_confidence: Option<f64>,
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<Event>,
     /// Model pair B's metrics and the deltas, in an A/B comparison.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -32,7 +33,7 @@ pub struct FrameReport {
 }
 
 /// Model pair B on one frame: its metrics, and B − A.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameCompare {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<TrajectoryMetrics>,
@@ -71,7 +72,7 @@ impl FrameReport {
 }
 
 /// Milliseconds per frame of each stage (worker stages summed over workers, per processed frame).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageMs {
     pub read: f64,
     pub decode: f64,
@@ -102,7 +103,7 @@ impl StageMs {
 }
 
 /// The model and engine a run used.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSetup {
     pub recordings: Vec<String>,
     pub backend: String,
@@ -115,10 +116,10 @@ pub struct RunSetup {
 }
 
 /// Everything a run reports.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
-    pub tool: &'static str,
-    pub version: &'static str,
+    pub tool: String,
+    pub version: String,
     #[serde(flatten)]
     pub setup: RunSetup,
     pub interrupted: bool,
@@ -174,8 +175,8 @@ impl Report {
             .map(|f| f.record.clone())
             .collect();
         Report {
-            tool: "esd-replay",
-            version: env!("CARGO_PKG_VERSION"),
+            tool: "esd-replay".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
             setup,
             interrupted: totals.interrupted,
             frames_total: totals.frames,
@@ -237,13 +238,8 @@ impl Report {
 /// How many worst frames per metric the summary lists.
 pub const WORST_K: usize = 5;
 
-/// The metrics whose worst frames the summary lists: the paper's six.
-pub fn worst_metrics() -> &'static [Metric] {
-    &TABLE_METRICS[..6]
-}
-
 /// One of the worst frames of a metric, with its time.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorstAt {
     pub frame: u64,
     pub log_time_ns: u64,
@@ -260,7 +256,7 @@ pub fn worst_frames(frames: &[FrameReport], k: usize) -> BTreeMap<Metric, Vec<Wo
             .binary_search_by_key(&frame, |f| f.record.frame)
             .map_or(0, |i| frames[i].log_time_ns)
     };
-    worst_metrics()
+    paper_metrics()
         .iter()
         .map(|&m| {
             let worst = worst_k(&records, m, k)
@@ -299,89 +295,30 @@ pub fn peak_rss_mib() -> Option<f64> {
 }
 
 /// The per-frame metrics as CSV (one row per frame with a ground truth, its events in the last
-/// column), the paper's units beside pixels.
+/// column), every metric of the table by its CSV column, the paper's units beside pixels.
 pub fn frames_csv(frames: &[FrameReport]) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let header = [
-        "frame",
-        "log_time_ns",
-        "clip",
-        "ade_px",
-        "fde_px",
-        "frechet_px",
-        "ade_128",
-        "fde_128",
-        "frechet_128",
-        "mae",
-        "mse",
-        "iou",
-        "tip_confidence",
-        "events",
-    ];
+    let mut header = vec!["frame", "log_time_ns", "clip"];
+    header.extend(Metric::all().map(|m| m.spec().csv_column));
+    header.extend(["tip_confidence", "events"]);
     w.write_record(header).expect("writing to memory");
     let num = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
-    for f in frames {
-        let has = f.record.trajectory.is_some() || f.record.confidence.is_some();
-        if !has {
-            continue;
-        }
-        let m = |metric: Metric| num(metric.of(&f.record));
+    for f in frames.iter().filter(|f| has_metrics(&f.record)) {
         let events: Vec<String> = f.events.iter().map(|e| e.message.clone()).collect();
-        w.write_record([
+        let mut row = vec![
             f.record.frame.to_string(),
             f.log_time_ns.to_string(),
             f.record.clip.clone().unwrap_or_default(),
-            m(Metric::Ade),
-            m(Metric::Fde),
-            m(Metric::Frechet),
-            m(Metric::Ade128),
-            m(Metric::Fde128),
-            m(Metric::Frechet128),
-            m(Metric::Mae),
-            m(Metric::Mse),
-            m(Metric::Iou),
-            num(f.tip_confidence),
-            events.join("; "),
-        ])
-        .expect("writing to memory");
+        ];
+        row.extend(Metric::all().map(|m| num(m.of(&f.record))));
+        row.extend([num(f.tip_confidence), events.join("; ")]);
+        w.write_record(row).expect("writing to memory");
     }
     String::from_utf8(w.into_inner().expect("in memory")).expect("CSV of UTF-8 fields")
 }
 
-/// The metrics of the paper's tables, in its units: Table II (ADE/FDE/FD at 128 x 128), Table I
-/// (MAE/MSE on 0..255), then IoU and the image-pixel trajectory errors.
-pub const TABLE_METRICS: [Metric; 9] = [
-    Metric::Ade128,
-    Metric::Fde128,
-    Metric::Frechet128,
-    Metric::Mae,
-    Metric::Mse,
-    Metric::Iou,
-    Metric::Ade,
-    Metric::Fde,
-    Metric::Frechet,
-];
-
-pub fn header(m: Metric) -> &'static str {
-    match m {
-        Metric::Ade128 => "ADE (128)",
-        Metric::Fde128 => "FDE (128)",
-        Metric::Frechet128 => "FD (128)",
-        Metric::Mae => "MAE",
-        Metric::Mse => "MSE",
-        Metric::Iou => "IoU",
-        Metric::Ade => "ADE (px)",
-        Metric::Fde => "FDE (px)",
-        Metric::Frechet => "FD (px)",
-    }
-}
-
-pub(crate) fn fmt(v: Option<f64>) -> String {
-    match v {
-        Some(v) if v.abs() >= 100.0 => format!("{v:.1}"),
-        Some(v) => format!("{v:.2}"),
-        None => "-".into(),
-    }
+fn has_metrics(r: &FrameRecord) -> bool {
+    r.trajectory.is_some() || r.confidence.is_some()
 }
 
 fn mean(s: Option<&Summary>) -> Option<f64> {
@@ -391,30 +328,30 @@ fn mean(s: Option<&Summary>) -> Option<f64> {
 /// One row of a table of means: its name, its frames and their metrics.
 pub(crate) type MeansRow<'a> = (String, usize, &'a BTreeMap<Metric, Summary>);
 
-/// Each metric's mean per row (`first` names the first column).
-pub(crate) fn means_table<'a>(first: &str, rows: impl IntoIterator<Item = MeansRow<'a>>) -> Table {
-    let mut t = Table::new();
-    t.load_preset(UTF8_FULL_CONDENSED);
-    let mut head = vec![first.to_string(), "frames".to_string()];
-    head.extend(TABLE_METRICS.iter().map(|m| header(*m).to_string()));
-    t.set_header(head);
-    for (name, frames, metrics) in rows {
+/// The mean of each of `metrics` per row (`first` names the first column).
+pub(crate) fn means_table<'a>(
+    first: &str,
+    metrics: &[Metric],
+    rows: impl IntoIterator<Item = MeansRow<'a>>,
+) -> TableModel {
+    let mut t = TableModel::new([first, "frames"]);
+    t.header
+        .extend(metrics.iter().map(|m| m.header().to_string()));
+    for (name, frames, values) in rows {
         let mut row = vec![name, frames.to_string()];
-        row.extend(TABLE_METRICS.iter().map(|m| fmt(mean(metrics.get(m)))));
-        t.add_row(row);
+        row.extend(metrics.iter().map(|m| fmt(mean(values.get(m)))));
+        t.push(row);
     }
     t
 }
 
 /// Each metric's distribution: count, skipped, mean, median, p90, max.
-pub(crate) fn distribution_table(metrics: &BTreeMap<Metric, Summary>) -> Table {
-    let mut dist = Table::new();
-    dist.load_preset(UTF8_FULL_CONDENSED);
-    dist.set_header(["metric", "count", "skipped", "mean", "median", "p90", "max"]);
-    for m in TABLE_METRICS {
-        if let Some(v) = metrics.get(&m) {
-            dist.add_row([
-                header(m).to_string(),
+pub(crate) fn distribution_table(metrics: &BTreeMap<Metric, Summary>) -> TableModel {
+    let mut t = TableModel::new(["metric", "count", "skipped", "mean", "median", "p90", "max"]);
+    for m in in_table_order() {
+        if let Some(v) = metrics.get(m) {
+            t.push([
+                m.header().to_string(),
                 v.count.to_string(),
                 v.skipped.to_string(),
                 fmt(v.mean),
@@ -424,49 +361,34 @@ pub(crate) fn distribution_table(metrics: &BTreeMap<Metric, Summary>) -> Table {
             ]);
         }
     }
-    dist
+    t
 }
 
-/// The markdown table of the paper's six metrics' means per row.
-pub(crate) fn markdown_means<'a>(
-    md: &mut String,
-    first: &str,
-    rows: impl IntoIterator<Item = MeansRow<'a>>,
-) {
-    let cols: Vec<&str> = TABLE_METRICS[..6].iter().map(|m| header(*m)).collect();
-    let _ = writeln!(md, "| {first} | frames | {} |", cols.join(" | "));
-    let _ = writeln!(md, "|---|---|{}", "---|".repeat(cols.len()));
-    for (name, n, metrics) in rows {
-        let vals: Vec<String> = TABLE_METRICS[..6]
-            .iter()
-            .map(|m| fmt(mean(metrics.get(m))))
-            .collect();
-        let _ = writeln!(md, "| {name} | {n} | {} |", vals.join(" | "));
-    }
+/// The per-clip rows and the run's row (named `run`) of the summary.
+fn clip_rows<'a>(s: &'a RunSummary, run: &str) -> impl Iterator<Item = MeansRow<'a>> {
+    s.clips
+        .iter()
+        .map(|c| {
+            (
+                c.clip.clone().unwrap_or_else(|| "(none)".into()),
+                c.frames,
+                &c.metrics,
+            )
+        })
+        .chain(std::iter::once((run.to_string(), s.frames, &s.metrics)))
 }
 
 /// The run and per-clip tables (means), and the run's distribution of each metric.
 pub fn terminal_tables(report: &Report) -> String {
     let mut out = String::new();
     let s = &report.summary;
-    let clips = means_table(
-        "clip",
-        s.clips
-            .iter()
-            .map(|c| {
-                (
-                    c.clip.clone().unwrap_or_else(|| "(none)".into()),
-                    c.frames,
-                    &c.metrics,
-                )
-            })
-            .chain(std::iter::once(("run".to_string(), s.frames, &s.metrics))),
-    );
+    let clips = means_table("clip", in_table_order(), clip_rows(s, "run"));
     let _ = writeln!(
         out,
-        "Mean per clip and over the run (frames with a ground truth):\n{clips}"
+        "Mean per clip and over the run (frames with a ground truth):\n{}",
+        clips.terminal()
     );
-    let _ = writeln!(out, "Run:\n{}", distribution_table(&s.metrics));
+    let _ = writeln!(out, "Run:\n{}", distribution_table(&s.metrics).terminal());
     if !s.worst.is_empty() {
         let worst: Vec<String> = s
             .worst
@@ -476,12 +398,16 @@ pub fn terminal_tables(report: &Report) -> String {
         let _ = writeln!(
             out,
             "Worst frames by {}: {}",
-            header(s.worst_by),
+            s.worst_by.header(),
             worst.join(", ")
         );
     }
     if !report.events.is_empty() {
-        let _ = writeln!(out, "Episodes:\n{}", episodes_table(report, EPISODE_ROWS));
+        let _ = writeln!(
+            out,
+            "Episodes:\n{}",
+            episodes_text(report, EPISODE_ROWS, TableModel::terminal, "report")
+        );
     }
     if let Some(c) = &report.compare {
         let _ = writeln!(out, "{}", ab_text(report, c));
@@ -489,38 +415,85 @@ pub fn terminal_tables(report: &Report) -> String {
     out
 }
 
-/// The A/B rows (per clip, then the run): for each metric A, B and B − A.
-fn ab_rows(c: &Comparison) -> Vec<(String, usize, Vec<String>)> {
-    let cells = |a: &AbMeans, b: &AbMeans, d: &AbMeans| {
-        AB_METRICS
-            .iter()
-            .flat_map(|m| [fmt(a.get(*m)), fmt(b.get(*m)), fmt(d.get(*m))])
-            .collect::<Vec<_>>()
-    };
-    c.clips
-        .iter()
-        .map(|r| {
-            (
-                r.clip.clone().unwrap_or_else(|| "(none)".into()),
-                r.frames,
-                cells(&r.a, &r.b, &r.delta),
-            )
-        })
-        .chain(std::iter::once((
-            "run".to_string(),
-            c.run.frames,
-            cells(&c.run.a, &c.run.b, &c.run.delta),
-        )))
-        .collect()
+/// The A/B table over the run: per A/B metric A, B, the mean delta with its bootstrap interval
+/// over clips, the Wilcoxon test of the clips' deltas, and which way is better.
+pub(crate) fn ab_run_table(c: &Comparison) -> TableModel {
+    let mut t = TableModel::new([
+        "metric",
+        "A",
+        "B",
+        "Δ (B − A)",
+        "95% CI (clips)",
+        "Wilcoxon p",
+        "clips",
+        "better",
+    ]);
+    for &m in ab_metrics() {
+        let s = c.stats.get(&m);
+        t.push([
+            m.header().to_string(),
+            fmt(c.run.a.get(m)),
+            fmt(c.run.b.get(m)),
+            fmt(c.run.delta.get(m)),
+            s.and_then(|s| s.interval).map_or("-".into(), |i| {
+                format!("[{}, {}]", fmt(Some(i.low)), fmt(Some(i.high)))
+            }),
+            s.and_then(|s| s.wilcoxon)
+                .map_or("-".into(), |w| format!("{:.3}", w.p_value)),
+            s.map_or(0, |s| s.clips).to_string(),
+            match m.spec().better {
+                Better::Lower => "lower",
+                Better::Higher => "higher",
+            }
+            .to_string(),
+        ]);
+    }
+    t
 }
 
-fn ab_header() -> Vec<String> {
-    let mut head = vec!["clip".to_string(), "frames".to_string()];
-    for m in AB_METRICS {
-        let h = header(m);
-        head.extend([format!("{h} A"), format!("{h} B"), format!("Δ{h}")]);
+/// The A/B deltas per clip (B − A of each A/B metric), then the run's.
+pub(crate) fn ab_clip_table(c: &Comparison) -> TableModel {
+    let mut t = TableModel::new(["clip", "frames"]);
+    t.header
+        .extend(ab_metrics().iter().map(|m| format!("Δ{}", m.header())));
+    let rows = c
+        .clips
+        .iter()
+        .map(|r| (r.clip.clone().unwrap_or_else(|| "(none)".into()), r))
+        .chain(std::iter::once(("run".to_string(), &c.run)));
+    for (name, r) in rows {
+        let mut row = vec![name, r.frames.to_string()];
+        row.extend(ab_metrics().iter().map(|m| fmt(r.delta.get(*m))));
+        t.push(row);
     }
-    head
+    t
+}
+
+/// Why the verdict is what it is, in one sentence.
+pub(crate) fn verdict_reason(c: &Comparison) -> String {
+    let clips = VERDICT_METRICS
+        .iter()
+        .filter_map(|m| c.stats.get(m).map(|s| s.clips))
+        .min()
+        .unwrap_or(0);
+    match c.verdict {
+        Verdict::TooFewClips => format!(
+            "{clips} clips with ΔADE (128) and ΔMAE, fewer than the {MIN_CLIPS} a verdict needs"
+        ),
+        Verdict::NoChange => {
+            "every 95% interval of ΔADE (128) and ΔMAE holds 0 and no clip is past a threshold"
+                .into()
+        }
+        Verdict::Better => {
+            "a 95% interval lies on the better side, none on the worse, no clip past a threshold"
+                .into()
+        }
+        Verdict::Worse => {
+            "a 95% interval lies on the worse side and a clip is past its regression threshold"
+                .into()
+        }
+        Verdict::Mixed => "the intervals and the regression thresholds do not agree".into(),
+    }
 }
 
 /// Regressions the terminal lists (the report has them all).
@@ -528,20 +501,17 @@ const REGRESSION_ROWS: usize = 10;
 
 /// The A/B table, the regressions and the verdict.
 pub fn ab_text(report: &Report, c: &Comparison) -> String {
-    let mut t = Table::new();
-    t.load_preset(UTF8_FULL_CONDENSED);
-    t.set_header(ab_header());
-    for (name, n, cells) in ab_rows(c) {
-        let mut row = vec![name, n.to_string()];
-        row.extend(cells);
-        t.add_row(row);
-    }
     let mut out = format!(
-        "A/B: B = {} + {} against A = {} + {} (B − A; lower ADE/FDE/MAE and higher IoU are better):\n{t}\n",
+        "A/B: B = {} + {} against A = {} + {} (B − A; 95% intervals from {} bootstrap resamples \
+         of the clips, seed {}):\n{}\nPer clip:\n{}\n",
         c.trajectory_model_b,
         c.confidence_model_b,
         report.setup.trajectory_model,
-        report.setup.confidence_model
+        report.setup.confidence_model,
+        c.bootstrap.resamples,
+        c.bootstrap.seed,
+        ab_run_table(c).terminal(),
+        ab_clip_table(c).terminal()
     );
     let listed: Vec<String> = c
         .regressions
@@ -566,28 +536,18 @@ pub fn ab_text(report: &Report, c: &Comparison) -> String {
         if listed.is_empty() { "" } else { ": " },
         listed.join("; ")
     );
-    let _ = write!(out, "Verdict: {}", verdict_name(c));
+    let _ = write!(out, "Verdict: {} ({})", c.verdict.name(), verdict_reason(c));
     out
-}
-
-fn verdict_name(c: &Comparison) -> &'static str {
-    match c.verdict {
-        esd_pipeline::compare::Verdict::Worse => "worse",
-        esd_pipeline::compare::Verdict::Better => "better",
-        esd_pipeline::compare::Verdict::Mixed => "mixed",
-    }
 }
 
 /// Episodes the terminal table shows (the report has them all).
 const EPISODE_ROWS: usize = 20;
 
 /// The episodes, first `rows` of them: kind, frames, time, frame count, worst value.
-pub fn episodes_table(report: &Report, rows: usize) -> String {
-    let mut t = Table::new();
-    t.load_preset(UTF8_FULL_CONDENSED);
-    t.set_header(["event", "frames", "time (s)", "count", "worst"]);
+fn episodes_table(report: &Report, rows: usize) -> TableModel {
+    let mut t = TableModel::new(["event", "frames", "time (s)", "count", "worst"]);
     for e in report.events.iter().take(rows) {
-        t.add_row([
+        t.push([
             format!("{:?}", e.kind),
             format!("{}-{}", e.start_frame, e.end_frame),
             format!(
@@ -602,34 +562,40 @@ pub fn episodes_table(report: &Report, rows: usize) -> String {
             },
         ]);
     }
+    t
+}
+
+/// The episodes table rendered by `render`, with a line for those left out (all are in
+/// `where_all`).
+pub fn episodes_text(
+    report: &Report,
+    rows: usize,
+    render: fn(&TableModel) -> String,
+    where_all: &str,
+) -> String {
+    let t = render(&episodes_table(report, rows));
     let more = report.events.len().saturating_sub(rows);
     if more > 0 {
-        format!("{t}\n... and {more} more (all in the report)")
+        format!("{t}\n... and {more} more (all in the {where_all})")
     } else {
-        t.to_string()
+        t
     }
 }
 
 /// The per-frame table (frames with a ground truth).
 pub fn frames_table(report: &Report) -> String {
-    let mut t = Table::new();
-    t.load_preset(UTF8_FULL_CONDENSED);
-    let mut head = vec!["frame".to_string(), "clip".to_string()];
-    head.extend(TABLE_METRICS.iter().map(|m| header(*m).to_string()));
-    t.set_header(head);
-    for f in report
-        .frames
-        .iter()
-        .filter(|f| f.record.trajectory.is_some() || f.record.confidence.is_some())
-    {
+    let mut t = TableModel::new(["frame", "clip"]);
+    t.header
+        .extend(in_table_order().iter().map(|m| m.header().to_string()));
+    for f in report.frames.iter().filter(|f| has_metrics(&f.record)) {
         let mut row = vec![
             f.record.frame.to_string(),
             f.record.clip.clone().unwrap_or_default(),
         ];
-        row.extend(TABLE_METRICS.iter().map(|m| fmt(m.of(&f.record))));
-        t.add_row(row);
+        row.extend(in_table_order().iter().map(|m| fmt(m.of(&f.record))));
+        t.push(row);
     }
-    t.to_string()
+    t.terminal()
 }
 
 /// Episodes the summary lists (the Events view has them all).
@@ -646,50 +612,46 @@ pub fn markdown_summary(report: &Report) -> String {
             "**Interrupted** — this recording holds the frames done before the stop.\n"
         );
     }
-    let _ = writeln!(md, "| | |\n|---|---|");
-    let _ = writeln!(md, "| recordings | {} |", s.recordings.join(", "));
-    let _ = writeln!(md, "| trajectory model | {} |", s.trajectory_model);
-    let _ = writeln!(md, "| confidence model | {} |", s.confidence_model);
     let backend = match &s.onnxruntime {
         Some(v) => format!("{} ({v})", s.backend),
         None => s.backend.clone(),
     };
-    let _ = writeln!(
-        md,
-        "| backend | {backend}, {} workers x {} threads |",
-        s.workers, s.intra_threads
-    );
-    let _ = writeln!(
-        md,
-        "| frames | {} replayed, {} with ground truth, {} failed |",
-        report.frames_total, report.frames_annotated, report.frames_failed
-    );
-    let _ = writeln!(
-        md,
-        "| speed | {:.1} frames/s ({:.1} s) |\n",
-        report.frames_per_s, report.elapsed_s
-    );
+    let mut setup = TableModel::new(["", ""]);
+    setup.push(["recordings".to_string(), s.recordings.join(", ")]);
+    setup.push(["trajectory model", s.trajectory_model.as_str()]);
+    setup.push(["confidence model", s.confidence_model.as_str()]);
+    setup.push([
+        "backend".to_string(),
+        format!(
+            "{backend}, {} workers x {} threads",
+            s.workers, s.intra_threads
+        ),
+    ]);
+    setup.push([
+        "frames".to_string(),
+        format!(
+            "{} replayed, {} with ground truth, {} failed",
+            report.frames_total, report.frames_annotated, report.frames_failed
+        ),
+    ]);
+    setup.push([
+        "speed".to_string(),
+        format!(
+            "{:.1} frames/s ({:.1} s)",
+            report.frames_per_s, report.elapsed_s
+        ),
+    ]);
+    let _ = writeln!(md, "{}\n", setup.markdown());
     let _ = writeln!(
         md,
         "## Metrics (mean per clip; trajectory in the paper's 128 x 128 frame)\n"
     );
-    let sum = &report.summary;
-    let rows = sum
-        .clips
-        .iter()
-        .map(|c| {
-            (
-                c.clip.clone().unwrap_or_else(|| "(none)".into()),
-                c.frames,
-                &c.metrics,
-            )
-        })
-        .chain(std::iter::once((
-            "**run**".to_string(),
-            sum.frames,
-            &sum.metrics,
-        )));
-    markdown_means(&mut md, "clip", rows);
+    let means = means_table(
+        "clip",
+        paper_metrics(),
+        clip_rows(&report.summary, "**run**"),
+    );
+    let _ = writeln!(md, "{}", means.markdown());
     if !report.worst_frames.is_empty() {
         let _ = writeln!(
             md,
@@ -709,7 +671,7 @@ pub fn markdown_summary(report: &Report) -> String {
                     )
                 })
                 .collect();
-            let _ = writeln!(md, "* **{}**: {}", header(*m), list.join(", "));
+            let _ = writeln!(md, "* **{}**: {}", m.header(), list.join(", "));
         }
     }
     if !report.events.is_empty() {
@@ -717,44 +679,36 @@ pub fn markdown_summary(report: &Report) -> String {
             md,
             "\n## Episodes\n\nEach is a row of the *Events* view at its start.\n"
         );
-        let _ = writeln!(md, "| event | frames | time (s) | count | worst |");
-        let _ = writeln!(md, "|---|---|---|---|---|");
-        for e in report.events.iter().take(MARKDOWN_EPISODES) {
-            let _ = writeln!(
-                md,
-                "| {:?} | {}-{} | {:.1}-{:.1} | {} | {} |",
-                e.kind,
-                e.start_frame,
-                e.end_frame,
-                run_time_s(report, e.start_ns),
-                run_time_s(report, e.end_ns),
-                e.frames,
-                e.worst.map_or_else(
-                    || "-".into(),
-                    |w| format!("{} (frame {})", fmt(Some(w)), e.worst_frame)
-                )
-            );
-        }
-        let more = report.events.len().saturating_sub(MARKDOWN_EPISODES);
-        if more > 0 {
-            let _ = writeln!(md, "\n... and {more} more (all in the Events view).");
-        }
+        let _ = writeln!(
+            md,
+            "{}",
+            episodes_text(
+                report,
+                MARKDOWN_EPISODES,
+                TableModel::markdown,
+                "Events view"
+            )
+        );
     }
     if let Some(c) = &report.compare {
         let _ = writeln!(
             md,
-            "\n## A/B: B = {} + {}\n\nB − A; verdict: **{}**, {} regression frames.\n",
+            "\n## A/B: B = {} + {}\n\nB − A; verdict: **{}** ({}), {} regression frames; 95% \
+             intervals from {} bootstrap resamples of the clips (seed {}).\n",
             c.trajectory_model_b,
             c.confidence_model_b,
-            verdict_name(c),
-            c.regressions.len()
+            c.verdict.name(),
+            verdict_reason(c),
+            c.regressions.len(),
+            c.bootstrap.resamples,
+            c.bootstrap.seed
         );
-        let head = ab_header();
-        let _ = writeln!(md, "| {} |", head.join(" | "));
-        let _ = writeln!(md, "|{}", "---|".repeat(head.len()));
-        for (name, n, cells) in ab_rows(c) {
-            let _ = writeln!(md, "| {name} | {n} | {} |", cells.join(" | "));
-        }
+        let _ = writeln!(
+            md,
+            "{}\n\nPer clip:\n\n{}",
+            ab_run_table(c).markdown(),
+            ab_clip_table(c).markdown()
+        );
     }
     if !report.problems.is_empty() {
         let _ = writeln!(md, "\n## Recording problems\n");
@@ -763,4 +717,88 @@ pub fn markdown_summary(report: &Report) -> String {
         }
     }
     md
+}
+
+impl Export for Report {
+    fn json(&self) -> String {
+        self.to_json()
+    }
+
+    fn csv(&self) -> String {
+        frames_csv(&self.frames)
+    }
+
+    fn markdown(&self) -> String {
+        markdown_summary(self)
+    }
+
+    fn terminal(&self) -> String {
+        terminal_tables(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use esd_core::metrics::{ConfidenceErrors, TrajectoryErrors};
+    use esd_pipeline::{EventKind, RunTotals};
+
+    #[test]
+    fn a_report_reads_back_as_written() {
+        // Catches: a field `merge` cannot read back (an empty list left out of the JSON without
+        // a default, a NaN metric written as null), which made every report unmergeable.
+        let nan = TrajectoryErrors {
+            ade: f64::NAN,
+            fde: 1.0,
+            frechet: 2.0,
+        };
+        let frame = |frame: u64, events: Vec<Event>| FrameReport {
+            record: FrameRecord {
+                frame,
+                clip: Some("c".into()),
+                trajectory: Some(TrajectoryMetrics {
+                    image_px: nan,
+                    model_128: nan,
+                    gt_index: 0,
+                    gt_points: vec![[1.0, 2.0]],
+                }),
+                confidence: Some(ConfidenceErrors {
+                    mae: 3.0,
+                    mse: 9.0,
+                    iou: 0.5,
+                }),
+            },
+            log_time_ns: frame,
+            tip_confidence: None,
+            events,
+            compare: None,
+        };
+        let frames = vec![
+            frame(0, Vec::new()),
+            frame(1, vec![Event::new(EventKind::Model, "m".into())]),
+        ];
+        let setup = RunSetup {
+            recordings: vec!["r.mcap".into()],
+            backend: "mock".into(),
+            onnxruntime: None,
+            trajectory_model: "t".into(),
+            confidence_model: "c".into(),
+            workers: 1,
+            intra_threads: 1,
+        };
+        let report = Report::new(setup, &RunTotals::default(), frames, 1, None);
+        let back: Report = serde_json::from_str(&report.to_json()).unwrap();
+        assert_eq!(back.to_json(), report.to_json());
+        assert!(
+            back.frames[0]
+                .record
+                .trajectory
+                .as_ref()
+                .unwrap()
+                .image_px
+                .ade
+                .is_nan()
+        );
+        assert_eq!(back.frames[1].events.len(), 1);
+    }
 }

@@ -9,6 +9,12 @@ use crate::sdk::blueprint::{
 
 use super::layout;
 use esd_core::corrupt::{Corruption, Severity};
+use esd_core::metrics::Metric;
+
+/// A view's content: the curve of `metric` (one the metric table gives a curve).
+fn curve(metric: Metric) -> String {
+    format!("/{}", layout::metric_path(metric).unwrap_or_default())
+}
 
 /// The replay's layout: the endoscope view with its overlays and the kinematics on the left (and,
 /// with `inputs_frames` = the trajectory card's frame count, the model inputs); the error curves
@@ -37,11 +43,9 @@ pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Blueprint {
     let trajectory =
         TimeSeriesView::new("Trajectory error (px)").with_origin(layout::METRICS_TRAJECTORY);
     let mae = TimeSeriesView::new("Confidence MAE")
-        .with_contents([format!("/{}", layout::MAE), format!("/{}", layout::MSE)]);
-    let unit = TimeSeriesView::new("IoU, knife-tip confidence (0..1)").with_contents([
-        format!("/{}", layout::IOU),
-        format!("/{}", layout::TIP_CONFIDENCE),
-    ]);
+        .with_contents([curve(Metric::Mae), curve(Metric::Mse)]);
+    let unit = TimeSeriesView::new("IoU, knife-tip confidence (0..1)")
+        .with_contents([curve(Metric::Iou), format!("/{}", layout::TIP_CONFIDENCE)]);
     let log = Tabs::new([
         TextLogView::new("Events")
             .with_origin(layout::EVENTS)

@@ -14,11 +14,11 @@ use super::rerun_err;
 use crate::error::Result;
 use esd_core::annotation::{DissectionAnnotation, PointPx};
 use esd_core::colormap::overlay_png;
-use esd_core::metrics::Metric;
+use esd_core::metrics::{Metric, ab_metrics};
 use esd_pipeline::frame::{ModelInputs, PredictedMap};
 use esd_pipeline::{Episode, EventKind, FrameResult};
 use esd_recording::messages::{ImagePayload, JointStateMsg};
-use esd_report::report::{self, WorstAt};
+use esd_report::report::WorstAt;
 
 fn color(rgb: [u8; 3]) -> sdk::Color {
     sdk::Color::from_rgb(rgb[0], rgb[1], rgb[2])
@@ -272,24 +272,13 @@ pub fn joints(rec: &RecordingStream, side: &str, joints: &JointStateMsg) -> Resu
 
 /// The error curves of a frame (one row per metric it has; NaN never logged).
 pub fn metrics(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
-    let mut values: Vec<(&str, f64)> = Vec::new();
-    if let Some(t) = &r.record.trajectory {
-        values.extend([
-            (layout::ADE, t.image_px.ade),
-            (layout::FDE, t.image_px.fde),
-            (layout::FRECHET, t.image_px.frechet),
-        ]);
+    for m in Metric::all() {
+        if let (Some(path), Some(v)) = (layout::metric_path(m), m.of(&r.record)) {
+            scalar(rec, path, v)?;
+        }
     }
-    if let Some(c) = &r.record.confidence {
-        values.extend([
-            (layout::MAE, c.mae),
-            (layout::MSE, c.mse),
-            (layout::IOU, c.iou),
-        ]);
-    }
-    values.extend(r.tip_confidence.map(|t| (layout::TIP_CONFIDENCE, t)));
-    for (path, v) in values {
-        scalar(rec, path, v)?;
+    if let Some(t) = r.tip_confidence {
+        scalar(rec, layout::TIP_CONFIDENCE, t)?;
     }
     Ok(())
 }
@@ -300,12 +289,9 @@ pub fn deltas(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
         return Ok(());
     };
     let d = esd_pipeline::compare::FrameDelta::of(&r.record, &b.record);
-    for ((path, _, _), v) in layout::DELTA_SERIES
-        .iter()
-        .zip([d.ade_128, d.fde_128, d.mae, d.iou])
-    {
-        if let Some(v) = v {
-            scalar(rec, *path, v)?;
+    for &m in ab_metrics() {
+        if let Some(v) = d.get(m) {
+            scalar(rec, layout::delta_curve(m).path, v)?;
         }
     }
     Ok(())
@@ -446,7 +432,7 @@ pub fn worst_frames(rec: &RecordingStream, worst: &BTreeMap<Metric, Vec<WorstAt>
             layout::WORST,
             &sdk::TextLog::new(format!(
                 "{} #{}: {:.3} at frame {}{}",
-                report::header(metric),
+                metric.header(),
                 rank + 1,
                 w.value,
                 w.frame,

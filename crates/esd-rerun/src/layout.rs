@@ -5,6 +5,7 @@
 use crate::sdk::{EntityPath, EntityPathPart};
 
 use esd_core::corrupt::{Corruption, Severity};
+use esd_core::metrics::Metric;
 
 pub const ENDOSCOPE: &str = "endoscope";
 pub const IMAGE: &str = "endoscope/image";
@@ -20,13 +21,8 @@ pub const CONFIDENCE_B: &str = "endoscope/compare/confidence";
 pub const TIP_LEFT: &str = "endoscope/tip/left";
 pub const TIP_RIGHT: &str = "endoscope/tip/right";
 pub const KINEMATICS: &str = "kinematics";
+/// Where the trajectory metrics' curves are (each metric's path is in the metric table).
 pub const METRICS_TRAJECTORY: &str = "metrics/trajectory";
-pub const ADE: &str = "metrics/trajectory/ade";
-pub const FDE: &str = "metrics/trajectory/fde";
-pub const FRECHET: &str = "metrics/trajectory/frechet";
-pub const MAE: &str = "metrics/confidence/mae";
-pub const MSE: &str = "metrics/confidence/mse";
-pub const IOU: &str = "metrics/confidence/iou";
 pub const TIP_CONFIDENCE: &str = "metrics/tip_confidence";
 pub const EVENTS: &str = "events";
 /// One 0/1 curve per kind of event: 1 over its episodes.
@@ -44,25 +40,48 @@ pub fn episodes(kind: esd_pipeline::EventKind) -> String {
     format!("{EPISODES}/{}", <&str>::from(kind))
 }
 
-/// The error curves with their series names and colours.
-pub const SERIES: [(&str, &str, [u8; 3]); 7] = [
-    (ADE, "ADE (px)", [230, 80, 60]),
-    (FDE, "FDE (px)", [240, 170, 40]),
-    (FRECHET, "Fréchet (px)", [150, 90, 220]),
-    (MAE, "MAE (0..255)", [40, 150, 230]),
-    (MSE, "MSE (0..255²)", [20, 90, 160]),
-    (IOU, "margin IoU", [60, 180, 90]),
-    (TIP_CONFIDENCE, "knife-tip confidence", [220, 60, 160]),
-];
+/// A curve of the recording: its path, its series name and colour.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Curve {
+    pub path: String,
+    pub name: String,
+    pub rgb: [u8; 3],
+}
 
-/// The A/B delta curves (B − A) with their names and colours.
+/// A metric's per-frame curve (the metric table's `series`); `None` for a metric without one.
+pub fn metric_path(metric: Metric) -> Option<&'static str> {
+    metric.spec().series.map(|s| s.path)
+}
+
+/// The per-frame curves: every metric of the table that has one, and the knife-tip confidence.
+pub fn curves() -> Vec<Curve> {
+    Metric::all()
+        .filter_map(|m| {
+            let s = m.spec().series?;
+            Some(Curve {
+                path: s.path.to_string(),
+                name: s.name.to_string(),
+                rgb: m.spec().rgb,
+            })
+        })
+        .chain(std::iter::once(Curve {
+            path: TIP_CONFIDENCE.to_string(),
+            name: "knife-tip confidence".to_string(),
+            rgb: [220, 60, 160],
+        }))
+        .collect()
+}
+
+/// The A/B delta curves (B − A), `metrics/delta/<key>`, one per A/B metric of the table.
 pub const DELTA: &str = "metrics/delta";
-pub const DELTA_SERIES: [(&str, &str, [u8; 3]); 4] = [
-    ("metrics/delta/ade_128", "ΔADE (128) B−A", [230, 80, 60]),
-    ("metrics/delta/fde_128", "ΔFDE (128) B−A", [240, 170, 40]),
-    ("metrics/delta/mae", "ΔMAE B−A", [40, 150, 230]),
-    ("metrics/delta/iou", "ΔIoU B−A", [60, 180, 90]),
-];
+
+pub fn delta_curve(metric: Metric) -> Curve {
+    Curve {
+        path: format!("{DELTA}/{}", metric.name()),
+        name: format!("Δ{} B−A", metric.header()),
+        rgb: metric.spec().rgb,
+    }
+}
 
 /// Colours of the drawn geometry.
 pub const PREDICTED_RGB: [u8; 3] = [235, 50, 40];

@@ -83,7 +83,7 @@ impl RobustnessRecording {
         }
         rec.log_static(
             layout::ROBUSTNESS_TABLE,
-            &sdk::TextDocument::from_markdown(table.markdown()),
+            &sdk::TextDocument::from_markdown(esd_report::robustness::markdown(table)),
         )
         .map_err(rerun_err)?;
         self.stream.finish()

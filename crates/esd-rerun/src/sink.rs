@@ -17,7 +17,7 @@ use super::worst::WorstViews;
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
 use esd_core::file_name;
-use esd_core::metrics::Metric;
+use esd_core::metrics::{Metric, ab_metrics};
 use esd_pipeline::{DEFAULT_EPISODE_GAP_S, EpisodeTracker, FrameResult};
 use esd_report::report::{self, WorstAt};
 
@@ -149,18 +149,18 @@ impl RerunOptions {
             blueprint::replay(self.log_inputs, self.compare),
             destination,
         )?;
-        let delta = if self.compare {
-            &layout::DELTA_SERIES[..]
-        } else {
-            &[]
-        };
-        for &(path, name, color) in layout::SERIES.iter().chain(delta) {
+        let deltas = ab_metrics()
+            .iter()
+            .filter(|_| self.compare)
+            .map(|&m| layout::delta_curve(m));
+        for curve in layout::curves().into_iter().chain(deltas) {
+            let [r, g, b] = curve.rgb;
             s.rec
                 .log_static(
-                    path,
+                    curve.path,
                     &sdk::SeriesLines::new()
-                        .with_names([name])
-                        .with_colors([sdk::Color::from_rgb(color[0], color[1], color[2])]),
+                        .with_names([curve.name])
+                        .with_colors([sdk::Color::from_rgb(r, g, b)]),
                 )
                 .map_err(rerun_err)?;
         }
@@ -247,7 +247,7 @@ impl RerunSink {
         };
         Ok(RerunSink {
             episodes: EpisodeTracker::new(opts.episode_gap_s),
-            worst: WorstViews::new(report::WORST_K, report::worst_metrics()),
+            worst: WorstViews::new(report::WORST_K, esd_core::metrics::paper_metrics()),
             trajectory_inputs: opts
                 .log_inputs
                 .map_or_else(Vec::new, layout::trajectory_inputs),

@@ -2,11 +2,10 @@
 //! run, and the worst frames by a chosen metric. Non-finite values are skipped and counted.
 
 use std::collections::BTreeMap;
-use strum::VariantArray as _;
 
 use serde::{Deserialize, Serialize};
 
-use super::{ConfidenceErrors, TrajectoryMetrics};
+use super::{ConfidenceErrors, Metric, TrajectoryMetrics};
 
 /// One frame's metrics, as the pipeline records them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -20,82 +19,6 @@ pub struct FrameRecord {
     pub trajectory: Option<TrajectoryMetrics>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub confidence: Option<ConfidenceErrors>,
-}
-
-/// Every metric a frame can carry (`Metric::VARIANTS`), named as in the reports and on the
-/// command line (`ade_128`).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Hash,
-    Serialize,
-    Deserialize,
-    strum::VariantArray,
-    strum::IntoStaticStr,
-    strum::Display,
-    strum::EnumString,
-)]
-#[strum(serialize_all = "snake_case")]
-pub enum Metric {
-    /// ADE in image pixels.
-    #[serde(rename = "ade")]
-    Ade,
-    #[serde(rename = "fde")]
-    Fde,
-    #[serde(rename = "frechet")]
-    Frechet,
-    /// ADE in the paper's 128 x 128 frame.
-    #[serde(rename = "ade_128")]
-    #[strum(serialize = "ade_128")]
-    Ade128,
-    #[serde(rename = "fde_128")]
-    #[strum(serialize = "fde_128")]
-    Fde128,
-    #[serde(rename = "frechet_128")]
-    #[strum(serialize = "frechet_128")]
-    Frechet128,
-    /// Confidence MAE, 0..255 scale.
-    #[serde(rename = "mae")]
-    Mae,
-    #[serde(rename = "mse")]
-    Mse,
-    /// Margin IoU (higher is better).
-    #[serde(rename = "iou")]
-    Iou,
-}
-
-impl Metric {
-    /// The name used in reports and on the command line (the serde name).
-    pub fn name(self) -> &'static str {
-        self.into()
-    }
-
-    /// Whether a larger value is a worse frame (false only for IoU).
-    pub fn higher_is_worse(self) -> bool {
-        self != Metric::Iou
-    }
-
-    /// The metric's value in `rec`; `None` when the frame has no such metric (it may be NaN).
-    pub fn of(self, rec: &FrameRecord) -> Option<f64> {
-        let t = rec.trajectory.as_ref();
-        let c = rec.confidence.as_ref();
-        match self {
-            Metric::Ade => t.map(|t| t.image_px.ade),
-            Metric::Fde => t.map(|t| t.image_px.fde),
-            Metric::Frechet => t.map(|t| t.image_px.frechet),
-            Metric::Ade128 => t.map(|t| t.model_128.ade),
-            Metric::Fde128 => t.map(|t| t.model_128.fde),
-            Metric::Frechet128 => t.map(|t| t.model_128.frechet),
-            Metric::Mae => c.map(|c| c.mae),
-            Metric::Mse => c.map(|c| c.mse),
-            Metric::Iou => c.map(|c| c.iou),
-        }
-    }
 }
 
 /// Summary statistics of one metric over a set of frames.
@@ -159,7 +82,7 @@ pub fn summarize_metrics<'a>(
     records: impl IntoIterator<Item = &'a FrameRecord> + Clone,
 ) -> BTreeMap<Metric, Summary> {
     let mut out = BTreeMap::new();
-    for &m in Metric::VARIANTS {
+    for m in Metric::all() {
         let values: Vec<f64> = records
             .clone()
             .into_iter()

@@ -13,11 +13,14 @@ pub const IOU_THRESHOLD: f64 = 0.5;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ConfidenceErrors {
     /// Mean absolute error, 0..255 scale.
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub mae: f64,
     /// Mean squared error, 0..255 scale.
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub mse: f64,
     /// Intersection over union of the masks `pred > 0.5·255` and `gt > 0.5`; 1 when both masks
     /// are empty (they agree perfectly).
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub iou: f64,
 }
 

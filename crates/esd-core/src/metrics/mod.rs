@@ -7,17 +7,28 @@
 
 mod aggregate;
 mod confidence;
+mod table;
 mod trajectory;
 
 pub use aggregate::{
-    ClipSummary, FrameRecord, Metric, RunSummary, Summary, WorstFrame, percentile, severity_order,
+    ClipSummary, FrameRecord, RunSummary, Summary, WorstFrame, percentile, severity_order,
     summarize, summarize_metrics, worst_k,
 };
 pub use confidence::{ConfidenceErrors, IOU_THRESHOLD, confidence_errors};
+pub use table::{
+    Better, METRICS, Metric, MetricSpec, Series, UnknownMetric, ab_metrics, in_table_order,
+    paper_metrics, table_json,
+};
 pub use trajectory::{
     MODEL_FRAME, PAPER_POINTS, TrajectoryErrors, TrajectoryMetrics, resample_by_arc_length,
     scale_points, trajectory_errors, trajectory_metrics,
 };
+
+/// Reads a metric as a report writes it: JSON has no NaN, so serde_json writes a NaN metric as
+/// `null`, read back as NaN.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
 
 /// Why a metric could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

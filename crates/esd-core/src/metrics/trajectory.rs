@@ -81,10 +81,13 @@ pub fn scale_points(points: &[PointPx], sx: f64, sy: f64) -> Vec<PointPx> {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryErrors {
     /// Mean L2 distance between corresponding points.
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub ade: f64,
     /// L2 distance between the last points.
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub fde: f64,
     /// Discrete Fréchet distance between the two point sequences.
+    #[serde(deserialize_with = "super::nan_if_null")]
     pub frechet: f64,
 }
 
@@ -132,8 +135,10 @@ pub struct TrajectoryMetrics {
     /// In the paper's 128 x 128 frame (x scaled by 128 / width, y by 128 / height).
     pub model_128: TrajectoryErrors,
     /// Index of the ground-truth trajectory compared against (the closest by image-pixel ADE).
+    #[serde(default)]
     pub gt_index: usize,
     /// That trajectory resampled to the prediction's number of points, in image pixels.
+    #[serde(default)]
     pub gt_points: Vec<PointPx>,
 }
 
