@@ -187,15 +187,22 @@ def _link_recordings(out_dir: Path, ids: list[str]) -> None:
         os.replace(tmp, folder / rrd.name)
 
 
+def _remove_partial(out_dir: Path) -> None:
+    """Removes what tasks left half-done in ``OUT``: the temporary folder of a task whose worker
+    or node was lost (its process died before it could remove it; the task itself removes it
+    on every other way out) and an older result that a lost task was replacing."""
+    for stale in [*out_dir.glob(".*.tmp-*"), *out_dir.glob(".*.old-*")]:
+        shutil.rmtree(stale, ignore_errors=True)
+
+
 def run(procedures: list[Procedure], opts: RunOptions) -> int:
     """Runs every procedure not done yet, merges, prints the dataset table; the exit code is 0
     when every procedure gave a report without problems, 1 when some failed or found problems
     in their data."""
     out_dir = Path(opts.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    # Left by a task whose worker was lost (one run per OUT at a time).
-    for stale in out_dir.glob(".*.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+    # Left by an earlier run that was stopped (one run per OUT at a time).
+    _remove_partial(out_dir)
 
     outcomes: dict[str, Outcome] = {}
     jobs: list[Job] = []
@@ -223,6 +230,8 @@ def run(procedures: list[Procedure], opts: RunOptions) -> int:
         ))
     if jobs:
         _run_jobs(jobs, opts, outcomes, len(procedures))
+        # Every task has ended: what a lost attempt left is no result (its retry's is).
+        _remove_partial(out_dir)
 
     ordered = [(p, outcomes[p.id]) for p in procedures]
     _link_recordings(out_dir, [o.id for _, o in ordered if o.report])

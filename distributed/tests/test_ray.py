@@ -1,16 +1,23 @@
 """esd-replay-ray on a real local Ray cluster (127.0.0.1) with the real esd-replay binary
 ($ESD_REPLAY_BIN, set by `cargo test --release --test it distributed::`): four small synthetic
 recordings, merged by the Ray run and by hand, checked against aggregates computed here with
-numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume."""
+numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume.
+Then on a two-node cluster started here (`ray start`, 127.0.0.1, one CPU each): a node lost
+mid-run."""
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
 import shutil
+import signal
+import socket
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +89,22 @@ def baseline(tmp_path_factory, data, esd_bin) -> dict:
     return {"out": out, "dataset": load(out / "dataset.json"), "stdout": r.stdout}
 
 
+@pytest.fixture(scope="session")
+def sequential(tmp_path_factory, data, esd_bin) -> dict:
+    """The four recordings without Ray: `eval --json` on each, one after the other, and
+    `esd-replay merge` of the four reports."""
+    seq = tmp_path_factory.mktemp("seq")
+    reports = []
+    for rec in data["recordings"]:
+        rep = seq / f"{rec.stem}.json"
+        r = run([esd_bin, "eval", rec, "--workers", "1", "--json", rep, *ESD_ARGS])
+        assert r.returncode == 0, r.stderr
+        reports.append(rep)
+    r = run([esd_bin, "merge", *reports, "--json", seq / "dataset.json"])
+    assert r.returncode == 0, r.stderr
+    return {"reports": reports, "dataset": load(seq / "dataset.json")}
+
+
 def load(path: Path):
     return json.loads(Path(path).read_text())
 
@@ -130,21 +153,12 @@ def assert_summaries(got: dict, frames: list[dict], what: str) -> None:
                 f"{what} {name} {k}: {have[k]} != numpy's {want[k]}"
 
 
-def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, esd_bin, tmp_path):
+def test_ray_run_equals_sequential_eval_and_numpy(data, baseline, sequential):
     """Catches: a dataset figure computed as a mean of per-recording means (or a median of
     medians), frames lost or counted twice on the way through Ray, a per-clip table that mixes
     recordings, worst frames ranked per recording instead of across the dataset."""
-    seq = tmp_path / "seq"
-    seq.mkdir()
-    reports = []
-    for rec in data["recordings"]:
-        rep = seq / f"{rec.stem}.json"
-        r = run([esd_bin, "eval", rec, "--workers", "1", "--json", rep, *ESD_ARGS])
-        assert r.returncode == 0, r.stderr
-        reports.append(rep)
-    r = run([esd_bin, "merge", *reports, "--json", seq / "dataset.json"])
-    assert r.returncode == 0, r.stderr
-    by_hand = load(seq / "dataset.json")
+    reports = sequential["reports"]
+    by_hand = sequential["dataset"]
     ray = baseline["dataset"]
     assert without_report_paths(ray) == without_report_paths(by_hand)
 
@@ -402,3 +416,247 @@ def test_resume_does_no_work_and_redoes_what_changed(data, baseline, esd_bin):
     assert r.returncode == 0, r.stderr
     assert [p["status"] for p in load(out / "procedures.json")] == ["done", "skipped", "skipped", "done"]
     assert load(out / "dataset.json") == baseline["dataset"]
+
+
+# On a cluster of two nodes on this machine: `ray start --head` and `ray start --address`, one
+# CPU each, with their own ports and temporary folders, on 127.0.0.1 (as in the README's "On a
+# cluster"); the driver joins it with `--address auto` (RAY_ADDRESS names the head).
+
+#: The longest wait for a node to start, a node to go, a process to end (no test waits on a
+#: timing, only up to these bounds).
+WAIT_S = 120
+
+
+def wait_for(condition, timeout: float = WAIT_S, every: float = 0.1) -> bool:
+    """Polls `condition` until it holds (True) or `timeout` seconds have passed (False)."""
+    end = time.monotonic() + timeout
+    while True:
+        if condition():
+            return True
+        if time.monotonic() > end:
+            return False
+        time.sleep(every)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _proc_stat(pid: int) -> tuple[str, str, int] | None:
+    """(name, state, parent) of a process, None when it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    name = stat[stat.index("(") + 1:stat.rindex(")")]
+    state, ppid = stat[stat.rindex(")") + 2:].split()[:2]
+    return name, state, int(ppid)
+
+
+def alive(pid: int) -> bool:
+    stat = _proc_stat(pid)
+    return stat is not None and stat[1] != "Z"
+
+
+def children(pid: int) -> dict[int, str]:
+    """The processes whose parent is `pid`: pid -> name."""
+    found = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and (stat := _proc_stat(int(d.name))) and stat[2] == pid:
+            found[int(d.name)] = stat[0]
+    return found
+
+
+def _term_with_parent() -> None:
+    """In a `ray start` child: SIGTERM (it then stops its node) when the test process dies, so
+    that a killed test leaves no cluster behind."""
+    ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+class RayNode:
+    """One `ray start --block` (its own session: the node's processes are its children and its
+    process group), stopped by its own pid and process group, never `ray stop`."""
+
+    def __init__(self, name: str, args: list[str], root: Path):
+        self.name = name
+        self.log = root / f"{name}.log"
+        ray = Path(sys.executable).parent / "ray"
+        cmd = [ray, "start", *args, "--node-ip-address", "127.0.0.1", "--num-cpus", "1",
+               "--temp-dir", root / name, "--object-store-memory", str(100 * 1024 * 1024),
+               "--dashboard-agent-listen-port", str(_free_port()), "--disable-usage-stats",
+               "--block"]
+        with open(self.log, "w") as log:
+            self.proc = subprocess.Popen([str(c) for c in cmd], stdout=log,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                         start_new_session=True, preexec_fn=_term_with_parent,
+                                         env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0"))
+        started = wait_for(lambda: self.proc.poll() is not None
+                           or "block forever" in self.log.read_text(errors="replace"))
+        if not started or self.proc.poll() is not None:
+            self.stop()
+            pytest.fail(f"ray start ({name}) did not start:\n{self.log.read_text()[-3000:]}")
+
+    def raylet_pid(self) -> int:
+        found: list[int] = []
+
+        def look() -> bool:
+            found[:] = [p for p, n in children(self.proc.pid).items() if n == "raylet"]
+            return bool(found)
+
+        assert wait_for(look), f"no raylet under ray start ({self.name})"
+        return found[0]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()  # `ray start --block` stops its node's processes
+            try:
+                self.proc.wait(timeout=WAIT_S)
+            except subprocess.TimeoutExpired:
+                pass
+        try:  # what is left of the node's process group
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+class TwoNodes:
+    """A head and a second node, one CPU each; the second is started again when it was lost."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        port = _free_port()
+        self.address = f"127.0.0.1:{port}"
+        self.nodes: list[RayNode] = []
+        self.head = self._start("head", ["--head", "--port", str(port), "--include-dashboard",
+                                         "false", "--dashboard-port", str(_free_port())])
+        self.second: RayNode | None = None
+
+    def _start(self, name: str, args: list[str]) -> RayNode:
+        node = RayNode(name, args, self.root)
+        self.nodes.append(node)
+        return node
+
+    def ensure_second(self) -> RayNode:
+        if self.second is None or self.second.proc.poll() is not None:
+            self.second = self._start(f"second-{len(self.nodes)}", ["--address", self.address])
+        return self.second
+
+    def stop(self) -> None:
+        for node in reversed(self.nodes):
+            node.stop()
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    # A short folder: Ray's sockets live under it (a Unix socket's path has at most 107 bytes).
+    root = Path(tempfile.mkdtemp(prefix="esd-ray-", dir="/tmp"))
+    nodes = None
+    try:
+        nodes = TwoNodes(root)
+        yield nodes
+    finally:
+        if nodes is not None:
+            nodes.stop()
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def cluster_run(cluster: TwoNodes, manifest: Path, out: Path, bin_: str, *extra: str,
+                esd_args: tuple[str, ...] | list[str] = tuple(ESD_ARGS)) -> subprocess.CompletedProcess:
+    """One `esd-replay-ray run --address auto` on `cluster` (`esd_args`: the arguments of every
+    esd-replay run)."""
+    cmd = [Path(sys.executable).parent / "esd-replay-ray", "run", manifest, "--out", out,
+           "--address", "auto", "--bin", bin_, *extra, "--", *esd_args]
+    r = run(cmd, timeout=300, env=dict(os.environ, RAY_ADDRESS=cluster.address))
+    print(f"$ RAY_ADDRESS={cluster.address} {' '.join(map(str, cmd))}\n-> {r.returncode}\n"
+          f"{r.stdout}\n{r.stderr}")
+    return r
+
+
+def test_a_lost_node_is_retried_on_another(data, cluster, sequential, esd_bin, tmp_path):
+    """Catches: a procedure whose node was lost mid-run (the second node's raylet SIGKILLed
+    while its esd-replay runs there) recorded as failed instead of retried by Ray, run or
+    merged twice, the lost attempt's temporary folder left in OUT, or its esd-replay left
+    running on the lost node (the child must die with its Ray worker)."""
+    second = cluster.ensure_second()
+    raylet = second.raylet_pid()
+    log = tmp_path / "invocations.log"
+    armed = tmp_path / "armed"
+    lost = tmp_path / "lost"
+    wrapper = tmp_path / "esd-replay"
+    # The first eval on the second node (its workers carry RAY_RAYLET_PID) stops the real
+    # binary once it has the recording open (mapped or as a file descriptor) and SIGKILLs the
+    # node's raylet and the Ray worker running the task (the wrapper's parent), as a node
+    # that loses its power would: the run is lost mid-way and can never finish, and nothing
+    # of the node cleans up after it. Evals on the head wait (bounded) until then, so that
+    # the head's one CPU is busy and a task must go to the second node.
+    wrapper.write_text(f"""#!/usr/bin/env bash
+echo "run $$ ${{RAY_RAYLET_PID:-none}} $*" >> {log}
+worker=$PPID
+if [ "$1" = eval ] && [ "$RAY_RAYLET_PID" = {raylet} ]; then
+  if mkdir {armed} 2>/dev/null; then
+    ( for i in $(seq 3000); do
+        if grep -qs '[.]mcap' /proc/$$/maps || ls -l /proc/$$/fd 2>/dev/null | grep -q '[.]mcap'; then
+          kill -STOP $$; kill -9 {raylet} $worker && echo "killed $$" >> {log}; touch {lost}; exit
+        fi
+        sleep 0.01
+      done; echo "missed $$" >> {log}; touch {lost} ) &
+  fi
+elif [ "$1" = eval ]; then
+  for i in $(seq 1200); do [ -e {lost} ] && break; sleep 0.1; done
+fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    out = tmp_path / "out"
+    killed_pid = None
+    try:
+        r = cluster_run(cluster, data["manifest"], out, str(wrapper))
+        lines = log.read_text().splitlines()
+        killed = [int(x.split()[1]) for x in lines if x.startswith("killed ")]
+        assert len(killed) == 1, f"the second node was not lost mid-run: {lines}"
+        killed_pid = killed[0]
+        evals = [x.split() for x in lines if x.startswith("run ") and x.split()[3] == "eval"]
+        on_lost = [e for e in evals if e[2] == str(raylet)]
+        assert int(on_lost[0][1]) == killed_pid, lines
+        lost_rec = on_lost[0][4]
+        assert r.returncode == 0, r.stderr
+        # The lost run is run again. The head loses nothing: no procedure runs twice there
+        # (a task that already gave its result is not run again). A worker of the lost node
+        # may still be handed a task by its owner before it exits (Ray reuses a worker's lease
+        # without its raylet): such a run is lost too, and run again on the head.
+        head = str(cluster.head.raylet_pid())
+        assert {e[2] for e in evals} <= {head, str(raylet)}, lines
+        assert [e[4] for e in evals[evals.index(on_lost[0]) + 1:]].count(lost_rec) >= 1, \
+            f"the lost run was not run again: {lines}"
+        for rec in data["recordings"]:
+            on_head = [e for e in evals if e[4] == str(rec) and e[2] == head]
+            assert len(on_head) <= 1 and any(e[4] == str(rec) for e in evals), (rec, lines)
+        # The node is gone (its `ray start` stopped what was left of it), and so is the lost
+        # run's esd-replay (stopped, it could only end by the SIGKILL of its worker's death).
+        second.proc.wait(timeout=WAIT_S)
+        assert wait_for(lambda: not alive(killed_pid)), \
+            f"the lost run's esd-replay (pid {killed_pid}) is still running"
+
+        procedures = load(out / "procedures.json")
+        assert [p["status"] for p in procedures] == ["done"] * 4, procedures
+        assert without_report_paths(load(out / "dataset.json")) == \
+            without_report_paths(sequential["dataset"])
+        assert load(out / "failures.json") == []
+        left = [p.name for p in out.iterdir() if p.name.startswith(".")]
+        assert not left, f"temporary folders left: {left}"
+        ids = sorted(p["id"] for p in procedures)
+        assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ids
+    finally:
+        # A stopped esd-replay that outlived its node (when the test fails) is ended here.
+        try:
+            if killed_pid is not None and alive(killed_pid) and \
+                    b"esd-replay" in Path(f"/proc/{killed_pid}/cmdline").read_bytes():
+                os.kill(killed_pid, signal.SIGKILL)
+        except OSError:
+            pass
