@@ -3,7 +3,7 @@
 recordings, merged by the Ray run and by hand, checked against aggregates computed here with
 numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume.
 Then on a two-node cluster started here (`ray start`, 127.0.0.1, one CPU each): a node lost
-mid-run."""
+mid-run; bad arguments."""
 
 from __future__ import annotations
 
@@ -576,6 +576,36 @@ def cluster_run(cluster: TwoNodes, manifest: Path, out: Path, bin_: str, *extra:
     print(f"$ RAY_ADDRESS={cluster.address} {' '.join(map(str, cmd))}\n-> {r.returncode}\n"
           f"{r.stdout}\n{r.stderr}")
     return r
+
+
+def test_on_a_cluster_bad_arguments_are_not_retried(data, cluster, esd_bin, tmp_path):
+    """Catches, on a two-node cluster: a run with bad arguments (exit 2) retried, on its node or
+    on the other one (it can never succeed; the driver's retries elsewhere are for exits 3 and
+    4), or recorded without its error; the others not merged."""
+    cluster.ensure_second()
+    log = tmp_path / "invocations.log"
+    wrapper = tmp_path / "esd-replay"
+    wrapper.write_text(f"""#!/usr/bin/env bash
+echo "run $$ ${{RAY_RAYLET_PID:-none}} $*" >> {log}
+if [ "$1" = eval ] && [[ " $* " == *"/rec1.mcap "* ]]; then echo "error: bad" >&2; exit 2; fi
+exec {esd_bin} "$@"
+""")
+    wrapper.chmod(0o755)
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in data["recordings"][:3]))
+    out = tmp_path / "out"
+    r = cluster_run(cluster, manifest, out, str(wrapper), "--retries", "2")
+    assert r.returncode == 1, r.stderr
+    lines = log.read_text().splitlines()
+    assert len([x for x in lines if "/rec1.mcap" in x]) == 1, f"exit 2 is not retried: {lines}"
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "failed", "done"]
+    failures = load(out / "failures.json")
+    assert [f["recordings"] for f in failures] == [[str(data["recordings"][1])]]
+    assert failures[0]["error"].startswith("bad arguments (exit 2): error: bad"), failures
+    dataset = load(out / "dataset.json")
+    assert [e["recording"] for e in dataset["recordings"]] == \
+        [str(data["recordings"][0]), str(data["recordings"][2])]
+    assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary folders left"
 
 
 def test_a_lost_node_is_retried_on_another(data, cluster, sequential, esd_bin, tmp_path):
