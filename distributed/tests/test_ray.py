@@ -3,7 +3,7 @@
 recordings, merged by the Ray run and by hand, checked against aggregates computed here with
 numpy from every per-frame value; a SIGKILLed task; a damaged and a missing recording; resume.
 Then on a two-node cluster started here (`ray start`, 127.0.0.1, one CPU each): a node lost
-mid-run; bad arguments."""
+mid-run; bad arguments; resume after the models or the arguments changed."""
 
 from __future__ import annotations
 
@@ -606,6 +606,44 @@ exec {esd_bin} "$@"
     assert [e["recording"] for e in dataset["recordings"]] == \
         [str(data["recordings"][0]), str(data["recordings"][2])]
     assert not [p for p in out.iterdir() if p.name.startswith(".")], "temporary folders left"
+
+
+def test_resume_redoes_runs_made_with_other_models_or_arguments(data, cluster, esd_bin, tmp_path):
+    """Catches: a rerun that keeps results made with another model file (the card changed
+    since) or with other esd-replay arguments (`--every 2`), instead of redoing them with
+    this run's."""
+    models = tmp_path / "models"
+    shutil.copytree(REPO / "models", models)
+    args = ["--backend", "tract", "--models", str(models)]
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text("".join(f"{r}\n" for r in data["recordings"][:2]))
+    out = tmp_path / "out"
+    r = cluster_run(cluster, manifest, out, esd_bin, esd_args=args)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "done"]
+    first = load(out / "dataset.json")
+
+    # A model file changed (its card, one more newline: the same model in another file):
+    # both redone, to the same numbers.
+    card = models / "trajectory.json"
+    card.write_text(card.read_text() + "\n")
+    r = cluster_run(cluster, manifest, out, esd_bin, esd_args=args)
+    assert r.returncode == 0, r.stderr
+    assert [p["status"] for p in load(out / "procedures.json")] == ["done", "done"], \
+        "a result made with another model file was kept"
+    assert load(out / "dataset.json") == first
+
+    # Other arguments: both redone, with them (every second frame).
+    every = [*args, "--every", "2"]
+    r = cluster_run(cluster, manifest, out, esd_bin, esd_args=every)
+    assert r.returncode == 0, r.stderr
+    procedures = load(out / "procedures.json")
+    assert [p["status"] for p in procedures] == ["done", "done"], \
+        "a result made with other arguments was kept"
+    halved = load(out / "dataset.json")
+    assert halved["frames_total"] * 2 == first["frames_total"] == 40, (halved, first)
+    for p in procedures:
+        assert load(out / p["id"] / "done.json")["key"]["args"] == every
 
 
 def test_a_lost_node_is_retried_on_another(data, cluster, sequential, esd_bin, tmp_path):
