@@ -255,11 +255,11 @@ fn low_confidence_runs_become_episodes_with_exact_bounds_in_the_report_and_the_r
 /// reviewer steps through it: the bug found by hand in the viewer), views logged at the wrong
 /// step (another frame's image or overlay), a frame's views lost because it left one metric's
 /// list, and a video recording's worst frame logged as a lone H.264 sample (which does not
-/// decode without its GOP) instead of an image.
+/// decode without its GOP) instead of an image, or as the image of a neighbouring frame (matched
+/// by PSNR against the frames FFmpeg decodes, not by mean and spread, which a neighbour shares).
 #[test]
 fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
     let dir = tempfile::tempdir().unwrap();
-    let mut image_of_frame = Value::Null;
     for video in [false, true] {
         let rec = dir.path().join(format!("synth-{video}.mcap"));
         let mut args = vec!["--frames", "40", "--fps", "10", "--seed", "9"];
@@ -314,21 +314,20 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
             );
         }
         // ... and is that frame: the JPEG run's image of the same frame (the recorded bytes,
-        // passed through: exactly equal; from the video, within its compression).
-        if !video {
-            image_of_frame = by_frame["pixels"]["endoscope/image"].clone();
-        }
-        for (step, frame) in steps.iter().zip(&frames) {
-            let at_step = &by_step["pixels"]["endoscope/image"][step.to_string()];
-            let want = &image_of_frame[frame.to_string()];
-            let (got, want) = (at_step.as_array().unwrap(), want.as_array().unwrap());
-            for (g, w) in got.iter().zip(want) {
-                let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
-                if video {
-                    assert!((g - w).abs() < 3.0, "step {step} frame {frame}: {g} vs {w}");
-                } else {
-                    assert_eq!(g, w, "step {step} is frame {frame}");
-                }
+        // passed through: exactly equal); from the video, the frame FFmpeg (PyAV) decodes from
+        // the `.rrd`'s own VideoStream that the step's image is closest to (highest PSNR) must be
+        // that frame: a neighbouring frame of this slowly changing scene has about the same
+        // mean and spread (within 3 of the right one's), so only a per-pixel match tells them
+        // apart (the right frame at ~43 dB, the next best at ≤ 33 dB).
+        if video {
+            the_worst_steps_show_their_video_frames(dir.path(), &rrd, &steps, &frames);
+        } else {
+            let image_of_frame = &by_frame["pixels"]["endoscope/image"];
+            for (step, frame) in steps.iter().zip(&frames) {
+                let at_step = &by_step["pixels"]["endoscope/image"][step.to_string()];
+                let want = &image_of_frame[frame.to_string()];
+                assert!(!want.is_null(), "frame {frame} has an image");
+                assert_eq!(at_step, want, "step {step} is frame {frame}");
             }
         }
         // The frame timeline is as before: the video still a VideoStream, one sample per frame.
@@ -337,6 +336,85 @@ fn stepping_through_the_worst_timeline_shows_each_worst_frame_with_its_views() {
             rrd_rows(&by_frame, "endoscope/image", view).len(),
             40,
             "video {video}"
+        );
+    }
+}
+
+/// The lowest PSNR (dB) of a worst step's image against the video frame it is: the step's JPEG
+/// (quality 90 of the decoded frame) is ~43 dB from it.
+const WORST_FRAME_MIN_PSNR_DB: f64 = 35.0;
+
+/// Each worst step's image (decoded by PIL) against every frame FFmpeg (PyAV) decodes from the
+/// `.rrd`'s VideoStream: the closest (highest PSNR) must be the step's frame.
+fn the_worst_steps_show_their_video_frames(dir: &Path, rrd: &Path, steps: &[u64], frames: &[u64]) {
+    let images = dir.join("worst-images");
+    let decoded = dir.join("decoded.rgb");
+    common::python_script(
+        "rrd_contents.py",
+        &[
+            rrd.as_os_str(),
+            "--timeline".as_ref(),
+            "worst".as_ref(),
+            "--pixels".as_ref(),
+            "endoscope/image".as_ref(),
+            "--save-images".as_ref(),
+            images.as_os_str(),
+        ],
+    );
+    let video: Value = serde_json::from_str(&common::python_script(
+        "rrd_video.py",
+        &[rrd.as_os_str(), "--decoded".as_ref(), decoded.as_os_str()],
+    ))
+    .unwrap();
+    // The decoded pictures in order, each with the frame of its sample (no reordering: no
+    // B-frames).
+    let sample_frames: Vec<u64> = video["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["frame"].as_u64().unwrap())
+        .collect();
+    let (w, h) = (
+        video["decoded"]["size"][0].as_u64().unwrap() as u32,
+        video["decoded"]["size"][1].as_u64().unwrap() as u32,
+    );
+    let bytes = std::fs::read(&decoded).unwrap();
+    let pictures: Vec<image::RgbImage> = bytes
+        .chunks_exact((w * h * 3) as usize)
+        .map(|c| image::RgbImage::from_raw(w, h, c.to_vec()).unwrap())
+        .collect();
+    assert_eq!(
+        pictures.len(),
+        sample_frames.len(),
+        "one picture per sample"
+    );
+    for (step, frame) in steps.iter().zip(frames) {
+        let path = images.join("endoscope__image").join(format!("{step}.png"));
+        let at_step = image::open(&path)
+            .unwrap_or_else(|e| panic!("step {step}: {}: {e}", path.display()))
+            .to_rgb8();
+        let db: Vec<(f64, u64)> = pictures
+            .iter()
+            .zip(&sample_frames)
+            .map(|(p, f)| (crate::video::psnr_db(&at_step, p), *f))
+            .collect();
+        let (best_db, best) = db
+            .iter()
+            .copied()
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        let right_db = db
+            .iter()
+            .find(|(_, f)| f == frame)
+            .map_or(f64::NAN, |d| d.0);
+        assert_eq!(
+            best, *frame,
+            "step {step} shows frame {best} ({best_db:.1} dB), not its frame {frame} \
+             ({right_db:.1} dB)"
+        );
+        assert!(
+            best_db >= WORST_FRAME_MIN_PSNR_DB,
+            "step {step} (frame {frame}): {best_db:.1} dB from its frame"
         );
     }
 }

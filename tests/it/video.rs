@@ -103,7 +103,7 @@ fn read_frames(path: &Path, w: u32, h: u32) -> Vec<RgbImage> {
         .collect()
 }
 
-fn psnr_db(a: &RgbImage, b: &RgbImage) -> f64 {
+pub(crate) fn psnr_db(a: &RgbImage, b: &RgbImage) -> f64 {
     assert_eq!(a.dimensions(), b.dimensions());
     let mse = a
         .as_raw()

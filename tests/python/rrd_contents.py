@@ -2,6 +2,7 @@
 archetype, the images' decoded sizes, the transforms' scales, the blueprint's views.
 
     python tests/python/rrd_contents.py OUT.rrd [--pixels ENTITY ...] [--timeline frame]
+        [--save-images DIR]
 
 Prints one JSON object:
 * `rows`: entity -> archetype -> the `--timeline` values of its non-static rows that hold data of
@@ -12,7 +13,8 @@ Prints one JSON object:
   `Image` (its format) row;
 * `scales`: entity -> frame -> the `Transform3D` scale [x, y, z];
 * `pixels`: for each `--pixels` entity, frame -> [mean, standard deviation] of the decoded image's
-  RGB values (0..255);
+  RGB values (0..255); with `--save-images DIR`, each of those decoded images is also written as
+  `DIR/ENTITY/TIME.png` (RGB; the entity's `/` as `__`), for a comparison pixel by pixel;
 * `levels`: entity -> TextLog level -> number of rows;
 * `views`: the blueprint's views as [display name, space origin], in file order;
 * `timelines`: every index column of the recording.
@@ -71,6 +73,7 @@ def main():
     ap.add_argument("rrd", type=Path)
     ap.add_argument("--timeline", default="frame")
     ap.add_argument("--pixels", action="append", default=[], metavar="ENTITY")
+    ap.add_argument("--save-images", type=Path, metavar="DIR")
     args = ap.parse_args()
 
     from rerun.experimental import RrdReader
@@ -118,6 +121,10 @@ def main():
                     if entity in args.pixels:
                         rgb = np.asarray(img.convert("RGB"), dtype=np.float64)
                         pixels[entity][key] = [float(rgb.mean()), float(rgb.std())]
+                        if args.save_images:
+                            folder = args.save_images / entity.replace("/", "__")
+                            folder.mkdir(parents=True, exist_ok=True)
+                            img.convert("RGB").save(folder / f"{key}.png")
             if "Image:format" in names and batch.column("Image:format")[i].is_valid:
                 fmt = batch.column("Image:format")[i].as_py()[0]
                 sizes[entity][key] = [fmt["width"], fmt["height"]]
