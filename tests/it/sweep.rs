@@ -6,7 +6,9 @@
 //! panic's 101 or a signal), name the option or file on stderr and leave no file behind; the
 //! valid edge values listed in `works` must simply work. Bugs caught: any option that panics,
 //! passes nonsense with exit 0, writes a partial output, or says an error without naming what
-//! is wrong; and a new option nobody sweeps (the count must equal the definition's).
+//! is wrong; and an option not swept with every hostile value of its kind (counted from the
+//! cases that ran, not from those planned: a case skipped, such as the read-only folder where
+//! the suite runs as root, as CI does, fails the sweep).
 
 use std::collections::BTreeSet;
 use std::ffi::OsString;
@@ -68,6 +70,8 @@ fn bin() -> Command {
 /// The inputs every case shares (only read by the cases).
 struct Fixtures {
     dir: tempfile::TempDir,
+    /// Whether the read-only folder is one only in a mount namespace of its own.
+    read_only_mount: bool,
 }
 
 impl Fixtures {
@@ -77,7 +81,10 @@ impl Fixtures {
 
     fn new() -> Fixtures {
         let dir = tempfile::tempdir().unwrap();
-        let fx = Fixtures { dir };
+        let mut fx = Fixtures {
+            dir,
+            read_only_mount: false,
+        };
         let d = fx.dir.path();
         let ok = |cmd: &mut Command| {
             let out = cmd.output().unwrap();
@@ -128,22 +135,51 @@ impl Fixtures {
         let ro = d.join("read_only");
         std::fs::create_dir(&ro).unwrap();
         std::fs::set_permissions(&ro, std::os::unix::fs::PermissionsExt::from_mode(0o555)).unwrap();
+        fx.read_only_mount = read_only_mount(&ro);
         fx
     }
 
-    /// A read-only folder, where it is one for this user (not for root).
-    fn read_only(&self) -> Option<String> {
-        let ro = self.dir.path().join("read_only");
-        let probe = ro.join("probe");
-        match std::fs::write(&probe, "") {
-            Ok(()) => {
-                std::fs::remove_file(&probe).unwrap();
-                None
-            }
-            Err(_) => Some(ro.display().to_string()),
-        }
+    /// A read-only folder: for this user, or (root writes anywhere) in the case's own mount
+    /// namespace, where it is bound read-only.
+    fn read_only(&self) -> String {
+        self.dir.path().join("read_only").display().to_string()
     }
 }
+
+/// Whether `ro` (mode 0555) must be mounted read-only for the cases writing there: where this
+/// user (root) writes into it anyway. Then `unshare -m` + `mount --bind -o ro` (util-linux) must
+/// work: the case is never skipped.
+fn read_only_mount(ro: &Path) -> bool {
+    let probe = ro.join("probe");
+    if std::fs::write(&probe, "").is_err() {
+        return false;
+    }
+    std::fs::remove_file(&probe).unwrap();
+    let out = Command::new("unshare")
+        .args(["-m", "--", "sh", "-c", READ_ONLY_MOUNT])
+        .arg(ro)
+        .args(["sh", "-c", "! touch \"$0/probe\" 2>/dev/null"])
+        .arg(ro)
+        .output()
+        .expect("unshare (util-linux) runs");
+    assert!(
+        out.status.success() && !probe.exists(),
+        "{} is writable for this user (root?), and a read-only bind mount of it in a mount \
+         namespace (unshare -m, mount --bind -o ro) does not work here: {}{}",
+        ro.display(),
+        String::from_utf8_lossy(&out.stderr),
+        if probe.exists() {
+            " (the probe was written)"
+        } else {
+            ""
+        }
+    );
+    true
+}
+
+/// Run by `sh -c` in a new mount namespace (`unshare -m`, mounts private): binds `$0` onto
+/// itself read-only, then runs the case (`$@`) in its place.
+const READ_ONLY_MOUNT: &str = r#"mount --bind -o ro "$0" "$0" && exec "$@""#;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -265,8 +301,9 @@ fn works(id: &str, value: &str) -> bool {
 
 /// (arg id, value) pairs: an invocation's arguments.
 type Args = Vec<(String, Option<String>)>;
-/// Adds a case: the values it sets, what it expects, what stderr must name.
-type AddCase<'a> = dyn FnMut(Vec<(&str, Option<String>)>, Expect, Vec<String>) + 'a;
+/// Adds a case: which hostile (or valid) value it is, the values it sets, what it expects, what
+/// stderr must name.
+type AddCase<'a> = dyn FnMut(&'static str, Vec<(&str, Option<String>)>, Expect, Vec<String>) + 'a;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Expect {
@@ -278,11 +315,88 @@ enum Expect {
 struct Case {
     command: String,
     arg: ArgInfo,
+    /// Which of its kind's values ([`values_of_kind`]) the case is.
+    value: &'static str,
     /// The args with the swept one replaced (or added).
     args: Args,
     expect: Expect,
     /// stderr must contain one of these.
     names: Vec<String>,
+    /// The read-only folder, where it must be mounted read-only for the case (root).
+    read_only_mount: Option<String>,
+}
+
+/// The kinds of option, by what they take.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Flag,
+    Choice,
+    InputFile,
+    InputDir,
+    OutputFile,
+    OutputDir,
+    Value,
+}
+
+/// The value (a number, a name) of `Kind::Value` options: each a case of its own.
+const VALUES: [&str; 9] = [
+    "",
+    "abc",
+    "0",
+    "-1",
+    "nan",
+    "inf",
+    "-inf",
+    "1e309",
+    "99999999999999999999",
+];
+
+/// What every option of a kind must be swept with (names of the cases; `Kind::Value`: the
+/// values themselves). The sweep fails for an option that did not run each of them.
+fn values_of_kind(kind: Kind) -> &'static [&'static str] {
+    match kind {
+        Kind::Flag => &["a value"],
+        Kind::Choice => &["empty", "not a choice"],
+        Kind::InputFile => &[
+            "empty",
+            "missing",
+            "a folder",
+            "not MCAP",
+            "an empty file",
+            "truncated",
+        ],
+        Kind::InputDir => &["empty", "missing", "a file", "an empty folder"],
+        Kind::OutputFile => &[
+            "empty",
+            "in no folder",
+            "under a file",
+            "a folder",
+            "in a read-only folder",
+        ],
+        Kind::OutputDir => &["empty", "a file", "under a file", "in a read-only folder"],
+        Kind::Value => &VALUES,
+    }
+}
+
+fn kind_of(command: &str, arg: &ArgInfo) -> Kind {
+    let id = arg.id.as_str();
+    if !arg.takes_value {
+        Kind::Flag
+    } else if !arg.possible_values.is_empty() {
+        Kind::Choice
+    } else if arg.value_hint != "AnyPath" {
+        Kind::Value
+    } else if INPUT_FILES.contains(&id) {
+        Kind::InputFile
+    } else if INPUT_DIRS.contains(&id) {
+        Kind::InputDir
+    } else if OUTPUT_FILES.contains(&id) {
+        Kind::OutputFile
+    } else if OUTPUT_DIRS.contains(&id) {
+        Kind::OutputDir
+    } else {
+        panic!("path option {command} --{id}: list it as an input or output in tests/it/sweep.rs")
+    }
 }
 
 /// The hostile values of one option (and the valid ones that must work).
@@ -306,23 +420,32 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
         }
         _ => {}
     }
+    let read_only = fx.read_only();
     let mut out = Vec::new();
-    let mut add = |values: Vec<(&str, Option<String>)>, expect: Expect, names: Vec<String>| {
+    let mut add = |value: &'static str,
+                   values: Vec<(&str, Option<String>)>,
+                   expect: Expect,
+                   names: Vec<String>| {
         let mut args = base.clone();
         for (k, v) in values {
             args.retain(|(key, _)| key != k);
             args.push((k.to_owned(), v));
         }
+        let writes_read_only = args
+            .iter()
+            .any(|(_, v)| v.as_deref().is_some_and(|v| v.starts_with(&read_only)));
         out.push(Case {
             command: command.to_owned(),
             arg: arg.clone(),
+            value,
             args,
             expect,
             names,
+            read_only_mount: (fx.read_only_mount && writes_read_only).then(|| read_only.clone()),
         });
     };
     let name_opt = vec![arg.flag()];
-    let refuse_path = |add: &mut AddCase, value: String| {
+    let refuse_path = |add: &mut AddCase, what: &'static str, value: String| {
         let path = Path::new(&value);
         let mut names = vec![
             path.file_name()
@@ -338,128 +461,152 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
         } else {
             Expect::Refused
         };
-        add(vec![(id, Some(value))], expect, names);
+        add(what, vec![(id, Some(value))], expect, names);
     };
-    if !arg.takes_value {
-        add(
-            vec![(id, Some("nonsense".into()))],
-            Expect::Refused,
-            name_opt.clone(),
-        );
-        // --spawn alone would start a viewer: only its refusal is swept
-        if id != "spawn" {
-            add(vec![(id, None)], Expect::Works, vec![]);
-        }
-    } else if !arg.possible_values.is_empty() {
-        for v in ["", "nope"] {
-            add(
-                vec![(id, Some(v.into()))],
-                Expect::Refused,
-                name_opt.clone(),
-            );
-        }
-    } else if arg.value_hint == "AnyPath" {
-        add(vec![(id, Some(String::new()))], Expect::Refused, {
+    let kind = kind_of(command, arg);
+    let empty_path = |add: &mut AddCase| {
+        add("empty", vec![(id, Some(String::new()))], Expect::Refused, {
             let mut n = name_opt.clone();
             n.push("empty".into());
             n
-        });
-        if INPUT_FILES.contains(&id) {
-            for v in [
-                "missing.mcap",
-                "a_folder",
-                "not_mcap.txt",
-                "empty.mcap",
-                "truncated.mcap",
+        })
+    };
+    match kind {
+        Kind::Flag => {
+            add(
+                "a value",
+                vec![(id, Some("nonsense".into()))],
+                Expect::Refused,
+                name_opt.clone(),
+            );
+            // --spawn alone would start a viewer: only its refusal is swept
+            if id != "spawn" {
+                add("set", vec![(id, None)], Expect::Works, vec![]);
+            }
+        }
+        Kind::Choice => {
+            for (what, v) in [("empty", ""), ("not a choice", "nope")] {
+                add(
+                    what,
+                    vec![(id, Some(v.into()))],
+                    Expect::Refused,
+                    name_opt.clone(),
+                );
+            }
+        }
+        Kind::InputFile => {
+            empty_path(&mut add);
+            refuse_path(&mut add, "missing", "missing.mcap".into());
+            for (what, v) in [
+                ("a folder", "a_folder"),
+                ("not MCAP", "not_mcap.txt"),
+                ("an empty file", "empty.mcap"),
+                ("truncated", "truncated.mcap"),
             ] {
-                let v = if v == "missing.mcap" {
-                    v.to_owned()
-                } else {
-                    fx.path(v)
-                };
-                refuse_path(&mut add, v);
+                refuse_path(&mut add, what, fx.path(v));
             }
             if MODEL_FILES.contains(&id) {
-                refuse_path(&mut add, onnx_fixture("truncated.onnx"));
+                refuse_path(
+                    &mut add,
+                    "a truncated graph",
+                    onnx_fixture("truncated.onnx"),
+                );
                 // a 56 x 56 card beside a 28 x 28 graph; a confidence card as the trajectory
-                refuse_path(&mut add, onnx_fixture("mismatch.onnx"));
+                refuse_path(
+                    &mut add,
+                    "a card not its graph's",
+                    onnx_fixture("mismatch.onnx"),
+                );
             }
-        } else if INPUT_DIRS.contains(&id) {
-            for v in ["missing_folder", "not_mcap.txt", "a_folder"] {
-                let v = if v == "missing_folder" {
-                    v.to_owned()
-                } else {
-                    fx.path(v)
-                };
-                refuse_path(&mut add, v);
-            }
+        }
+        Kind::InputDir => {
+            empty_path(&mut add);
+            refuse_path(&mut add, "missing", "missing_folder".into());
+            refuse_path(&mut add, "a file", fx.path("not_mcap.txt"));
+            refuse_path(&mut add, "an empty folder", fx.path("a_folder"));
             // (clip reads only the trajectory card, which that folder has)
             if id == "models" && command != "clip" {
-                refuse_path(&mut add, fx.path("models_missing_one"));
+                refuse_path(&mut add, "a file missing", fx.path("models_missing_one"));
             }
-        } else if OUTPUT_FILES.contains(&id) {
-            refuse_path(&mut add, "no_such_folder/out.x".into());
-            refuse_path(&mut add, format!("{}/out.x", fx.path("not_mcap.txt")));
-            refuse_path(&mut add, fx.path("a_folder"));
-            if let Some(ro) = fx.read_only() {
-                refuse_path(&mut add, format!("{ro}/out.x"));
-            }
-        } else if OUTPUT_DIRS.contains(&id) {
-            refuse_path(&mut add, fx.path("not_mcap.txt"));
-            refuse_path(&mut add, format!("{}/sub", fx.path("not_mcap.txt")));
-            if let Some(ro) = fx.read_only() {
-                refuse_path(&mut add, format!("{ro}/sub"));
-            }
-        } else {
-            panic!(
-                "path option {command} --{id}: list it as an input or output in tests/it/sweep.rs"
+        }
+        Kind::OutputFile => {
+            empty_path(&mut add);
+            refuse_path(&mut add, "in no folder", "no_such_folder/out.x".into());
+            refuse_path(
+                &mut add,
+                "under a file",
+                format!("{}/out.x", fx.path("not_mcap.txt")),
+            );
+            refuse_path(&mut add, "a folder", fx.path("a_folder"));
+            refuse_path(
+                &mut add,
+                "in a read-only folder",
+                format!("{read_only}/out.x"),
             );
         }
-    } else {
-        for v in [
-            "",
-            "abc",
-            "0",
-            "-1",
-            "nan",
-            "inf",
-            "-inf",
-            "1e309",
-            "99999999999999999999",
-        ] {
-            let expect = if works(id, v) {
-                Expect::Works
-            } else {
-                Expect::Refused
-            };
-            add(vec![(id, Some(v.into()))], expect, name_opt.clone());
+        Kind::OutputDir => {
+            empty_path(&mut add);
+            refuse_path(&mut add, "a file", fx.path("not_mcap.txt"));
+            refuse_path(
+                &mut add,
+                "under a file",
+                format!("{}/sub", fx.path("not_mcap.txt")),
+            );
+            refuse_path(
+                &mut add,
+                "in a read-only folder",
+                format!("{read_only}/sub"),
+            );
         }
-        match id {
-            // swapped and out-of-span ranges
-            "start" => add(
-                vec![("start", Some("0.3".into())), ("end", Some("0.1".into()))],
-                Expect::Refused,
-                vec!["--start".into()],
-            ),
-            // past the recording's end: up to its end
-            "end" => add(vec![("end", Some("1000".into()))], Expect::Works, vec![]),
-            "topics" => {
-                for v in ["image=/nope", "nope=/x", "image"] {
-                    add(
-                        vec![(id, Some(v.into()))],
-                        Expect::Refused,
-                        name_opt.clone(),
-                    );
-                }
+        Kind::Value => {
+            for v in VALUES {
+                let expect = if works(id, v) {
+                    Expect::Works
+                } else {
+                    Expect::Refused
+                };
+                add(v, vec![(id, Some(v.into()))], expect, name_opt.clone());
             }
-            // Nothing listens on a closed port of loopback: refused at once, naming the URL (it
-            // ran for minutes, the SDK's flush waiting for ever; CLOSED_PORT_TIMEOUT guards it).
-            "connect" => add(
-                vec![(id, Some(CLOSED_PORT.into()))],
-                Expect::Refused,
-                vec![CLOSED_PORT.into()],
-            ),
-            _ => {}
+            match id {
+                // swapped and out-of-span ranges
+                "start" => add(
+                    "swapped",
+                    vec![("start", Some("0.3".into())), ("end", Some("0.1".into()))],
+                    Expect::Refused,
+                    vec!["--start".into()],
+                ),
+                // past the recording's end: up to its end
+                "end" => add(
+                    "past the end",
+                    vec![("end", Some("1000".into()))],
+                    Expect::Works,
+                    vec![],
+                ),
+                "topics" => {
+                    for (what, v) in [
+                        ("no such topic", "image=/nope"),
+                        ("no such role", "nope=/x"),
+                        ("no topic", "image"),
+                    ] {
+                        add(
+                            what,
+                            vec![(id, Some(v.into()))],
+                            Expect::Refused,
+                            name_opt.clone(),
+                        );
+                    }
+                }
+                // Nothing listens on a closed port of loopback: refused at once, naming the URL
+                // (it ran for minutes, the SDK's flush waiting for ever; CLOSED_PORT_TIMEOUT
+                // guards it).
+                "connect" => add(
+                    "a closed port",
+                    vec![(id, Some(CLOSED_PORT.into()))],
+                    Expect::Refused,
+                    vec![CLOSED_PORT.into()],
+                ),
+                _ => {}
+            }
         }
     }
     out
@@ -490,7 +637,17 @@ fn listing(dir: &Path) -> BTreeSet<PathBuf> {
 fn run_case(case: &Case, infos: &[ArgInfo]) -> Result<(), String> {
     let work = tempfile::tempdir().unwrap();
     let logs = tempfile::tempdir().unwrap();
-    let mut cmd = bin();
+    let mut cmd = match &case.read_only_mount {
+        // (unshare and sh exec the binary: the child is the binary itself)
+        Some(ro) => {
+            let mut c = Command::new("unshare");
+            c.args(["-m", "--", "sh", "-c", READ_ONLY_MOUNT])
+                .arg(ro)
+                .arg(env!("CARGO_BIN_EXE_esd-replay"));
+            c
+        }
+        None => bin(),
+    };
     cmd.current_dir(work.path());
     cmd.args(case.command.split(' '));
     let mut argv: Vec<OsString> = Vec::new();
@@ -610,23 +767,20 @@ fn every_option_of_every_command_refuses_hostile_values_clearly() {
 
     let mut cases = Vec::new();
     let mut listed = 0;
-    let mut swept = BTreeSet::new();
     let mut infos = std::collections::BTreeMap::new();
     for c in &commands {
         let name = c.path.join(" ");
         for arg in &c.args {
             listed += 1;
-            let of = cases_of(&name, arg, &fx);
-            if !of.is_empty() {
-                swept.insert((name.clone(), arg.id.clone()));
-            }
-            cases.extend(of);
+            cases.extend(cases_of(&name, arg, &fx));
         }
         infos.insert(name, c.args.clone());
     }
 
     let next = AtomicUsize::new(0);
     let failures = Mutex::new(Vec::new());
+    // (command, option, value) of every case run
+    let ran = Mutex::new(BTreeSet::new());
     std::thread::scope(|s| {
         for _ in 0..THREADS {
             s.spawn(|| {
@@ -638,15 +792,44 @@ fn every_option_of_every_command_refuses_hostile_values_clearly() {
                             case.arg.flag()
                         ));
                     }
+                    ran.lock().unwrap().insert((
+                        case.command.clone(),
+                        case.arg.id.clone(),
+                        case.value,
+                    ));
                 }
             });
         }
     });
+    let ran = ran.into_inner().unwrap();
+    // Every option of every command, swept with every value of its kind (from the cases run).
+    let mut unswept = Vec::new();
+    for c in &commands {
+        let name = c.path.join(" ");
+        for arg in &c.args {
+            let missing: Vec<&str> = values_of_kind(kind_of(&name, arg))
+                .iter()
+                .copied()
+                .filter(|v| !ran.contains(&(name.clone(), arg.id.clone(), *v)))
+                .collect();
+            if !missing.is_empty() {
+                unswept.push(format!("{name} {}: not swept with {missing:?}", arg.flag()));
+            }
+        }
+    }
+    let in_mount = cases.iter().filter(|c| c.read_only_mount.is_some()).count();
     println!(
-        "swept {} options of {} commands with {} cases",
-        swept.len(),
+        "swept {} of {listed} options of {} commands with {} cases ({in_mount} with the \
+         read-only folder mounted read-only)",
+        listed - unswept.len(),
         commands.len(),
-        cases.len()
+        cases.len(),
+    );
+    assert!(
+        unswept.is_empty(),
+        "{} of {listed} options not swept with every value of their kind:\n{}",
+        unswept.len(),
+        unswept.join("\n")
     );
     let failures = failures.into_inner().unwrap();
     assert!(
@@ -656,7 +839,6 @@ fn every_option_of_every_command_refuses_hostile_values_clearly() {
         cases.len(),
         failures.join("\n")
     );
-    assert_eq!(swept.len(), listed, "every listed option is swept");
     assert_eq!(
         listing(fx.dir.path()),
         before,
