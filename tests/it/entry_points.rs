@@ -9,6 +9,7 @@ use esd_core::annotation::{DissectionAnnotation, validate};
 use esd_core::ground_truth::{self, GtOptions};
 use esd_model::card::ModelCard;
 use esd_recording::assemble::{AssembleOptions, Frames};
+use esd_recording::source::problems::{ProblemKind, ProblemLog};
 use esd_recording::stream::Recording;
 use proptest::prelude::*;
 
@@ -249,5 +250,138 @@ fn every_out_of_range_card_value_is_refused_naming_its_field_and_why() {
         checked,
         (5 + 7) * 6,
         "every field of each card, every value"
+    );
+}
+
+/// What reading a damaged recording gave: refused on opening (the message), or read to the end
+/// (the frames assembled and the problems recorded).
+enum Outcome {
+    Refused(String),
+    Read { frames: usize, problems: ProblemLog },
+}
+
+/// Opens `bytes` as `input.mcap` and assembles every frame.
+fn read_outcome(bytes: &[u8]) -> Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("input.mcap");
+    std::fs::write(&path, bytes).unwrap();
+    let recording = match Recording::open(&[&path]) {
+        Ok(r) => r,
+        Err(e) => return Outcome::Refused(e.to_string()),
+    };
+    let mut frames = Frames::new(&recording, AssembleOptions::default());
+    let _ = frames.check_selection();
+    let n = frames.by_ref().count();
+    Outcome::Read {
+        frames: n,
+        problems: frames.problems(),
+    }
+}
+
+/// The problems only a message decoder (or the image and annotation checks after it) records:
+/// a flip that reached them.
+const DECODER_PROBLEMS: &[ProblemKind] = &[
+    ProblemKind::DecodeFailed,
+    ProblemKind::BadImage,
+    ProblemKind::BadAnnotation,
+];
+
+/// Mutated copies of the unchunked fixture read in this test.
+const FLIP_RUNS: usize = 300;
+
+/// `json_unchunked.mcap` (no chunks, no compression, no data CRC) with its summary CRC zeroed
+/// too ("not computed"): nothing checks a flipped byte before the reader and the decoders do.
+fn unchunked_without_crcs() -> Vec<u8> {
+    let mut bytes = std::fs::read(fixture("tests/fixtures/json_unchunked.mcap")).unwrap();
+    // ... Footer (opcode 0x02, length 20: summary start, summary offset start, summary CRC)
+    // then the magic (8 bytes).
+    let footer = bytes.len() - 8 - 29;
+    assert_eq!(bytes[footer], 0x02, "the footer record");
+    assert_eq!(&bytes[footer + 1..footer + 9], &20u64.to_le_bytes());
+    bytes[footer + 25..footer + 29].fill(0);
+    bytes
+}
+
+/// Bugs caught: a message decoder (JSON payloads; image, joint, tip, camera and annotation
+/// messages) or the frame assembly that panics on a damaged message, a refusal that does not
+/// name the file, and frames lost without a recorded problem. The flipped bytes land in an
+/// uncompressed, unchunked file without CRCs, so most of them reach the decoders (in the zstd
+/// chunks of `json.mcap`, checked by CRC, nearly every flip is refused before any decoder runs);
+/// the share that did is asserted, so a reader that stopped at the first damaged record, or
+/// decoders that stopped recording their problems, fail it too.
+#[test]
+fn flipped_bytes_of_an_unchunked_mcap_reach_the_decoders_without_panic() {
+    flip_and_read(&unchunked_without_crcs());
+}
+
+/// Reads [`FLIP_RUNS`] copies of `clean` with 1 to 4 bytes flipped; fails on a panic, a refusal
+/// that does not name the file, frames lost without a problem, or too few copies whose damage
+/// reached the message decoders.
+fn flip_and_read(clean: &[u8]) {
+    use rand::{Rng, SeedableRng};
+    let Outcome::Read {
+        frames: clean_frames,
+        problems,
+    } = read_outcome(clean)
+    else {
+        panic!("the clean fixture is refused")
+    };
+    assert!(clean_frames > 0);
+    assert!(problems.is_empty(), "{problems:?}");
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(26);
+    let (mut refused, mut reached, mut lost_frames) = (0, 0, 0);
+    let mut failures = Vec::new();
+    for _ in 0..FLIP_RUNS {
+        let mut bytes = clean.to_vec();
+        let flips: Vec<(usize, u8)> = (0..rng.random_range(1..=4))
+            .map(|_| {
+                (
+                    rng.random_range(0..bytes.len()),
+                    rng.random_range(1..=255u8),
+                )
+            })
+            .collect();
+        for &(at, x) in &flips {
+            bytes[at] ^= x;
+        }
+        let outcome = std::panic::catch_unwind(|| read_outcome(&bytes));
+        match outcome {
+            Err(_) => failures.push(format!("{flips:?}: panicked")),
+            Ok(Outcome::Refused(e)) => {
+                refused += 1;
+                if !e.contains("input.mcap") {
+                    failures.push(format!("{flips:?}: refused without naming the file: {e}"));
+                }
+            }
+            Ok(Outcome::Read { frames, problems }) => {
+                if frames > 0 && DECODER_PROBLEMS.iter().any(|k| problems.count(*k) > 0) {
+                    reached += 1;
+                }
+                if frames < clean_frames {
+                    lost_frames += 1;
+                    if problems.is_empty() {
+                        failures.push(format!(
+                            "{flips:?}: {frames} of {clean_frames} frames, no problem recorded"
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    println!(
+        "{FLIP_RUNS} mutated copies: {refused} refused, {reached} decoded frames and recorded a \
+         decoder's problem, {lost_frames} lost frames"
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {FLIP_RUNS} mutated copies (flips as (offset, xor)):\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert!(
+        reached * 3 >= FLIP_RUNS,
+        "only {reached} of {FLIP_RUNS} mutated copies decoded frames and recorded a decoder's \
+         problem: the flips did not reach the message decoders"
     );
 }
