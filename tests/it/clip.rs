@@ -270,8 +270,35 @@ fn private_records(path: &Path) -> Value {
     .unwrap()
 }
 
+/// The identifying strings `private_records.py add` writes (the private topic, its schema's
+/// name, the metadata records' names and values, the attachment, the notes' text).
+fn private_strings() -> Vec<String> {
+    serde_json::from_str(&python_script("private_records.py", &["private".as_ref()])).unwrap()
+}
+
+/// Every record of `path` read by the official reader, chunks decompressed, searched for
+/// `strings`: `{"records": {type: count}, "hits": [[string, record type, field]]}`.
+fn search_records(path: &Path, strings: &[String]) -> Value {
+    let mut args: Vec<&std::ffi::OsStr> = vec!["search".as_ref(), path.as_os_str()];
+    args.extend(strings.iter().map(std::ffi::OsStr::new));
+    serde_json::from_str(&python_script("private_records.py", &args)).unwrap()
+}
+
+/// The topics of the Channel records.
+fn channels(records: &Value) -> Vec<&str> {
+    records["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect()
+}
+
 /// Bugs caught: `--deidentify` that keeps a metadata record (the patient's name), an attachment
-/// (a consent form) or a channel outside the profile (the operator's notes); and, without it, a
+/// (a consent form) or a channel outside the profile (the operator's notes) — its messages, or
+/// only its Channel or Schema record (declared, no message) — or any of their strings anywhere
+/// in the file (every record read decompressed by the official reader: a zstd chunk hides them
+/// from a search of the raw bytes, and the summary's indexes repeat names); and, without it, a
 /// clip that silently drops them; a clip that drops the channels' own metadata (a ROS 2 bag's
 /// QoS), with or without `--deidentify`.
 #[test]
@@ -287,13 +314,15 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     let before = private_records(&private);
     assert_eq!(before["metadata"].as_array().unwrap().len(), 2);
     assert_eq!(before["attachments"].as_array().unwrap().len(), 1);
+    assert!(channels(&before).contains(&"/operator/notes"), "{before}");
 
-    let kept = dir.path().join("kept.mcap");
-    clip(&private, &kept, "4", "6", &[]);
-    let kept = private_records(&kept);
+    let kept_path = dir.path().join("kept.mcap");
+    clip(&private, &kept_path, "4", "6", &[]);
+    let kept = private_records(&kept_path);
     assert_eq!(kept["metadata"], before["metadata"]);
     assert_eq!(kept["attachments"], before["attachments"]);
     assert!(kept["topics"].get("/operator/notes").is_some(), "{kept}");
+    assert_eq!(channels(&kept), channels(&before));
     let image_metadata = &before["channel_metadata"]["/endoscope/image/compressed"];
     assert!(
         image_metadata.get("offered_qos_profiles").is_some(),
@@ -301,9 +330,9 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     );
     assert_eq!(kept["channel_metadata"], before["channel_metadata"]);
 
-    let clean = dir.path().join("clean.mcap");
-    clip(&private, &clean, "4", "6", &["--deidentify"]);
-    let clean = private_records(&clean);
+    let clean_path = dir.path().join("clean.mcap");
+    clip(&private, &clean_path, "4", "6", &["--deidentify"]);
+    let clean = private_records(&clean_path);
     assert_eq!(clean["metadata"], Value::Array(vec![]), "{clean}");
     assert_eq!(clean["attachments"], Value::Array(vec![]), "{clean}");
     let topics = clean["topics"].as_object().unwrap();
@@ -316,10 +345,57 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
         topics.contains_key("/endoscope/image/compressed"),
         "{clean}"
     );
+    // The channels are those of the Channel records (one declared without a message counts):
+    // the kept clip's, less the notes; no schema but the profile's.
+    let want: Vec<&str> = channels(&kept)
+        .into_iter()
+        .filter(|t| *t != "/operator/notes")
+        .collect();
+    assert_eq!(
+        channels(&clean),
+        want,
+        "the Channel records of the de-identified clip"
+    );
+    assert!(
+        !clean["schemas"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s == "operator.Note"),
+        "the Schema records of the de-identified clip: {}",
+        clean["schemas"]
+    );
+    // Every record, decompressed: the search finds each private string in the private file and
+    // in the clip without `--deidentify`, and none in the de-identified clip.
+    let strings = private_strings();
+    for (path, what) in [
+        (&private, "the private file"),
+        (&kept_path, "the kept clip"),
+    ] {
+        let found = search_records(path, &strings);
+        for s in &strings {
+            assert!(
+                found["hits"].as_array().unwrap().iter().any(|h| h[0] == *s),
+                "{what}: the search does not find {s:?}: {found}"
+            );
+        }
+    }
+    let found = search_records(&clean_path, &strings);
+    assert!(
+        found["records"]["Message"].as_u64().unwrap() > 0,
+        "the search read the clip's messages: {found}"
+    );
+    assert_eq!(
+        found["hits"],
+        Value::Array(vec![]),
+        "private strings in the de-identified clip's records"
+    );
     // the bytes of the file hold no trace of them either
-    let bytes = std::fs::read(dir.path().join("clean.mcap")).unwrap();
+    let bytes = std::fs::read(&clean_path).unwrap();
     let text = String::from_utf8_lossy(&bytes);
-    assert!(!text.contains("Jane Doe") && !text.contains("consent"));
+    for s in &strings {
+        assert!(!text.contains(s.as_str()), "{s:?} in the clip's bytes");
+    }
 }
 
 /// Bug caught: a clip outside the recording written empty instead of refused (with the span).

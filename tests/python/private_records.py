@@ -7,21 +7,39 @@
         channel metadata a ROS 2 bag carries (its QoS), which a clip keeps.
     python tests/python/private_records.py list F.mcap
         prints {"metadata": [names], "attachments": [names], "topics": {topic: count},
-        "channel_metadata": {topic: {key: value}}} as JSON,
-        read record by record (not through the summary, so records the summary omits count too).
+        "channels": [topics], "schemas": [names], "channel_metadata": {topic: {key: value}}} as
+        JSON, read record by record (not through the summary, so records the summary omits count
+        too); `channels` and `schemas` are those of the Channel and Schema records (a channel
+        declared without a message is listed), `topics` those of the messages.
+    python tests/python/private_records.py private
+        prints the identifying strings `add` writes, as a JSON list: the private topic, its schema's
+        name, the metadata records' names and values, the attachment's name, media type and
+        content, the notes' text.
+    python tests/python/private_records.py search F.mcap STRING...
+        reads every record of F with the official reader, chunks decompressed (header, schemas,
+        channels, messages, metadata, attachments, the summary's indexes and statistics, footer),
+        and prints {"records": {record type: count}, "hits": [[string, record type, field]]}:
+        every field (text, bytes, map keys and values) of every record holding one of STRINGs.
 """
+
+import dataclasses
 
 import json
 import sys
 
 from mcap.reader import make_reader
-from mcap.records import Attachment, Metadata
+from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 NOTES_TOPIC = "/operator/notes"
 IMAGE_TOPIC = "/endoscope/image/compressed"
 IMAGE_QOS = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
+NOTES_SCHEMA = "operator.Note"
+NOTES_TEXT = "patient Jane Doe, note"
+METADATA = {"patient": {"name": "Jane Doe", "mrn": "123-456"}, "operator": {"surgeon": "Dr. Example"}}
+ATTACHMENT = {"name": "consent.pdf", "media_type": "application/pdf",
+              "data": b"%PDF-1.4 signed by Jane Doe"}
 
 
 def add(src, dst):
@@ -46,34 +64,77 @@ def add(src, dst):
             first_ns = message.log_time if first_ns is None else min(first_ns, message.log_time)
             last_ns = max(last_ns, message.log_time)
         notes_schema = writer.register_schema(
-            "operator.Note", "jsonschema",
+            NOTES_SCHEMA, "jsonschema",
             json.dumps({"type": "object", "properties": {"text": {"type": "string"}}}).encode())
         notes = writer.register_channel(NOTES_TOPIC, "json", notes_schema)
         for i in range(5):
             t = first_ns + (last_ns - first_ns) * i // 4
-            writer.add_message(notes, t, json.dumps({"text": f"patient Jane Doe, note {i}"}).encode(), t)
-        writer.add_metadata("patient", {"name": "Jane Doe", "mrn": "123-456"})
-        writer.add_metadata("operator", {"surgeon": "Dr. Example"})
-        writer.add_attachment(create_time=0, log_time=0, name="consent.pdf",
-                              media_type="application/pdf", data=b"%PDF-1.4 signed by Jane Doe")
+            writer.add_message(notes, t, json.dumps({"text": f"{NOTES_TEXT} {i}"}).encode(), t)
+        for name, values in METADATA.items():
+            writer.add_metadata(name, values)
+        writer.add_attachment(create_time=0, log_time=0, **ATTACHMENT)
         writer.finish()
 
 
 def list_records(path):
     metadata, attachments, topics, channel_metadata = [], [], {}, {}
+    channels, schemas = set(), set()
     with open(path, "rb") as f:
         for record in StreamReader(f, skip_magic=False).records:
             if isinstance(record, Metadata):
                 metadata.append(record.name)
             elif isinstance(record, Attachment):
                 attachments.append(record.name)
+            elif isinstance(record, Channel):
+                channels.add(record.topic)
+            elif isinstance(record, Schema):
+                schemas.add(record.name)
     with open(path, "rb") as f:
         reader = make_reader(f)
         for _schema, channel, _message in reader.iter_messages():
             topics[channel.topic] = topics.get(channel.topic, 0) + 1
             channel_metadata[channel.topic] = dict(channel.metadata)
     print(json.dumps({"metadata": metadata, "attachments": attachments, "topics": topics,
+                      "channels": sorted(channels), "schemas": sorted(schemas),
                       "channel_metadata": channel_metadata}))
+
+
+def private_strings():
+    strings = [NOTES_TOPIC, NOTES_SCHEMA, NOTES_TEXT, ATTACHMENT["name"], ATTACHMENT["media_type"],
+               ATTACHMENT["data"].decode()]
+    for name, values in METADATA.items():
+        strings.append(name)
+        strings.extend(values.values())
+    return strings
+
+
+def field_bytes(value):
+    """The text and bytes a record's field holds (a map's keys and values, a list's items)."""
+    if isinstance(value, str):
+        yield value.encode()
+    elif isinstance(value, (bytes, bytearray, memoryview)):
+        yield bytes(value)
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield from field_bytes(k)
+            yield from field_bytes(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from field_bytes(v)
+
+
+def search(path, strings):
+    records, hits = {}, []
+    with open(path, "rb") as f:
+        for record in StreamReader(f, skip_magic=False).records:
+            kind = type(record).__name__
+            records[kind] = records.get(kind, 0) + 1
+            for field in dataclasses.fields(record):
+                held = list(field_bytes(getattr(record, field.name)))
+                for s in strings:
+                    if any(s.encode() in b for b in held):
+                        hits.append([s, kind, field.name])
+    print(json.dumps({"records": records, "hits": hits}))
 
 
 if __name__ == "__main__":
@@ -81,5 +142,9 @@ if __name__ == "__main__":
         add(sys.argv[2], sys.argv[3])
     elif sys.argv[1] == "list":
         list_records(sys.argv[2])
+    elif sys.argv[1] == "private":
+        print(json.dumps(private_strings()))
+    elif sys.argv[1] == "search":
+        search(sys.argv[2], sys.argv[3:])
     else:
         sys.exit(f"unknown command {sys.argv[1]!r}")
