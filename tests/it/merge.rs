@@ -435,12 +435,183 @@ fn csv_and_markdown_carry_the_figures() {
         );
     }
     let md = std::fs::read_to_string(&md_path).unwrap();
-    assert!(md.contains("## Mean per recording"), "{md}");
-    assert!(md.contains("## Mean per clip"), "{md}");
-    assert!(
-        md.contains(&format!("{:.2}", s["mean"].as_f64().unwrap())),
+    markdown_carries_the_figures(&md, &dataset);
+}
+
+/// The metrics of the markdown tables, by column header: their keys in the JSON.
+const MARKDOWN_METRICS: [(&str, &str); 9] = [
+    ("ADE (128)", "ade_128"),
+    ("FDE (128)", "fde_128"),
+    ("FD (128)", "frechet_128"),
+    ("MAE", "mae"),
+    ("MSE", "mse"),
+    ("IoU", "iou"),
+    ("ADE (px)", "ade"),
+    ("FDE (px)", "fde"),
+    ("FD (px)", "frechet"),
+];
+
+fn metric_key(header: &str) -> &'static str {
+    MARKDOWN_METRICS
+        .iter()
+        .find(|(h, _)| *h == header)
+        .unwrap_or_else(|| panic!("a markdown column of no known metric: {header:?}"))
+        .1
+}
+
+/// The tables of a markdown document, each under the heading before it: its rows of cells
+/// (split on `|` and trimmed, the `|---|` separator left out, so any padding or separator
+/// width reads the same), the header first.
+fn markdown_tables(md: &str) -> Vec<(String, Vec<Vec<String>>)> {
+    let mut tables: Vec<(String, Vec<Vec<String>>)> = Vec::new();
+    let (mut heading, mut in_table) = (String::new(), false);
+    for line in md.lines().map(str::trim) {
+        if let Some(h) = line.strip_prefix('#') {
+            heading = h.trim_start_matches('#').trim().to_owned();
+        }
+        if !line.starts_with('|') {
+            in_table = false;
+            continue;
+        }
+        let cells: Vec<String> = line
+            .trim_matches('|')
+            .split('|')
+            .map(|c| c.trim().to_owned())
+            .collect();
+        let separator = cells
+            .iter()
+            .all(|c| !c.is_empty() && c.chars().all(|ch| matches!(ch, '-' | ':')));
+        if !in_table {
+            tables.push((heading.clone(), Vec::new()));
+            in_table = true;
+        }
+        if !separator {
+            tables.last_mut().unwrap().1.push(cells);
+        }
+    }
+    tables
+}
+
+/// The table under the heading starting with `heading`.
+fn table<'a>(tables: &'a [(String, Vec<Vec<String>>)], heading: &str) -> &'a [Vec<String>] {
+    let found: Vec<_> = tables
+        .iter()
+        .filter(|(h, _)| h.starts_with(heading))
+        .collect();
+    assert_eq!(found.len(), 1, "one table under {heading:?}: {tables:?}");
+    &found[0].1
+}
+
+/// Whether a markdown cell shows `value` (a number, or null as `-`), to the digits it prints
+/// (at least 4 significant ones, or 2 decimals).
+fn shows(cell: &str, value: &Value) -> bool {
+    let Some(v) = value.as_f64() else {
+        return value.is_null() && cell == "-";
+    };
+    let Ok(c) = cell.parse::<f64>() else {
+        return false;
+    };
+    let decimals = cell.split_once('.').map_or(0, |(_, d)| d.len()) as i32;
+    let half_digit = 0.5 * 10f64.powi(-decimals);
+    half_digit <= (0.005f64).max(v.abs() * 5e-4) && (c - v).abs() <= half_digit * (1.0 + 1e-9)
+}
+
+/// A recording's name in the clip table: its first file's stem.
+fn stem(recording: &str) -> String {
+    let first = recording.split(';').next().unwrap();
+    Path::new(first)
+        .file_stem()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// The markdown's dataset table (every metric's count, skipped and distribution) and its tables
+/// of means per recording (and the dataset's row) and per clip: each row the JSON's, named as
+/// the JSON names it, each cell in its column the JSON's value.
+fn markdown_carries_the_figures(md: &str, dataset: &Value) {
+    let tables = markdown_tables(md);
+    let metrics = dataset["metrics"].as_object().unwrap();
+
+    let rows = table(&tables, "Dataset");
+    assert_eq!(
+        rows[0],
+        ["metric", "count", "skipped", "mean", "median", "p90", "max"],
         "{md}"
     );
+    let mut got: Vec<&str> = rows[1..].iter().map(|r| metric_key(&r[0])).collect();
+    let mut want: Vec<&str> = metrics.keys().map(String::as_str).collect();
+    want.sort();
+    got.sort();
+    assert_eq!(got, want, "a row per metric of the JSON:\n{md}");
+    for row in &rows[1..] {
+        let s = &metrics[metric_key(&row[0])];
+        for (cell, k) in row[1..].iter().zip(&rows[0][1..]) {
+            let ok = match k.as_str() {
+                "count" | "skipped" => cell.parse::<u64>().ok() == s[k].as_u64(),
+                _ => shows(cell, &s[k]),
+            };
+            assert!(
+                ok,
+                "dataset {} {k}: {cell:?}, the JSON {}\n{md}",
+                row[0], s[k]
+            );
+        }
+    }
+
+    // A table of means: every row of `want` (name, frames, metrics) and no other, each cell
+    // the JSON's in its column.
+    let means = |heading: &str, first: &str, want: Vec<(String, &Value, &Value)>| {
+        let rows = table(&tables, heading);
+        assert_eq!(rows[0][..2], [first, "frames"], "{heading}\n{md}");
+        assert_eq!(rows.len() - 1, want.len(), "{heading}: one row each\n{md}");
+        for (name, frames, metrics) in want {
+            let found: Vec<_> = rows[1..].iter().filter(|r| r[0] == name).collect();
+            assert_eq!(found.len(), 1, "{heading}: one row {name:?}\n{md}");
+            let row = found[0];
+            assert_eq!(row.len(), rows[0].len(), "{heading} {name}\n{md}");
+            assert_eq!(row[1].parse::<u64>().ok(), frames.as_u64(), "{name} frames");
+            for (cell, header) in row[2..].iter().zip(&rows[0][2..]) {
+                let key = metric_key(header);
+                let mean = &metrics[key]["mean"];
+                assert!(
+                    shows(cell, mean),
+                    "{heading} {name} {header}: {cell:?}, the JSON's mean {mean}\n{md}"
+                );
+            }
+        }
+    };
+    let recordings = dataset["recordings"].as_array().unwrap();
+    let mut want: Vec<(String, &Value, &Value)> = recordings
+        .iter()
+        .map(|r| {
+            (
+                r["recording"].as_str().unwrap().to_owned(),
+                &r["frames"],
+                &r["metrics"],
+            )
+        })
+        .collect();
+    want.push((
+        "**dataset**".to_owned(),
+        &dataset["frames"],
+        &dataset["metrics"],
+    ));
+    means("Mean per recording", "recording", want);
+    let clips = dataset["clips"].as_array().unwrap();
+    assert!(!clips.is_empty());
+    let want = clips
+        .iter()
+        .map(|c| {
+            let name = format!(
+                "{} / {}",
+                stem(c["recording"].as_str().unwrap()),
+                c["clip"].as_str().unwrap_or("(none)")
+            );
+            (name, &c["frames"], &c["metrics"])
+        })
+        .collect();
+    means("Mean per clip", "clip", want);
 }
 
 /// `robustness --json` tables (fog at severities 1 and 5) of the recordings `a` and `b` of
