@@ -1,15 +1,17 @@
 //! `esd-replay serve` (issue #13 item 4): the Rerun web viewer's page and Wasm over HTTP from
-//! 127.0.0.1 with their content types, the gRPC server beside it, refusals of recordings a
-//! browser cannot hold, and a real browser (headless Chromium) that shows the endoscope view with
-//! its confidence overlay and logs no console error but the known offline ones — skipped with a
-//! message where Chromium is missing, required where `ESD_REPLAY_REQUIRE_BROWSER=1` (.ci/run).
+//! 127.0.0.1 with their content types, the gRPC server beside it, nothing reachable on another
+//! address without --bind, refusals of recordings a browser cannot hold, and a real browser
+//! (headless Chromium) that shows the endoscope view with its confidence overlay and logs no
+//! console error but the known offline ones — skipped with a message where Chromium is missing,
+//! required where `ESD_REPLAY_REQUIRE_BROWSER=1` (.ci/run).
 
 use crate::common;
 
 use std::io::{BufRead, BufReader, Read};
-use std::net::{TcpListener, TcpStream};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
 
 use common::{bin, python_script, run_ok};
 
@@ -128,7 +130,8 @@ fn get(url: &str) -> (String, Vec<u8>) {
 
 /// Bugs caught: the page or the Wasm not served (a build without the viewer's assets), served
 /// with content types a browser refuses (Wasm streaming compilation needs application/wasm), the
-/// URL not pointing the page at the gRPC server, listening beyond 127.0.0.1 without --bind.
+/// URL not pointing the page at the gRPC server. (Nothing listening beyond 127.0.0.1 without
+/// --bind: `serve_is_unreachable_beyond_loopback_without_bind`.)
 #[test]
 fn serve_hosts_the_page_and_the_wasm_on_loopback() {
     let dir = tempfile::tempdir().unwrap();
@@ -165,25 +168,21 @@ fn serve_hosts_the_page_and_the_wasm_on_loopback() {
     assert!(wasm.starts_with(b"\0asm"), "a WebAssembly module");
     assert!(wasm.len() > 1 << 20);
 
-    // the gRPC server the URL names listens on loopback only
+    // the gRPC server the URL names listens on loopback
     TcpStream::connect(("127.0.0.1", grpc)).expect("gRPC server on 127.0.0.1");
-    let port: u16 = base.rsplit(':').next().unwrap().parse().unwrap();
-    let outside = local_non_loopback_ip();
-    if let Some(ip) = outside {
-        assert!(
-            TcpStream::connect((ip, port)).is_err(),
-            "the page is reachable on {ip}:{port} without --bind"
-        );
-    }
 }
 
-/// This machine's first address that is not loopback (to check nothing listens there).
-fn local_non_loopback_ip() -> Option<std::net::IpAddr> {
-    // the address a UDP socket would send from (no packet is sent)
-    let socket = std::net::UdpSocket::bind("0.0.0.0:0").ok()?;
-    socket.connect("192.0.2.1:9").ok()?;
-    let ip = socket.local_addr().ok()?.ip();
-    (!ip.is_loopback()).then_some(ip)
+/// The page's and the gRPC server's ports of a running `serve`.
+fn ports(server: &Server) -> (u16, u16) {
+    let (base, query) = server.url.split_once("/?").unwrap();
+    let page = base.rsplit(':').next().unwrap().parse().unwrap();
+    let grpc = query
+        .rsplit("%3A")
+        .next()
+        .and_then(|rest| rest.split('%').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no gRPC port in {}", server.url));
+    (page, grpc)
 }
 
 /// `serve` of `rrd` on free ports, with `--bind ADDR` when given.
@@ -200,6 +199,123 @@ fn serve_bound(rrd: &Path, bind: Option<&str>) -> Server {
         args.extend([std::ffi::OsStr::new("--bind"), addr.as_ref()]);
     }
     serve(&args)
+}
+
+fn reachable(ip: IpAddr, port: u16) -> bool {
+    TcpStream::connect_timeout(&SocketAddr::new(ip, port), Duration::from_secs(5)).is_ok()
+}
+
+/// Asserts that neither of a default `serve`'s ports is reachable on `ip`.
+fn assert_unreachable_on(ip: IpAddr, server: &Server) {
+    let (page, grpc) = ports(server);
+    assert!(
+        reachable(Ipv4Addr::LOCALHOST.into(), page),
+        "the page is not even on 127.0.0.1:{page}"
+    );
+    assert!(
+        !reachable(ip, page),
+        "the page is reachable on {ip}:{page} without --bind"
+    );
+    assert!(
+        !reachable(ip, grpc),
+        "the gRPC server is reachable on {ip}:{grpc} without --bind"
+    );
+}
+
+/// This machine's first address that is not loopback (to check nothing listens there).
+fn local_non_loopback_ip() -> Option<IpAddr> {
+    // the address a UDP socket would send from (no packet is sent)
+    let socket = std::net::UdpSocket::bind("0.0.0.0:0").ok()?;
+    socket.connect("192.0.2.1:9").ok()?;
+    let ip = socket.local_addr().ok()?.ip();
+    (!ip.is_loopback()).then_some(ip)
+}
+
+/// The address the namespace's veth end gets (RFC 2544's benchmarking range: nobody's network).
+const NAMESPACE_IP: Ipv4Addr = Ipv4Addr::new(198, 18, 0, 1);
+
+/// Moves the calling thread (only it: network namespaces are per thread, and the processes it
+/// starts inherit its own) into a new network namespace with loopback up and a veth pair, one end
+/// at `NAMESPACE_IP`. Err says why it could not (not root, no `ip`, no veth).
+fn enter_network_namespace_with_veth() -> Result<(), String> {
+    // SAFETY: unshare(2) takes no pointers; CLONE_NEWNET affects the calling thread alone.
+    if unsafe { libc::unshare(libc::CLONE_NEWNET) } != 0 {
+        return Err(format!(
+            "unshare(CLONE_NEWNET): {} (needs root or CAP_SYS_ADMIN)",
+            std::io::Error::last_os_error()
+        ));
+    }
+    let addr = format!("{NAMESPACE_IP}/24");
+    for args in [
+        &["link", "set", "lo", "up"][..],
+        &[
+            "link", "add", "esd0", "type", "veth", "peer", "name", "esd1",
+        ],
+        &["addr", "add", &addr, "dev", "esd0"],
+        &["link", "set", "esd0", "up"],
+        &["link", "set", "esd1", "up"],
+    ] {
+        let out = Command::new("ip")
+            .args(args)
+            .output()
+            .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+        if !out.status.success() {
+            return Err(format!(
+                "ip {}: {}",
+                args.join(" "),
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Bug caught: the page or the gRPC server listening beyond 127.0.0.1 without --bind (the
+/// room's network reaching a recording meant for this machine's browsers). Checked on an address
+/// other than loopback that surely exists — a veth interface in a network namespace of this
+/// test's own (root), where `--bind 0.0.0.0` must reach both ports (so the check can fail) and
+/// the default neither — and on this machine's own other address where it has one. What could
+/// not be checked is said in the output ("skipped ...").
+#[test]
+fn serve_is_unreachable_beyond_loopback_without_bind() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = replay_rrd(dir.path(), &["--backend", "mock"]);
+
+    let host_ip = local_non_loopback_ip();
+    match host_ip {
+        Some(ip) => {
+            assert_unreachable_on(ip, &serve_bound(&rrd, None));
+            eprintln!("checked on {ip} (this machine's address)");
+        }
+        None => eprintln!("skipped on this machine's addresses: it has none but loopback"),
+    }
+
+    // in a thread of its own: the namespace is that thread's (the test's threads keep theirs)
+    let namespace = std::thread::spawn(move || {
+        enter_network_namespace_with_veth()?;
+        let ip = IpAddr::V4(NAMESPACE_IP);
+        let open = serve_bound(&rrd, Some("0.0.0.0"));
+        let (page, grpc) = ports(&open);
+        assert!(
+            reachable(ip, page) && reachable(ip, grpc),
+            "with --bind 0.0.0.0 the page ({page}) and the gRPC server ({grpc}) should be \
+             reachable on {ip}: the namespace's address does not work, the check would prove \
+             nothing"
+        );
+        drop(open);
+        assert_unreachable_on(ip, &serve_bound(&rrd, None));
+        Ok::<(), String>(())
+    })
+    .join()
+    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    match namespace {
+        Ok(()) => eprintln!("checked on {NAMESPACE_IP} (veth in a network namespace)"),
+        Err(why) if host_ip.is_some() => eprintln!("skipped in a network namespace: {why}"),
+        Err(why) => eprintln!(
+            "skipped: NOTHING checked beyond loopback (no address here but loopback, and no \
+             network namespace: {why})"
+        ),
+    }
 }
 
 /// Bugs caught: a recording larger than a 32-bit Wasm viewer holds served anyway (the tab dies
