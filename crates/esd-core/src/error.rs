@@ -74,3 +74,19 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `impl From<LOWER> for ERROR` for each `VARIANT: LOWER`, boxing the lower crate's error into
+/// `ERROR::VARIANT` (boxed, so that a result stays small): how each crate's error wraps those of
+/// the crates below it.
+#[macro_export]
+macro_rules! boxed_from {
+    ($error:ident { $($variant:ident: $lower:ty),* $(,)? }) => {
+        $(
+            impl From<$lower> for $error {
+                fn from(e: $lower) -> Self {
+                    $error::$variant(Box::new(e))
+                }
+            }
+        )*
+    };
+}

@@ -25,11 +25,6 @@ impl Error {
         Error::Core(esd_core::Error::invalid(message))
     }
 
-    /// A broken invariant of the code itself (a bug), never of the input.
-    pub fn internal(message: impl Into<String>) -> Self {
-        Error::Core(esd_core::Error::Internal(message.into()))
-    }
-
     pub fn exit_class(&self) -> ExitClass {
         match self {
             Error::Core(e) => e.exit_class(),
@@ -45,17 +40,10 @@ impl From<image::ImageError> for Error {
     }
 }
 
-impl From<esd_recording::Error> for Error {
-    fn from(e: esd_recording::Error) -> Self {
-        Error::Recording(Box::new(e))
-    }
-}
-
-impl From<esd_synth::Error> for Error {
-    fn from(e: esd_synth::Error) -> Self {
-        Error::Synth(Box::new(e))
-    }
-}
+esd_core::boxed_from!(Error {
+    Recording: esd_recording::Error,
+    Synth: esd_synth::Error,
+});
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 

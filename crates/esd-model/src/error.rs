@@ -150,11 +150,6 @@ impl Error {
         }
     }
 
-    /// A broken invariant of the code itself (a bug), never of the input.
-    pub fn internal(message: impl Into<String>) -> Self {
-        Error::Core(esd_core::Error::Internal(message.into()))
-    }
-
     pub fn exit_class(&self) -> ExitClass {
         match self {
             Error::Core(e) => e.exit_class(),

@@ -188,6 +188,18 @@ pub struct AbFrame<'a> {
     pub delta: FrameDelta,
 }
 
+impl<'a> AbFrame<'a> {
+    /// Both runs' records of a frame, with B − A.
+    pub fn new(a: &'a FrameRecord, b: &'a FrameRecord, log_time_ns: u64) -> AbFrame<'a> {
+        AbFrame {
+            a,
+            b,
+            log_time_ns,
+            delta: FrameDelta::of(a, b),
+        }
+    }
+}
+
 fn row(clip: Option<String>, frames: &[&AbFrame<'_>]) -> AbRow {
     let with_delta: Vec<&AbFrame<'_>> = frames
         .iter()
@@ -361,12 +373,7 @@ mod tests {
         let frames: Vec<AbFrame<'_>> = a
             .iter()
             .zip(b)
-            .map(|(a, b)| AbFrame {
-                a,
-                b,
-                log_time_ns: a.frame,
-                delta: FrameDelta::of(a, b),
-            })
+            .map(|(a, b)| AbFrame::new(a, b, a.frame))
             .collect();
         compare(&frames, t, "b".into(), "b".into())
     }

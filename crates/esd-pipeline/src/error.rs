@@ -55,17 +55,10 @@ impl From<image::ImageError> for Error {
     }
 }
 
-impl From<esd_recording::Error> for Error {
-    fn from(e: esd_recording::Error) -> Self {
-        Error::Recording(Box::new(e))
-    }
-}
-
-impl From<esd_model::Error> for Error {
-    fn from(e: esd_model::Error) -> Self {
-        Error::Model(Box::new(e))
-    }
-}
+esd_core::boxed_from!(Error {
+    Recording: esd_recording::Error,
+    Model: esd_model::Error,
+});
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 

@@ -26,11 +26,6 @@ impl Error {
         Error::Core(esd_core::Error::invalid(message))
     }
 
-    /// A broken invariant of the code itself (a bug), never of the input.
-    pub fn internal(message: impl Into<String>) -> Self {
-        Error::Core(esd_core::Error::Internal(message.into()))
-    }
-
     pub fn exit_class(&self) -> ExitClass {
         match self {
             Error::Core(e) => e.exit_class(),
@@ -40,10 +35,8 @@ impl Error {
     }
 }
 
-impl From<esd_pipeline::Error> for Error {
-    fn from(e: esd_pipeline::Error) -> Self {
-        Error::Pipeline(Box::new(e))
-    }
-}
+esd_core::boxed_from!(Error {
+    Pipeline: esd_pipeline::Error,
+});
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -21,7 +21,7 @@ use esd_core::metrics::{
     ClipSummary, FrameRecord, Metric, Summary, in_table_order, paper_metrics, summarize,
     summarize_metrics, worst_k,
 };
-use esd_pipeline::compare::{AbFrame, Comparison, FrameDelta, Thresholds, compare};
+use esd_pipeline::compare::{AbFrame, Comparison, Thresholds, compare};
 use esd_pipeline::robustness::{ConditionRecords, RobustnessOptions, RobustnessTable};
 use esd_pipeline::{Episode, EventKind};
 
@@ -152,7 +152,7 @@ impl RecordingReport {
                 .frames
                 .into_iter()
                 .map(|f| f.record)
-                .filter(|r| r.trajectory.is_some() || r.confidence.is_some())
+                .filter(FrameRecord::has_metrics)
                 .map(|r| FrameRecord {
                     // the dataset does not need the ground-truth points
                     trajectory: r.trajectory.map(|t| esd_core::metrics::TrajectoryMetrics {
@@ -313,12 +313,7 @@ fn pooled_comparison(
     }
     let ab_frames: Vec<AbFrame<'_>> = frames
         .iter()
-        .map(|(a, b, t)| AbFrame {
-            a,
-            b,
-            log_time_ns: *t,
-            delta: FrameDelta::of(a, b),
-        })
+        .map(|(a, b, t)| AbFrame::new(a, b, *t))
         .collect();
     Some(compare(
         &ab_frames,

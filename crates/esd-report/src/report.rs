@@ -171,7 +171,7 @@ impl Report {
     ) -> Report {
         let with_metrics: Vec<FrameRecord> = frames
             .iter()
-            .filter(|f| f.record.trajectory.is_some() || f.record.confidence.is_some())
+            .filter(|f| f.record.has_metrics())
             .map(|f| f.record.clone())
             .collect();
         Report {
@@ -215,15 +215,7 @@ impl Report {
             .frames
             .iter()
             .zip(&b)
-            .filter_map(|(f, b)| {
-                let b = b.as_ref()?;
-                Some(AbFrame {
-                    a: &f.record,
-                    b,
-                    log_time_ns: f.log_time_ns,
-                    delta: FrameDelta::of(&f.record, b),
-                })
-            })
+            .filter_map(|(f, b)| Some(AbFrame::new(&f.record, b.as_ref()?, f.log_time_ns)))
             .collect();
         let comparison = compare(&frames, thresholds, names.0, names.1);
         self.compare = Some(comparison);
@@ -303,7 +295,7 @@ pub fn frames_csv(frames: &[FrameReport]) -> String {
     header.extend(["tip_confidence", "events"]);
     w.write_record(header).expect("writing to memory");
     let num = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
-    for f in frames.iter().filter(|f| has_metrics(&f.record)) {
+    for f in frames.iter().filter(|f| f.record.has_metrics()) {
         let events: Vec<String> = f.events.iter().map(|e| e.message.clone()).collect();
         let mut row = vec![
             f.record.frame.to_string(),
@@ -315,10 +307,6 @@ pub fn frames_csv(frames: &[FrameReport]) -> String {
         w.write_record(row).expect("writing to memory");
     }
     String::from_utf8(w.into_inner().expect("in memory")).expect("CSV of UTF-8 fields")
-}
-
-fn has_metrics(r: &FrameRecord) -> bool {
-    r.trajectory.is_some() || r.confidence.is_some()
 }
 
 fn mean(s: Option<&Summary>) -> Option<f64> {
@@ -587,7 +575,7 @@ pub fn frames_table(report: &Report) -> String {
     let mut t = TableModel::new(["frame", "clip"]);
     t.header
         .extend(in_table_order().iter().map(|m| m.header().to_string()));
-    for f in report.frames.iter().filter(|f| has_metrics(&f.record)) {
+    for f in report.frames.iter().filter(|f| f.record.has_metrics()) {
         let mut row = vec![
             f.record.frame.to_string(),
             f.record.clip.clone().unwrap_or_default(),

@@ -23,11 +23,6 @@ impl Error {
         Error::Core(esd_core::Error::invalid(message))
     }
 
-    /// A broken invariant of the code itself (a bug), never of the input.
-    pub fn internal(message: impl Into<String>) -> Self {
-        Error::Core(esd_core::Error::Internal(message.into()))
-    }
-
     pub fn exit_class(&self) -> ExitClass {
         match self {
             Error::Core(e) => e.exit_class(),
@@ -42,10 +37,8 @@ impl From<image::ImageError> for Error {
     }
 }
 
-impl From<esd_recording::Error> for Error {
-    fn from(e: esd_recording::Error) -> Self {
-        Error::Recording(Box::new(e))
-    }
-}
+esd_core::boxed_from!(Error {
+    Recording: esd_recording::Error,
+});
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

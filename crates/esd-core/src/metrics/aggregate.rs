@@ -21,6 +21,13 @@ pub struct FrameRecord {
     pub confidence: Option<ConfidenceErrors>,
 }
 
+impl FrameRecord {
+    /// Whether the frame has a metric (a ground truth to compare with).
+    pub fn has_metrics(&self) -> bool {
+        self.trajectory.is_some() || self.confidence.is_some()
+    }
+}
+
 /// Summary statistics of one metric over a set of frames.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
