@@ -46,7 +46,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     })?;
     let report = args.review.compared(
         &prepared,
-        Report::new(setup(&prepared), &totals, frames, 1, None),
+        Report::new(setup(&prepared)?, &totals, frames, 1, None),
     );
     if args.per_frame {
         println!("{}", frames_table(&report));

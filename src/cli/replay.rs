@@ -166,7 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let report = args.review.compared(
         &prepared,
         Report::new(
-            setup(&prepared),
+            setup(&prepared)?,
             &totals,
             frames,
             args.log_every,
@@ -179,7 +179,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|p| p.to_string())
         .collect();
-    let written = sink.finish(&markdown_summary(&report), &problems, &report.worst_frames)?;
+    let written = sink.finish(&report, &markdown_summary(&report), &problems)?;
     println!("{}", terminal_tables(&report));
     for path in &written {
         eprintln!("wrote {}", path.display());

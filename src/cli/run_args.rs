@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use anyhow::Context;
 use esd_core::corrupt::{Corruption, Severity};
 use esd_core::ground_truth::GtOptions;
 use esd_core::pool::default_workers;
@@ -201,14 +202,26 @@ pub fn run_with_progress(
     Ok((totals?, frames))
 }
 
-pub fn setup(prepared: &Prepared) -> RunSetup {
-    RunSetup {
+pub fn setup(prepared: &Prepared) -> anyhow::Result<RunSetup> {
+    let sha256 = |p: &Path| {
+        esd_core::digest::file_sha256_hex(p).with_context(|| format!("hashing {}", p.display()))
+    };
+    let (trajectory_file, confidence_file) = &prepared.model_files;
+    Ok(RunSetup {
         recordings: prepared
             .config
             .recordings
             .iter()
             .map(|p| p.display().to_string())
             .collect(),
+        recording_sha256: prepared
+            .config
+            .recordings
+            .iter()
+            .map(|p| sha256(p))
+            .collect::<anyhow::Result<_>>()?,
+        trajectory_model_sha256: sha256(trajectory_file)?,
+        confidence_model_sha256: sha256(confidence_file)?,
         backend: prepared.engine.name().to_string(),
         onnxruntime: prepared
             .engine
@@ -219,7 +232,7 @@ pub fn setup(prepared: &Prepared) -> RunSetup {
         confidence_model: prepared.confidence_name.clone(),
         workers: prepared.config.workers,
         intra_threads: prepared.engine.intra_threads,
-    }
+    })
 }
 
 /// Writes the report if asked, prints the problems and the final line; the exit code says

@@ -1,5 +1,6 @@
 //! `esd-replay serve` and the options `replay --serve-web` shares with it: the Rerun web viewer
-//! with `.rrd` recordings, for a room of trainees with browsers.
+//! with `.rrd` recordings, for a room of trainees with browsers, or (`--catalog DIR`) over a
+//! results folder served as a Rerun catalog.
 
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -7,7 +8,10 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use esd_rerun::serve::{ServeOptions, WebViewer, check_rrd, file_bytes, parse_memory_limit};
+use esd_rerun::catalog::CatalogServer;
+use esd_rerun::serve::{
+    ServeOptions, WebViewer, check_rrd, file_bytes, host_page, page_url, parse_memory_limit,
+};
 
 /// Where the web viewer listens.
 #[derive(clap::Args, Debug, Clone)]
@@ -40,8 +44,14 @@ impl ServeArgs {
 #[derive(clap::Args)]
 pub struct Args {
     /// The Rerun recordings to show (written by `replay`), each with its blueprint.
-    #[arg(required = true, value_name = "OUT.rrd")]
+    #[arg(required_unless_present = "catalog", value_name = "OUT.rrd")]
     recordings: Vec<PathBuf>,
+    /// Serve a results folder's `.rrd` files (`replay` outputs, what `esd-replay-ray --command
+    /// replay` leaves) as a Rerun catalog: Rerun's data server (`rerun server` of the pinned
+    /// rerun-sdk, on --grpc-port) and the web viewer pointed at it, whose Segments table lists
+    /// the procedures with their properties (mean MAE, models, worst frames...).
+    #[arg(long, value_name = "DIR", conflicts_with = "recordings")]
+    catalog: Option<PathBuf>,
     #[command(flatten)]
     serve: ServeArgs,
 }
@@ -73,8 +83,39 @@ pub fn wait_for_stop(stop: &AtomicBool) {
     }
 }
 
+/// The catalog: the data server over the folder, and the page pointed at it.
+fn catalog(folder: &std::path::Path, options: &ServeOptions) -> anyhow::Result<ExitCode> {
+    let dataset = folder
+        .canonicalize()
+        .ok()
+        .and_then(|p| {
+            p.file_name()
+                .map(|n| esd_core::file_name::slug(&n.to_string_lossy()))
+        })
+        .unwrap_or_else(|| "results".into());
+    let server = CatalogServer::start(folder, &dataset, options.bind_ip, options.grpc_port)?;
+    let page = host_page(options)?;
+    eprintln!(
+        "catalog {} of {} (dataset {dataset:?}, server pid {}) on {}",
+        server.url(),
+        folder.display(),
+        server.pid(),
+        options.bind_ip
+    );
+    println!("{}", page_url(&page, server.url()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    wait_for_stop(&stop);
+    drop(server);
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let options = args.serve.options();
+    if let Some(folder) = &args.catalog {
+        return catalog(folder, &options);
+    }
     let bytes = file_bytes(&args.recordings)?;
     let names: Vec<String> = args
         .recordings

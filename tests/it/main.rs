@@ -6,6 +6,7 @@ mod common;
 
 mod backends;
 mod bad_input;
+mod catalog;
 mod clip;
 mod dataset;
 mod distributed;
@@ -17,6 +18,7 @@ mod interop;
 mod layouts;
 mod merge;
 mod model;
+mod panels;
 mod replay;
 mod review;
 mod serve;

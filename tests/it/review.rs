@@ -617,7 +617,7 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
         .iter()
         .map(|v| v[0].as_str().unwrap_or_default().to_string())
         .collect();
-    for view in ["Endoscope (A)", "Endoscope (B)", "A/B delta (B − A)"] {
+    for view in ["Endoscope (A)", "Endoscope (B)", "A/B Δ B − A (0..255)"] {
         assert!(views.iter().any(|v| v == view), "{view} not in {views:?}");
     }
 }

@@ -8,6 +8,7 @@ pub mod atomic;
 pub mod colormap;
 pub mod corrupt;
 pub mod cpu_clock;
+pub mod digest;
 pub mod error;
 pub mod file_name;
 pub mod ground_truth;

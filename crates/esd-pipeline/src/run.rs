@@ -72,6 +72,8 @@ pub struct Prepared {
     pub trajectory_card: esd_model::card::TrajectoryCard,
     /// The confidence model's card (what `eval --dump-inputs` normalises with).
     pub confidence_card: esd_model::card::ConfidenceCard,
+    /// The model files (trajectory, confidence) the cards load.
+    pub model_files: (PathBuf, PathBuf),
 }
 
 /// What a run did.
@@ -91,9 +93,19 @@ pub struct RunTotals {
     pub process_cpu_ns: u64,
     pub problems: ProblemLog,
     pub interrupted: bool,
+    /// The first frame's size, `[width, height]` pixels.
+    pub frame_px: Option<[u32; 2]>,
+    /// The log times of the first and the last frame, ns.
+    pub span_ns: Option<(u64, u64)>,
 }
 
 impl RunTotals {
+    /// Recorded time from the first frame to the last, seconds (0 for one frame or none).
+    pub fn duration_s(&self) -> f64 {
+        self.span_ns
+            .map_or(0.0, |(a, b)| b.saturating_sub(a) as f64 / 1e9)
+    }
+
     pub fn frames_per_s(&self) -> f64 {
         self.frames as f64 / self.elapsed.as_secs_f64().max(1e-9)
     }
@@ -114,6 +126,10 @@ impl Prepared {
         let trajectory_name = name(&models.trajectory_card.name, &models.trajectory);
         let confidence_name = name(&models.confidence_card.name, &models.confidence);
         let trajectory_card = models.trajectory_card.clone();
+        let model_files = (
+            models.trajectory.path.clone(),
+            models.confidence.path.clone(),
+        );
         let confidence_card = models.confidence_card.clone();
         let mut all = vec![models];
         for _ in 1..config.workers.max(1) {
@@ -147,6 +163,7 @@ impl Prepared {
             compare_names,
             trajectory_card,
             confidence_card,
+            model_files,
             trajectory_name,
             confidence_name,
             config,
@@ -335,6 +352,11 @@ impl RunTotals {
             *self.events.entry(e.kind).or_insert(0) += 1;
         }
         self.stages.add(&result.times);
+        if self.frame_px.is_none() && result.width > 0 && result.height > 0 {
+            self.frame_px = Some([result.width, result.height]);
+        }
+        let t = result.log_time_ns;
+        self.span_ns = Some(self.span_ns.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
     }
 
     pub fn finish(&mut self, outcome: RunOutcome) {

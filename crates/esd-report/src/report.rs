@@ -109,8 +109,13 @@ pub struct RunSetup {
     pub backend: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub onnxruntime: Option<String>,
+    /// Each recording's SHA-256, in the order of `recordings`.
+    pub recording_sha256: Vec<String>,
     pub trajectory_model: String,
     pub confidence_model: String,
+    /// The model files' SHA-256 (the ONNX files the cards load).
+    pub trajectory_model_sha256: String,
+    pub confidence_model_sha256: String,
     pub workers: usize,
     pub intra_threads: usize,
 }
@@ -129,6 +134,10 @@ pub struct Report {
     pub frames_failed: u64,
     /// Frames with a ground truth.
     pub frames_annotated: u64,
+    /// The first frame's size, `[width, height]` pixels.
+    pub frame_px: Option<[u32; 2]>,
+    /// Recorded time from the first frame to the last, seconds.
+    pub duration_s: f64,
     /// Frames written to the recording (`--log-every`), when there is one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub logged_frames: Option<u64>,
@@ -182,6 +191,8 @@ impl Report {
             frames_total: totals.frames,
             frames_failed: totals.failed,
             frames_annotated: totals.annotated,
+            frame_px: totals.frame_px,
+            duration_s: totals.duration_s(),
             logged_frames,
             log_every,
             elapsed_s: totals.elapsed.as_secs_f64(),
@@ -767,10 +778,13 @@ mod tests {
         ];
         let setup = RunSetup {
             recordings: vec!["r.mcap".into()],
+            recording_sha256: vec!["0".repeat(64)],
             backend: "mock".into(),
             onnxruntime: None,
             trajectory_model: "t".into(),
             confidence_model: "c".into(),
+            trajectory_model_sha256: "1".repeat(64),
+            confidence_model_sha256: "2".repeat(64),
             workers: 1,
             intra_threads: 1,
         };

@@ -1,25 +1,173 @@
-//! The layouts the recordings open on: the replay's (endoscope view with overlays, kinematics,
-//! the model inputs when logged, error curves, events, worst frames, episode curves and summary) and the robustness
-//! recording's (one tab per corruption, one view per severity).
+//! The layouts the recordings open on — the replay's (endoscope view with overlays, kinematics one
+//! plot per arm and unit, the model inputs when logged, the error curves one unit per plot, events,
+//! worst frames, episode curves and summary) and the robustness recording's (one tab per
+//! corruption, one view per severity) — and how a layout is sent: its image views framed to the
+//! frame (docs/design.md#rerun-layout).
 
 use crate::sdk::blueprint::{
-    Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextDocumentView, TextLogView,
-    TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs,
+    TextDocumentView, TextLogView, TimeSeriesView, Vertical,
 };
+use crate::sdk::external::re_log_types::BlueprintActivationCommand;
+use crate::sdk::log::LogMsg;
+use crate::sdk::{ApplicationId, EntityPath, RecordingStream, RecordingStreamBuilder};
 
-use super::layout;
+use super::layout::{self, Curve, JointGroup};
+use super::rerun_err;
+use crate::error::Result;
 use esd_core::corrupt::{Corruption, Severity};
-use esd_core::metrics::Metric;
+use esd_core::metrics::ab_metrics;
 
-/// A view's content: the curve of `metric` (one the metric table gives a curve).
-fn curve(metric: Metric) -> String {
-    format!("/{}", layout::metric_path(metric).unwrap_or_default())
+/// A layout and its image views, whose bounds are set to the frame once its size is known (the
+/// Rust blueprint API has no visual-bounds setter: [`Layout::send`] logs each view's
+/// `VisualBounds2D` property into the blueprint itself).
+pub struct Layout {
+    blueprint: Blueprint,
+    /// Blueprint paths (`view/<id>`) of the views framed to the frame.
+    framed: Vec<EntityPath>,
+}
+
+impl Layout {
+    /// Whether the layout waits for the frame size before it is sent.
+    pub fn has_framed_views(&self) -> bool {
+        !self.framed.is_empty()
+    }
+
+    /// Sends the layout to `rec` (active and the application's default), its image views
+    /// showing `[0, width] x [0, height]` when `frame_px` is given.
+    pub fn send(&self, rec: &RecordingStream, frame_px: Option<[u32; 2]>) -> Result<()> {
+        let app: ApplicationId = rec
+            .store_info()
+            .map_or_else(|| "esd-replay".into(), |i| i.application_id().clone());
+        // The blueprint's own messages, as the SDK writes them, caught in memory.
+        let (scratch, storage) = RecordingStreamBuilder::new(app.clone())
+            .memory()
+            .map_err(rerun_err)?;
+        let activation = BlueprintActivation {
+            make_active: true,
+            make_default: true,
+        };
+        self.blueprint
+            .send(&scratch, activation)
+            .map_err(rerun_err)?;
+        scratch.flush_blocking().map_err(rerun_err)?;
+        let msgs = storage.take();
+        let Some(command) = msgs.iter().find_map(|m| match m {
+            LogMsg::BlueprintActivationCommand(c) => Some(c.clone()),
+            _ => None,
+        }) else {
+            return Err(rerun_err("the blueprint was not written"));
+        };
+        let mut blueprint: Vec<LogMsg> = msgs
+            .into_iter()
+            .filter(|m| {
+                m.store_id() == &command.blueprint_id
+                    && !matches!(m, LogMsg::BlueprintActivationCommand(_))
+            })
+            .collect();
+        if let Some([width, height]) = frame_px {
+            blueprint.extend(self.bounds_msgs(app, &command, width, height)?);
+        }
+        rec.send_blueprint(blueprint, command);
+        Ok(())
+    }
+
+    /// Each framed view's `VisualBounds2D` property, as messages of the blueprint `command` names.
+    fn bounds_msgs(
+        &self,
+        app: ApplicationId,
+        command: &BlueprintActivationCommand,
+        width: u32,
+        height: u32,
+    ) -> Result<Vec<LogMsg>> {
+        use crate::sdk::blueprint_archetypes::VisualBounds2D;
+        use crate::sdk::datatypes::{Range1D, Range2D};
+        let (props, storage) = RecordingStreamBuilder::new(app)
+            .blueprint()
+            .memory()
+            .map_err(rerun_err)?;
+        props.set_time_sequence("blueprint", 0);
+        let bounds = VisualBounds2D::new(Range2D {
+            x_range: Range1D([0.0, f64::from(width)]),
+            y_range: Range1D([0.0, f64::from(height)]),
+        });
+        for view in &self.framed {
+            props
+                .log(view.join(&EntityPath::from("VisualBounds2D")), &bounds)
+                .map_err(rerun_err)?;
+        }
+        props.flush_blocking().map_err(rerun_err)?;
+        Ok(storage
+            .take()
+            .into_iter()
+            .filter_map(|mut m| {
+                matches!(m, LogMsg::ArrowMsg(..)).then(|| {
+                    m.set_store_id(command.blueprint_id.clone());
+                    m
+                })
+            })
+            .collect())
+    }
+}
+
+/// Collects the blueprint paths of the image views framed to the frame.
+#[derive(Default)]
+struct Framed(Vec<EntityPath>);
+
+impl Framed {
+    /// `view` as a container entry, its path kept.
+    fn view(&mut self, view: Spatial2DView) -> ContainerLike {
+        let entry: ContainerLike = view.into();
+        if let ContainerLike::View(v) = &entry {
+            self.0.push(v.blueprint_path());
+        }
+        entry
+    }
+}
+
+/// A time-series view of `curves`, titled by their panel (which names the unit).
+fn plot(title: &str, curves: &[&Curve]) -> ContainerLike {
+    TimeSeriesView::new(title)
+        .with_contents(curves.iter().map(|c| format!("/{}", c.path)))
+        .into()
+}
+
+/// One plot per panel of `curves`, in the order the panels first appear.
+fn plots(curves: &[Curve]) -> Vec<ContainerLike> {
+    let mut panels: Vec<&str> = Vec::new();
+    for c in curves {
+        if !panels.contains(&c.panel.as_str()) {
+            panels.push(&c.panel);
+        }
+    }
+    panels
+        .into_iter()
+        .map(|p| {
+            let of: Vec<&Curve> = curves.iter().filter(|c| c.panel == p).collect();
+            plot(p, &of)
+        })
+        .collect()
+}
+
+/// The kinematics: one plot per arm and unit (joint angles, insertion, gripper).
+fn kinematics() -> ContainerLike {
+    let views = ["left", "right"].into_iter().flat_map(|side| {
+        JointGroup::ALL.into_iter().map(move |g| {
+            TimeSeriesView::new(g.title(side))
+                .with_origin(layout::joint_group(side, g))
+                .into()
+        })
+    });
+    Grid::new(views)
+        .with_grid_columns(JointGroup::ALL.len() as u32)
+        .into()
 }
 
 /// The replay's layout: the endoscope view with its overlays and the kinematics on the left (and,
-/// with `inputs_frames` = the trajectory card's frame count, the model inputs); the error curves
-/// and the event log (with the summary) on the right.
-pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Blueprint {
+/// with `inputs_frames` = the trajectory card's frame count, the model inputs); the error curves,
+/// one plot per unit, and the event log (with the summary) on the right.
+pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Layout {
+    let mut framed = Framed::default();
     let endoscope: ContainerLike = if compare {
         // A's view and B's view of the same frame, ground truth, margin and tips.
         let all = format!("+ /{}/**", layout::ENDOSCOPE);
@@ -33,19 +181,10 @@ pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Blueprint {
                 format!("- /{}/**", layout::TRAJECTORY_PREDICTED),
                 format!("- /{}/**", layout::CONFIDENCE_PREDICTED),
             ]);
-        Horizontal::new([a.into(), b.into()]).into()
+        Horizontal::new([framed.view(a), framed.view(b)]).into()
     } else {
-        Spatial2DView::new("Endoscope")
-            .with_origin(layout::ENDOSCOPE)
-            .into()
+        framed.view(Spatial2DView::new("Endoscope").with_origin(layout::ENDOSCOPE))
     };
-    let kinematics = TimeSeriesView::new("Kinematics").with_origin(layout::KINEMATICS);
-    let trajectory =
-        TimeSeriesView::new("Trajectory error (px)").with_origin(layout::METRICS_TRAJECTORY);
-    let mae = TimeSeriesView::new("Confidence MAE")
-        .with_contents([curve(Metric::Mae), curve(Metric::Mse)]);
-    let unit = TimeSeriesView::new("IoU, knife-tip confidence (0..1)")
-        .with_contents([curve(Metric::Iou), format!("/{}", layout::TIP_CONFIDENCE)]);
     let log = Tabs::new([
         TextLogView::new("Events")
             .with_origin(layout::EVENTS)
@@ -68,29 +207,34 @@ pub fn replay(inputs_frames: Option<usize>, compare: bool) -> Blueprint {
                     .chain([layout::INPUT_CONFIDENCE.to_string()])
                     .map(|origin| input_view(&origin)),
             );
-            Vertical::new([endoscope, inputs.into(), kinematics.into()])
-                .with_row_shares([3.0, 1.0, 1.0])
+            Vertical::new([endoscope, inputs.into(), kinematics()]).with_row_shares([3.0, 1.0, 1.5])
         }
-        None => Vertical::new([endoscope, kinematics.into()]).with_row_shares([3.0, 1.0]),
+        None => Vertical::new([endoscope, kinematics()]).with_row_shares([3.0, 1.5]),
     };
-    let mut right: Vec<ContainerLike> = vec![trajectory.into(), mae.into(), unit.into()];
-    let mut shares = vec![1.0, 1.0, 1.0];
+    let mut right = plots(&layout::curves());
+    let mut shares = vec![1.0; right.len()];
     if compare {
-        right.push(
-            TimeSeriesView::new("A/B delta (B − A)")
-                .with_origin(layout::DELTA)
-                .into(),
-        );
+        let deltas: Vec<Curve> = ab_metrics()
+            .iter()
+            .map(|&m| layout::delta_curve(m))
+            .collect();
+        right.push(Tabs::new(plots(&deltas)).into());
         shares.push(1.0);
     }
     right.push(log.into());
     shares.push(1.2);
     let right = Vertical::new(right).with_row_shares(shares);
-    Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
-        .with_auto_views(false)
+    Layout {
+        blueprint: Blueprint::new(
+            Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]),
+        )
+        .with_auto_views(false),
+        framed: framed.0,
+    }
 }
 
-/// A model input's view, named by its path below `inputs/`.
+/// A model input's view, named by its path below `inputs/` (at the model's resolution: not
+/// framed to the frame).
 fn input_view(origin: &str) -> ContainerLike {
     let name = origin
         .strip_prefix(layout::INPUTS)
@@ -100,21 +244,29 @@ fn input_view(origin: &str) -> ContainerLike {
 
 /// The robustness recording's layout: the clean frames beside the MAE-by-severity curves, then
 /// one tab per corruption with one view per severity.
-pub fn robustness(corruptions: &[Corruption], severities: &[Severity]) -> Blueprint {
-    let curves = TimeSeriesView::new("MAE by severity").with_origin(layout::ROBUSTNESS_MAE);
+pub fn robustness(corruptions: &[Corruption], severities: &[Severity]) -> Layout {
+    let mut framed = Framed::default();
+    let curves =
+        TimeSeriesView::new("MAE by severity (0..255)").with_origin(layout::ROBUSTNESS_MAE);
     let clean = Horizontal::new([
-        Spatial2DView::new("clean")
-            .with_origin(layout::condition(None))
-            .into(),
+        framed.view(Spatial2DView::new("clean").with_origin(layout::condition(None))),
         curves.into(),
     ]);
-    let tabs = std::iter::once(clean.into()).chain(corruptions.iter().map(|c| {
-        Grid::new(severities.iter().map(|s| {
-            Spatial2DView::new(format!("{} {}", c.name(), s.get()))
-                .with_origin(layout::condition(Some((*c, *s))))
-                .into()
-        }))
-        .into()
-    }));
-    Blueprint::new(Tabs::new(tabs)).with_auto_views(false)
+    let mut tabs = vec![clean.into()];
+    for c in corruptions {
+        let views: Vec<ContainerLike> = severities
+            .iter()
+            .map(|s| {
+                framed.view(
+                    Spatial2DView::new(format!("{} {}", c.name(), s.get()))
+                        .with_origin(layout::condition(Some((*c, *s)))),
+                )
+            })
+            .collect();
+        tabs.push(Grid::new(views).into());
+    }
+    Layout {
+        blueprint: Blueprint::new(Tabs::new(tabs)).with_auto_views(false),
+        framed: framed.0,
+    }
 }

@@ -5,10 +5,10 @@ use std::net::{TcpStream, ToSocketAddrs};
 use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::sdk::blueprint::Blueprint;
 use crate::sdk::log::ChunkBatcherConfig;
 use crate::sdk::{RecordingStream, RecordingStreamBuilder};
 
+use super::blueprint::Layout;
 use super::rerun_err;
 use crate::error::{Error, Result};
 use esd_core::atomic::AtomicFile;
@@ -44,18 +44,20 @@ pub(super) struct Stream {
     file: Option<AtomicFile>,
     /// The viewer's URL when the stream goes to a running viewer (flushes then time out).
     viewer: Option<String>,
+    /// The layout, until the first frame says the size its image views are framed to.
+    layout: Option<Layout>,
 }
 
 impl Stream {
+    /// Opens the stream; its `layout` is sent now, or, when it frames views to the frame, at
+    /// the first [`Stream::frame_size`] (or at the end, unframed, if no frame came).
     pub fn open(
         application_id: &'static str,
         name: &str,
-        blueprint: Blueprint,
+        layout: Layout,
         destination: &Destination,
     ) -> Result<Stream> {
-        let builder = RecordingStreamBuilder::new(application_id)
-            .recording_name(name.to_owned())
-            .with_blueprint(blueprint);
+        let builder = RecordingStreamBuilder::new(application_id).recording_name(name.to_owned());
         let (rec, file) = match destination {
             Destination::File(path) => {
                 let file = AtomicFile::create(path)?;
@@ -78,7 +80,32 @@ impl Stream {
             Destination::Connect(url) => Some(url.clone()),
             _ => None,
         };
-        Ok(Stream { rec, file, viewer })
+        let mut stream = Stream {
+            rec,
+            file,
+            viewer,
+            layout: Some(layout),
+        };
+        if !stream.layout.as_ref().is_some_and(Layout::has_framed_views) {
+            stream.send_layout(None)?;
+        }
+        Ok(stream)
+    }
+
+    /// A frame of `[width, height]` pixels is logged: the layout, if not sent yet, goes with its
+    /// image views framed to it.
+    pub fn frame_size(&mut self, frame_px: [u32; 2]) -> Result<()> {
+        if frame_px[0] == 0 || frame_px[1] == 0 {
+            return Ok(());
+        }
+        self.send_layout(Some(frame_px))
+    }
+
+    fn send_layout(&mut self, frame_px: Option<[u32; 2]>) -> Result<()> {
+        match self.layout.take() {
+            Some(layout) => layout.send(&self.rec, frame_px),
+            None => Ok(()),
+        }
     }
 
     /// Waits until everything logged so far is written (a file) or received (a viewer: within
@@ -94,7 +121,8 @@ impl Stream {
     }
 
     /// Flushes, closes and (for a file) renames into place; the file written, if any.
-    pub fn finish(self) -> Result<Option<PathBuf>> {
+    pub fn finish(mut self) -> Result<Option<PathBuf>> {
+        self.send_layout(None)?;
         self.flush()?;
         drop(self.rec);
         match self.file {

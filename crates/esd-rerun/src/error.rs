@@ -24,6 +24,10 @@ pub enum Error {
     /// A running viewer (`--connect`) that cannot be reached, or stopped taking the recording.
     #[error("{0}")]
     Viewer(String),
+    /// A program this needs (Rerun's `rerun` for the catalog server) is missing, of another
+    /// version, or stopped: the message says what to install.
+    #[error("{0}")]
+    Program(String),
     /// An `.rrd` file that cannot be read as one (damaged, cut short, empty).
     #[error("Rerun: {0}")]
     BadRrd(String),
@@ -43,7 +47,9 @@ impl Error {
             Error::Core(e) => e.exit_class(),
             Error::Recording(e) => e.exit_class(),
             Error::Pipeline(e) => e.exit_class(),
-            Error::Rerun(_) | Error::Listen(_) | Error::Viewer(_) => ExitClass::Environment,
+            Error::Rerun(_) | Error::Listen(_) | Error::Viewer(_) | Error::Program(_) => {
+                ExitClass::Environment
+            }
             Error::BadRrd(_) => ExitClass::Data,
         }
     }

@@ -5,7 +5,7 @@
 use crate::sdk::{EntityPath, EntityPathPart};
 
 use esd_core::corrupt::{Corruption, Severity};
-use esd_core::metrics::Metric;
+use esd_core::metrics::{Metric, UNIT_INTERVAL_PANEL};
 
 pub const ENDOSCOPE: &str = "endoscope";
 pub const IMAGE: &str = "endoscope/image";
@@ -40,12 +40,14 @@ pub fn episodes(kind: esd_pipeline::EventKind) -> String {
     format!("{EPISODES}/{}", <&str>::from(kind))
 }
 
-/// A curve of the recording: its path, its series name and colour.
+/// A curve of the recording: its path, its series name and colour, and the plot it is drawn in
+/// (one plot per unit; the title names the unit).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Curve {
     pub path: String,
     pub name: String,
     pub rgb: [u8; 3],
+    pub panel: String,
 }
 
 /// A metric's per-frame curve (the metric table's `series`); `None` for a metric without one.
@@ -62,12 +64,14 @@ pub fn curves() -> Vec<Curve> {
                 path: s.path.to_string(),
                 name: s.name.to_string(),
                 rgb: m.spec().rgb,
+                panel: s.panel.to_string(),
             })
         })
         .chain(std::iter::once(Curve {
             path: TIP_CONFIDENCE.to_string(),
             name: "knife-tip confidence".to_string(),
             rgb: [220, 60, 160],
+            panel: UNIT_INTERVAL_PANEL.to_string(),
         }))
         .collect()
 }
@@ -75,11 +79,13 @@ pub fn curves() -> Vec<Curve> {
 /// The A/B delta curves (B − A), `metrics/delta/<key>`, one per A/B metric of the table.
 pub const DELTA: &str = "metrics/delta";
 
+/// A metric's delta curve, in the delta plot of its unit.
 pub fn delta_curve(metric: Metric) -> Curve {
     Curve {
         path: format!("{DELTA}/{}", metric.name()),
         name: format!("Δ{} B−A", metric.header()),
         rgb: metric.spec().rgb,
+        panel: format!("A/B Δ B − A ({})", metric.spec().unit),
     }
 }
 
@@ -104,14 +110,68 @@ pub fn trajectory_inputs(frames: usize) -> Vec<String> {
         .collect()
 }
 
-/// `kinematics/<side>/<joint>`: the joint's name as one path part, escaped by Rerun (a `/` or
-/// a space in a name stays in the name instead of making another level).
-pub fn joint(side: &str, name: &str) -> EntityPath {
+/// The plot a joint is drawn in, one per unit: `sensor_msgs/JointState` carries no unit, so it
+/// is told by the joint's name (docs/design.md#rerun-layout): a name with `insert` is the
+/// prismatic insertion (metres), with `grip` or `jaw` the gripper's opening (radians), any other
+/// a joint angle (radians).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointGroup {
+    Angles,
+    Insertion,
+    Gripper,
+}
+
+impl JointGroup {
+    pub const ALL: [JointGroup; 3] = [
+        JointGroup::Angles,
+        JointGroup::Insertion,
+        JointGroup::Gripper,
+    ];
+
+    pub fn of(joint: &str) -> JointGroup {
+        let name = joint.to_lowercase();
+        if name.contains("insert") {
+            JointGroup::Insertion
+        } else if name.contains("grip") || name.contains("jaw") {
+            JointGroup::Gripper
+        } else {
+            JointGroup::Angles
+        }
+    }
+
+    /// Its path part below `kinematics/<side>`.
+    pub fn part(self) -> &'static str {
+        match self {
+            JointGroup::Angles => "angles",
+            JointGroup::Insertion => "insertion",
+            JointGroup::Gripper => "gripper",
+        }
+    }
+
+    /// Its plot's title for one arm, with the unit.
+    pub fn title(self, side: &str) -> String {
+        let what = match self {
+            JointGroup::Angles => "angles (rad)",
+            JointGroup::Insertion => "insertion (m)",
+            JointGroup::Gripper => "gripper (rad)",
+        };
+        format!("{side}: {what}")
+    }
+}
+
+/// `kinematics/<side>/<group>`: one arm's joints of one unit.
+pub fn joint_group(side: &str, group: JointGroup) -> EntityPath {
     EntityPath::new(vec![
         EntityPathPart::new(KINEMATICS),
         EntityPathPart::new(side),
-        EntityPathPart::new(name),
+        EntityPathPart::new(group.part()),
     ])
+}
+
+/// `kinematics/<side>/<group>/<joint>`: the joint's name as one path part, escaped by Rerun (a `/`
+/// or a space in a name stays in the name instead of making another level).
+pub fn joint(side: &str, name: &str) -> EntityPath {
+    joint_group(side, JointGroup::of(name)).join(&EntityPath::new(vec![EntityPathPart::new(name)]))
 }
 
 /// The MAE-by-severity curves of the robustness recording.
@@ -175,11 +235,23 @@ mod tests {
     #[test]
     fn a_joint_name_is_one_escaped_path_part() {
         let p = joint("left", "wrist pitch/2");
-        assert_eq!(p.len(), 3);
-        assert_eq!(p.to_string(), r"/kinematics/left/wrist\ pitch\/2");
+        assert_eq!(p.len(), 4);
+        assert_eq!(p.to_string(), r"/kinematics/left/angles/wrist\ pitch\/2");
         assert_eq!(
             joint("right", "right_yaw").to_string(),
-            "/kinematics/right/right_yaw"
+            "/kinematics/right/angles/right_yaw"
         );
+    }
+
+    #[test]
+    fn joints_are_plotted_by_unit() {
+        // The bug: radians and metres of both arms shared one axis, the insertion flat at 0.
+        assert_eq!(
+            joint("left", "left_insertion").to_string(),
+            "/kinematics/left/insertion/left_insertion"
+        );
+        assert_eq!(JointGroup::of("Gripper"), JointGroup::Gripper);
+        assert_eq!(JointGroup::of("jaw_2"), JointGroup::Gripper);
+        assert_eq!(JointGroup::of("left_pitch"), JointGroup::Angles);
     }
 }

@@ -4,10 +4,13 @@
 //! views on the `worst` timeline (`worst`), and the robustness recording.
 
 mod blueprint;
+#[cfg(feature = "web")]
+pub mod catalog;
 mod destination;
 mod entities;
 pub mod error;
 pub mod layout;
+mod properties;
 mod robustness;
 mod sdk;
 #[cfg(feature = "web")]

@@ -44,6 +44,7 @@ impl RobustnessRecording {
     /// One frame under one condition (its frame re-encoded by the workers, if kept).
     pub fn log(&mut self, c: ConditionFrame) -> Result<()> {
         let r = &c.result;
+        self.stream.frame_size([r.width, r.height])?;
         let rec = &self.stream.rec;
         rec.set_time_sequence("frame", r.record.frame as i64);
         rec.set_timestamp_nanos_since_epoch("capture_time", r.log_time_ns as i64);

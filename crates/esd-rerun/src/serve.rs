@@ -125,16 +125,7 @@ impl WebViewer {
         } else {
             options.bind_ip
         };
-        let web = sdk::serve_web_viewer(WebViewerConfig {
-            bind_ip: options.bind_ip.to_string(),
-            web_port: options.web_port.into(),
-            connect_to: Vec::new(),
-            open_browser: false,
-            ..Default::default()
-        })
-        .map_err(|e| Error::Listen(format!("--port {}: {e}", options.web_port)))?;
-        // (`http://127.0.0.1:PORT` for all interfaces; the port the system picked for port 0)
-        let page = web.server_url();
+        let page = host_page(options)?;
         let web_port = page.rsplit(':').next().unwrap_or_default();
         let server_options = ServerOptions {
             playback_behavior: PlaybackBehavior::OldestFirst,
@@ -157,15 +148,11 @@ impl WebViewer {
             "rerun+http://{}/proxy",
             SocketAddr::new(host, options.grpc_port)
         );
-        let viewer_url = format!(
-            "{page}/?url={}",
-            percent_encoding::utf8_percent_encode(&grpc_url, percent_encoding::NON_ALPHANUMERIC)
-        );
+        let viewer_url = page_url(&page, &grpc_url);
         let listening = format!(
             "{} (the page and its Wasm at {page}, the data over gRPC on port {})",
             options.bind_ip, options.grpc_port
         );
-        web.detach();
         Ok(WebViewer {
             grpc,
             grpc_url,
@@ -210,6 +197,31 @@ impl WebViewer {
             .map_err(|e| Error::Rerun(format!("{}: {e}", path.display())))?;
         Ok(messages)
     }
+}
+
+/// Hosts the viewer's page and Wasm over HTTP (until the process ends) on `options`' address and
+/// web port; the page's base URL (`http://127.0.0.1:PORT` for all interfaces, with the port the
+/// system picked for port 0).
+pub fn host_page(options: &ServeOptions) -> Result<String> {
+    let web = sdk::serve_web_viewer(WebViewerConfig {
+        bind_ip: options.bind_ip.to_string(),
+        web_port: options.web_port.into(),
+        connect_to: Vec::new(),
+        open_browser: false,
+        ..Default::default()
+    })
+    .map_err(|e| Error::Listen(format!("--port {}: {e}", options.web_port)))?;
+    let page = web.server_url();
+    web.detach();
+    Ok(page)
+}
+
+/// The page pointed at `url` (a gRPC proxy or a catalog server).
+pub fn page_url(page: &str, url: &str) -> String {
+    format!(
+        "{page}/?url={}",
+        percent_encoding::utf8_percent_encode(url, percent_encoding::NON_ALPHANUMERIC)
+    )
 }
 
 /// The size of files on disk, refused when one is missing, a folder or empty.

@@ -14,12 +14,12 @@ use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
 use super::video::{SegmentVideo, VideoOutput};
 use super::worst::WorstViews;
-use super::{blueprint, rerun_err};
+use super::{blueprint, properties, rerun_err};
 use crate::error::{Error, Result};
 use esd_core::file_name;
 use esd_core::metrics::{Metric, ab_metrics};
 use esd_pipeline::{DEFAULT_EPISODE_GAP_S, EpisodeTracker, FrameResult};
-use esd_report::report::{self, WorstAt};
+use esd_report::report::{self, Report, WorstAt};
 
 /// How `--split` cuts a run into several recordings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -349,6 +349,7 @@ impl RerunSink {
         };
         // Backpressure: the SDK queues up to 1024 chunks for its writer thread; waiting for it
         // now and then keeps memory flat however long the recording is.
+        self.current.stream.frame_size([r.width, r.height])?;
         let flush = if views {
             let Segment { stream, shown, .. } = &mut self.current;
             log_views(
@@ -425,12 +426,20 @@ impl RerunSink {
     /// Logs the recording's problems, the episodes still open, the worst frames (their rows, and
     /// their views on the `worst` timeline), the run's summary (static), and closes every
     /// stream. Returns the files written.
+    /// Ends the run: the problems, the episodes still open, the worst frames, the summary and
+    /// (on the recording, or with `--split` on the index: the whole run's numbers) the report's
+    /// properties; then every stream is closed.
     pub fn finish(
         mut self,
+        report: &Report,
         summary_markdown: &str,
         problems: &[String],
-        worst: &BTreeMap<Metric, Vec<WorstAt>>,
     ) -> Result<Vec<PathBuf>> {
+        let worst = &report.worst_frames;
+        properties::send(
+            &self.index.as_ref().unwrap_or(&self.current.stream).rec,
+            report,
+        )?;
         let open = self.episodes.finish();
         for s in self.streams() {
             for p in problems {

@@ -16,8 +16,8 @@ pub use aggregate::{
 };
 pub use confidence::{ConfidenceErrors, IOU_THRESHOLD, confidence_errors};
 pub use table::{
-    Better, METRICS, Metric, MetricSpec, Series, UnknownMetric, ab_metrics, in_table_order,
-    paper_metrics, table_json,
+    Better, METRICS, Metric, MetricSpec, Series, UNIT_INTERVAL_PANEL, UnknownMetric, ab_metrics,
+    in_table_order, paper_metrics, table_json,
 };
 pub use trajectory::{
     MODEL_FRAME, PAPER_POINTS, TrajectoryErrors, TrajectoryMetrics, resample_by_arc_length,

@@ -25,7 +25,13 @@ pub struct Series {
     pub path: &'static str,
     /// The series' name in the viewer.
     pub name: &'static str,
+    /// The title of the plot it is drawn in (one plot per unit, the title names it).
+    pub panel: &'static str,
 }
+
+/// The plot of the 0..1 curves (the margin IoU and the knife-tip confidence, which is no metric of
+/// the table but shares the unit).
+pub const UNIT_INTERVAL_PANEL: &str = "Margin IoU, knife-tip confidence (0..1)";
 
 /// One row of the metric table.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -79,8 +85,8 @@ macro_rules! metric_table {
     };
 }
 
-const fn series(path: &'static str, name: &'static str) -> Option<Series> {
-    Some(Series { path, name })
+const fn series(path: &'static str, name: &'static str, panel: &'static str) -> Option<Series> {
+    Some(Series { path, name, panel })
 }
 
 metric_table! {
@@ -89,7 +95,7 @@ metric_table! {
         frame_path: &["trajectory", "image_px", "ade"],
         csv_column: "ade_px", header: "ADE (px)", unit: "px", better: Better::Lower,
         paper: false, ab: false, rank: 6,
-        series: series("metrics/trajectory/ade", "ADE (px)"), rgb: [230, 80, 60],
+        series: series("metrics/trajectory/ade", "ADE (px)", "Trajectory error (px)"), rgb: [230, 80, 60],
         value: |r| r.trajectory.as_ref().map(|t| t.image_px.ade),
     }
     /// FDE in image pixels.
@@ -97,7 +103,7 @@ metric_table! {
         frame_path: &["trajectory", "image_px", "fde"],
         csv_column: "fde_px", header: "FDE (px)", unit: "px", better: Better::Lower,
         paper: false, ab: false, rank: 7,
-        series: series("metrics/trajectory/fde", "FDE (px)"), rgb: [240, 170, 40],
+        series: series("metrics/trajectory/fde", "FDE (px)", "Trajectory error (px)"), rgb: [240, 170, 40],
         value: |r| r.trajectory.as_ref().map(|t| t.image_px.fde),
     }
     /// Discrete Fréchet distance in image pixels.
@@ -105,7 +111,7 @@ metric_table! {
         frame_path: &["trajectory", "image_px", "frechet"],
         csv_column: "frechet_px", header: "FD (px)", unit: "px", better: Better::Lower,
         paper: false, ab: false, rank: 8,
-        series: series("metrics/trajectory/frechet", "Fréchet (px)"), rgb: [150, 90, 220],
+        series: series("metrics/trajectory/frechet", "Fréchet (px)", "Trajectory error (px)"), rgb: [150, 90, 220],
         value: |r| r.trajectory.as_ref().map(|t| t.image_px.frechet),
     }
     /// ADE in the paper's 128 x 128 frame (Table II).
@@ -134,7 +140,7 @@ metric_table! {
         frame_path: &["confidence", "mae"],
         csv_column: "mae", header: "MAE", unit: "0..255", better: Better::Lower,
         paper: true, ab: true, rank: 3,
-        series: series("metrics/confidence/mae", "MAE (0..255)"), rgb: [40, 150, 230],
+        series: series("metrics/confidence/mae", "MAE (0..255)", "Confidence MAE (0..255)"), rgb: [40, 150, 230],
         value: |r| r.confidence.as_ref().map(|c| c.mae),
     }
     /// Confidence-map MSE on the 0..255 scale.
@@ -142,7 +148,7 @@ metric_table! {
         frame_path: &["confidence", "mse"],
         csv_column: "mse", header: "MSE", unit: "0..255²", better: Better::Lower,
         paper: true, ab: true, rank: 4,
-        series: series("metrics/confidence/mse", "MSE (0..255²)"), rgb: [20, 90, 160],
+        series: series("metrics/confidence/mse", "MSE (0..255²)", "Confidence MSE (0..255²)"), rgb: [20, 90, 160],
         value: |r| r.confidence.as_ref().map(|c| c.mse),
     }
     /// Safety-margin IoU.
@@ -150,7 +156,7 @@ metric_table! {
         frame_path: &["confidence", "iou"],
         csv_column: "iou", header: "IoU", unit: "0..1", better: Better::Higher,
         paper: true, ab: true, rank: 5,
-        series: series("metrics/confidence/iou", "margin IoU"), rgb: [60, 180, 90],
+        series: series("metrics/confidence/iou", "margin IoU", UNIT_INTERVAL_PANEL), rgb: [60, 180, 90],
         value: |r| r.confidence.as_ref().map(|c| c.iou),
     }
 }

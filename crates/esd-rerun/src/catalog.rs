@@ -1,0 +1,161 @@
+//! The results folder as a Rerun catalog: Rerun's own data server (`rerun server -d`, the
+//! program of the pinned rerun-sdk, not linked in: its `oss_server` brings lance into every
+//! build) over a folder of `.rrd` files, bound like `serve` (docs/design.md#serving).
+
+use std::io::Read;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crate::error::{Error, Result};
+
+/// The rerun-sdk whose `rerun` program serves the catalog: the SDK version this crate links.
+pub const RERUN_VERSION: &str = "0.36.3";
+
+/// How long the server may take to load the folder and listen.
+const START_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// A running `rerun server` over one folder; stopped when dropped.
+pub struct CatalogServer {
+    child: Child,
+    url: String,
+    dataset: String,
+}
+
+/// The `rerun` program: `$RERUN`, else `rerun` on the PATH.
+fn rerun_program() -> PathBuf {
+    std::env::var_os("RERUN").map_or_else(|| PathBuf::from("rerun"), PathBuf::from)
+}
+
+fn missing(why: String) -> Error {
+    Error::Program(format!(
+        "serve --catalog runs Rerun's data server, `rerun server` of rerun-sdk {RERUN_VERSION}: \
+         {why}; install it with `pip install rerun-sdk=={RERUN_VERSION}` (or set RERUN to its \
+         `rerun` program)"
+    ))
+}
+
+impl CatalogServer {
+    /// Starts the server on `bind_ip:port` with `folder`'s recordings as the dataset `dataset`,
+    /// and waits until it listens (a busy port, a missing or other `rerun` is an error here).
+    pub fn start(
+        folder: &Path,
+        dataset: &str,
+        bind_ip: IpAddr,
+        port: u16,
+    ) -> Result<CatalogServer> {
+        if !folder.is_dir() {
+            return Err(Error::invalid(format!(
+                "--catalog {}: not a folder",
+                folder.display()
+            )));
+        }
+        let program = rerun_program();
+        let version = Command::new(&program)
+            .arg("--version")
+            .output()
+            .map_err(|e| missing(format!("{} cannot run ({e})", program.display())))?;
+        let version = String::from_utf8_lossy(&version.stdout).into_owned();
+        if !version.split_whitespace().any(|w| w == RERUN_VERSION) {
+            return Err(missing(format!(
+                "{} is {:?}",
+                program.display(),
+                version.lines().next().unwrap_or_default()
+            )));
+        }
+        let addr = SocketAddr::new(bind_ip, port);
+        TcpListener::bind(addr).map_err(|e| {
+            Error::Listen(format!("--grpc-port {port}: cannot listen on {addr}: {e}"))
+        })?;
+        let mut child = Command::new(&program)
+            .arg("server")
+            // its own default host is 0.0.0.0: always say where
+            .args(["--host", &bind_ip.to_string(), "--port", &port.to_string()])
+            .arg("--dataset")
+            .arg(format!("{dataset}={}", folder.display()))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| missing(format!("{} cannot run ({e})", program.display())))?;
+        // Its log, drained (a full pipe would stop it), the last of it kept for an error.
+        let log = Arc::new(Mutex::new(String::new()));
+        if let Some(mut stderr) = child.stderr.take() {
+            let log = Arc::clone(&log);
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 4096];
+                while let Ok(n @ 1..) = stderr.read(&mut buf) {
+                    if let Ok(mut l) = log.lock() {
+                        l.push_str(&String::from_utf8_lossy(&buf[..n]));
+                        if l.len() > 8192 {
+                            let cut = l.len() - 4096;
+                            let cut = (cut..l.len()).find(|&i| l.is_char_boundary(i)).unwrap_or(0);
+                            l.drain(..cut);
+                        }
+                    }
+                }
+            });
+        }
+        let host = if bind_ip.is_unspecified() {
+            IpAddr::V4(Ipv4Addr::LOCALHOST)
+        } else {
+            bind_ip
+        };
+        let reach = SocketAddr::new(host, port);
+        let started = Instant::now();
+        loop {
+            if let Some(status) = child
+                .try_wait()
+                .map_err(|e| Error::Program(e.to_string()))?
+            {
+                std::thread::sleep(Duration::from_millis(100));
+                let err = log.lock().map(|l| l.clone()).unwrap_or_default();
+                return Err(Error::Program(format!(
+                    "rerun server over {} stopped ({status}): {}",
+                    folder.display(),
+                    err.trim()
+                )));
+            }
+            if TcpStream::connect_timeout(&reach, Duration::from_millis(200)).is_ok() {
+                break;
+            }
+            if started.elapsed() > START_TIMEOUT {
+                let _ = child.kill();
+                return Err(Error::Program(format!(
+                    "rerun server over {} did not listen on {reach} within {} s",
+                    folder.display(),
+                    START_TIMEOUT.as_secs()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        Ok(CatalogServer {
+            child,
+            url: format!("rerun+http://{reach}"),
+            dataset: dataset.to_owned(),
+        })
+    }
+
+    /// The catalog's address (`rerun+http://HOST:PORT`), for the viewer and `CatalogClient`.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    pub fn dataset(&self) -> &str {
+        &self.dataset
+    }
+
+    /// The server's process id (its memory is the user's to watch).
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+impl Drop for CatalogServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -1,0 +1,183 @@
+//! `esd-replay serve --catalog DIR` (#28 item 4): a results folder served as a Rerun catalog by
+//! Rerun's own data server, queried with rerun-sdk's `CatalogClient` (SQL over the segment
+//! table), against `esd-replay merge` over the same folder; and the refusal without `rerun`.
+
+use std::io::{BufRead, BufReader, Read};
+use std::net::TcpListener;
+use std::path::Path;
+use std::process::{Child, Stdio};
+
+use serde_json::Value;
+
+use crate::common::{bin, demo, python, python_script, run_ok, synth};
+
+struct Catalog {
+    child: Child,
+    /// The page's URL, pointed at the catalog (stdout's one line).
+    page: String,
+    /// What it said on stderr up to then (the catalog's own URL among it).
+    said: String,
+}
+
+impl Drop for Catalog {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The `rerun` program of the test environment's rerun-sdk.
+fn rerun() -> std::path::PathBuf {
+    python().parent().unwrap().join("rerun")
+}
+
+fn serve_catalog(dir: &Path, grpc_port: u16) -> Catalog {
+    let mut child = bin()
+        .arg("serve")
+        .arg("--catalog")
+        .arg(dir)
+        .args(["--port", "0", "--grpc-port", &grpc_port.to_string()])
+        .env("RERUN", rerun())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut page = String::new();
+    stdout.read_line(&mut page).unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("catalog rerun+http://") {
+        let mut line = String::new();
+        if err.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        said.push_str(&line);
+    }
+    assert!(page.starts_with("http://"), "no URL: {page:?}\n{said}");
+    std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = err.read_to_string(&mut rest);
+        let _ = stdout.read_to_string(&mut rest);
+    });
+    Catalog {
+        child,
+        page: page.trim().to_owned(),
+        said,
+    }
+}
+
+/// Catches: properties the catalog cannot see or sort (the segment table showed only Rerun's
+/// name and start time), a server on another address than asked, numbers that are not the
+/// reports' (the order and the means of the SQL query are `merge`'s).
+#[test]
+fn the_catalog_orders_the_procedures_by_mae_as_merge_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    std::fs::create_dir(&results).unwrap();
+    let mut reports = Vec::new();
+    let mut recordings = vec![demo()];
+    for seed in ["5", "9"] {
+        let path = dir.path().join(format!("synth-{seed}.mcap"));
+        synth(&path, &["--frames", "40", "--seed", seed]);
+        recordings.push(path);
+    }
+    for rec in &recordings {
+        let stem = rec.file_stem().unwrap().to_string_lossy().into_owned();
+        let report = results.join(format!("{stem}.json"));
+        run_ok(
+            bin()
+                .arg("replay")
+                .arg(rec)
+                .arg("-o")
+                .arg(results.join(format!("{stem}.rrd")))
+                .arg("--json")
+                .arg(&report),
+        );
+        reports.push(report);
+    }
+    let merged = dir.path().join("merged.json");
+    run_ok(bin().arg("merge").args(&reports).arg("--json").arg(&merged));
+    let merged: Value = serde_json::from_slice(&std::fs::read(&merged).unwrap()).unwrap();
+    let mut want: Vec<(String, f64)> = merged["recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["recording"].as_str().unwrap().to_owned(),
+                r["metrics"]["mae"]["mean"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    want.sort_by(|a, b| b.1.total_cmp(&a.1));
+    assert_eq!(want.len(), 3);
+    assert!(want[0].1 > want[2].1, "the MAEs differ: {want:?}");
+
+    let port = free_port();
+    let catalog = serve_catalog(&results, port);
+    let url = format!("rerun+http://127.0.0.1:{port}");
+    assert!(catalog.said.contains(&url), "{}", catalog.said);
+    assert!(
+        catalog
+            .page
+            .contains("url=rerun%2Bhttp%3A%2F%2F127%2E0%2E0%2E1"),
+        "the page is not pointed at the catalog: {}",
+        catalog.page
+    );
+    let got: Value = serde_json::from_str(&python_script(
+        "catalog_query.py",
+        &[url.as_ref(), "results".as_ref()],
+    ))
+    .unwrap();
+    let got: Vec<(String, f64)> = got
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["recording"].as_str().unwrap().to_owned(),
+                r["mae_mean"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
+    for ((gr, gm), (wr, wm)) in got.iter().zip(&want) {
+        assert_eq!(gr, wr, "order: {got:?} vs merge's {want:?}");
+        assert!(
+            (gm - wm).abs() <= 1e-9 * wm.abs().max(1.0),
+            "{gr}: {gm} vs {wm}"
+        );
+    }
+}
+
+/// Catches: a missing `rerun` program that hangs, panics or names nothing to install.
+#[test]
+fn without_rerun_the_catalog_says_what_to_install() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .arg("serve")
+        .arg("--catalog")
+        .arg(dir.path())
+        .env("RERUN", dir.path().join("no-such-rerun"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "the environment's exit code: {err}"
+    );
+    assert!(
+        err.contains("pip install rerun-sdk==0.36.3"),
+        "does not say what to install: {err}"
+    );
+}
