@@ -33,7 +33,9 @@ pub struct Args {
     /// Folder whose `trajectory.json` card gives the default --context (default: `models/`).
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
-    /// Leave out metadata and attachment records and every channel that plays no role.
+    /// Leave out metadata and attachment records, every channel that plays no role and channel
+    /// metadata; shift every time so the clip starts at the Unix epoch; re-encode the payloads with
+    /// fixed strings (frame ids); write what was done to CLIP.deid.json beside the clip.
     #[arg(long)]
     deidentify: bool,
     /// Topic overrides, ROLE=TOPIC (which channels play the roles; see `replay --help`).
@@ -73,20 +75,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_deidentify(args.deidentify);
     let clip = write_clip(&args.recording, &args.output, &options)?;
     super::print_problems(&clip.problems);
+    // Times as seconds from the clip's start (to the nanosecond: what `--start`/`--end` of a replay
+    // of the clip take); the recorded ones only for a clip that keeps them.
+    let (start_s, end_s) = (
+        clip.clip_relative_s(clip.start_ns),
+        clip.clip_relative_s(clip.end_ns),
+    );
     eprintln!(
-        "wrote {}: {} messages from {:.3} s before --start ({} ns) to --end ({} ns); {} \
-         annotations",
+        "wrote {}: {} messages from {start_s:.3} s before --start to --end; {} annotations",
         clip.path.display(),
         clip.messages,
-        clip.start_ns.saturating_sub(clip.clip_start_ns) as f64 / 1e9,
-        clip.start_ns,
-        clip.end_ns,
         clip.annotations,
     );
     for (topic, from_ns) in &clip.video_starts {
         eprintln!(
-            "video {topic}: from its keyframe at {from_ns} ns, {:.3} s before --start (the \
-             samples after it decode without the ones before the clip)",
+            "video {topic}: from its keyframe {:.3} s before --start (the samples after it \
+             decode without the ones before the clip)",
             clip.start_ns.saturating_sub(*from_ns) as f64 / 1e9
         );
     }
@@ -96,17 +100,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             clip.carried.join(", ")
         );
     }
-    if args.deidentify {
+    if let Some((path, record)) = &clip.deid {
         let kept: Vec<&str> = Role::VARIANTS.iter().map(|r| r.name()).collect();
         eprintln!(
-            "de-identified: no metadata or attachment records; channels kept: those playing a \
-             role ({}); left out: {}",
+            "de-identified: times shifted to start at {} ns (the Unix epoch); payloads \
+             re-encoded with frame_id {:?}; no metadata ({}) or attachment ({}) records; \
+             channels kept: those playing a role ({}); left out: {}; {} undecodable messages left \
+             out; what was done: {}",
+            record.epoch_ns,
+            record.frame_id,
+            record.left_out.metadata_records,
+            record.left_out.attachments,
             kept.join(", "),
             if clip.dropped_channels.is_empty() {
                 "none".to_owned()
             } else {
                 clip.dropped_channels.join(", ")
-            }
+            },
+            record.left_out.undecodable_messages,
+            path.display()
         );
     } else {
         eprintln!(
@@ -114,10 +126,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             clip.metadata, clip.attachments
         );
     }
+    let recorded = if clip.deid.is_some() {
+        String::new()
+    } else {
+        format!(
+            "; recorded log times {} to {} ns",
+            clip.start_ns, clip.end_ns
+        )
+    };
     eprintln!(
-        "replay its frames from --start {} (absolute ns): the clip's first {:.3} s is context",
-        clip.start_ns,
-        clip.start_ns.saturating_sub(clip.clip_start_ns) as f64 / 1e9
+        "replay its frames with --start {start_s:.9} --end {end_s:.9} (seconds from the clip's \
+         start{recorded}): the clip's first {start_s:.3} s is context"
     );
     Ok(ExitCode::SUCCESS)
 }

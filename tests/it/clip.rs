@@ -1,13 +1,16 @@
 //! `esd-replay clip` (issue #13 item 5): a clip's frames give the same predictions and metrics as
 //! the same frames of the whole recording, in every encoding and as H.264 video (a video clip
-//! starts at the keyframe before its context); the official Python reader reads the clip; `--deidentify` leaves no metadata, attachment or channel outside the profile in a
-//! file whose private records were written by the official Python writer.
+//! starts at the keyframe before its context); the official Python reader reads the clip;
+//! `--deidentify` (issue #29) leaves no metadata, attachment, channel outside the profile or
+//! private string in a file whose private records were written by the official Python writers,
+//! and no recorded time (every time shifted to the epoch, the metrics kept).
 
 use crate::common;
 
 use std::path::Path;
 
 use common::{bin, metrics_of, python_script, run_ok};
+use esd_recording::deid;
 use esd_recording::video::h264;
 use serde_json::Value;
 
@@ -270,10 +273,30 @@ fn private_records(path: &Path) -> Value {
     .unwrap()
 }
 
-/// The identifying strings `private_records.py add` writes (the private topic, its schema's
-/// name, the metadata records' names and values, the attachment, the notes' text).
-fn private_strings() -> Vec<String> {
-    serde_json::from_str(&python_script("private_records.py", &["private".as_ref()])).unwrap()
+/// The identifying strings `private_records.py add` writes: those a clip without `--deidentify`
+/// copies (the private topic, its schema's name, the metadata records' names and values, the
+/// attachment, the notes' text, the image channel's device serial, the payloads' frame id, the
+/// annotations' clip id), and the header's library (which no clip copies).
+fn private_strings() -> (Vec<String>, Vec<String>) {
+    let v: Value =
+        serde_json::from_str(&python_script("private_records.py", &["private".as_ref()])).unwrap();
+    let list = |k: &str| -> Vec<String> {
+        v[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap().to_owned())
+            .collect()
+    };
+    (list("copied"), list("header"))
+}
+
+/// Every time and string field of every record and decoded payload of `path`, read with the
+/// official readers and decoders (`deid_check.py`).
+fn times_and_strings(path: &Path) -> Value {
+    let v: Value =
+        serde_json::from_str(&python_script("deid_check.py", &[path.as_os_str()])).unwrap();
+    assert_eq!(v["errors"], Value::Array(vec![]), "{}", path.display());
+    v
 }
 
 /// Every record of `path` read by the official reader, chunks decompressed, searched for
@@ -298,9 +321,12 @@ fn channels(records: &Value) -> Vec<&str> {
 /// (a consent form) or a channel outside the profile (the operator's notes) — its messages, or
 /// only its Channel or Schema record (declared, no message) — or any of their strings anywhere
 /// in the file (every record read decompressed by the official reader: a zstd chunk hides them
-/// from a search of the raw bytes, and the summary's indexes repeat names); and, without it, a
-/// clip that silently drops them; a clip that drops the channels' own metadata (a ROS 2 bag's
-/// QoS), with or without `--deidentify`.
+/// from a search of the raw bytes, and the summary's indexes repeat names); that keeps a kept
+/// channel's private metadata (a device serial), the recorder's name in the header's library,
+/// a payload's frame id (written by mcap-ros2-support's serialiser) or an annotation's clip id;
+/// and, without it, a clip that silently drops them; a clip that drops the channels' QoS (a ROS 2
+/// bag's, which rosbag2 needs), with or without `--deidentify`; a `CLIP.deid.json` that miscounts
+/// what was left out or names any of it.
 #[test]
 fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     let dir = tempfile::tempdir().unwrap();
@@ -337,9 +363,13 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     assert_eq!(clean["attachments"], Value::Array(vec![]), "{clean}");
     let topics = clean["topics"].as_object().unwrap();
     assert!(topics.get("/operator/notes").is_none(), "{clean}");
+    assert!(image_metadata.get("device_serial").is_some(), "{before}");
     assert_eq!(
-        &clean["channel_metadata"]["/endoscope/image/compressed"],
-        image_metadata
+        clean["channel_metadata"]["/endoscope/image/compressed"],
+        serde_json::json!({
+            "offered_qos_profiles": image_metadata["offered_qos_profiles"]
+        }),
+        "the QoS kept, the device serial left out"
     );
     assert!(
         topics.contains_key("/endoscope/image/compressed"),
@@ -367,13 +397,14 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     );
     // Every record, decompressed: the search finds each private string in the private file and
     // in the clip without `--deidentify`, and none in the de-identified clip.
-    let strings = private_strings();
-    for (path, what) in [
-        (&private, "the private file"),
-        (&kept_path, "the kept clip"),
+    let (copied, header) = private_strings();
+    let strings: Vec<String> = copied.iter().chain(&header).cloned().collect();
+    for (path, what, expected) in [
+        (&private, "the private file", &strings),
+        (&kept_path, "the kept clip", &copied),
     ] {
         let found = search_records(path, &strings);
-        for s in &strings {
+        for s in expected {
             assert!(
                 found["hits"].as_array().unwrap().iter().any(|h| h[0] == *s),
                 "{what}: the search does not find {s:?}: {found}"
@@ -395,6 +426,149 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
     let text = String::from_utf8_lossy(&bytes);
     for s in &strings {
         assert!(!text.contains(s.as_str()), "{s:?} in the clip's bytes");
+    }
+    // the decoded payloads' strings are the fixed ones; the header names the tool
+    let decoded = times_and_strings(&clean_path);
+    assert!(
+        decoded["library"]
+            .as_str()
+            .unwrap()
+            .starts_with("esd-replay clip "),
+        "{}",
+        decoded["library"]
+    );
+    let fields = decoded["strings"].as_object().unwrap();
+    let frame_ids: Vec<&String> = fields.keys().filter(|k| k.ends_with("frame_id")).collect();
+    assert_eq!(
+        frame_ids.len(),
+        4,
+        "every payload schema's frame_id: {fields:?}"
+    );
+    for k in frame_ids {
+        assert_eq!(fields[k], serde_json::json!([deid::FRAME_ID]), "{k}");
+    }
+    assert_eq!(
+        fields["esd.DissectionAnnotation:clip"],
+        serde_json::json!(["clip-1"])
+    );
+    // what was done, beside the clip: counts, no recorded value
+    let record_path = clean_path.with_extension("deid.json");
+    let record: Value = serde_json::from_slice(&std::fs::read(&record_path).unwrap()).unwrap();
+    assert_eq!(record["epoch_ns"], deid::EPOCH_NS, "{record}");
+    assert_eq!(record["times_shifted"], true, "{record}");
+    assert_eq!(
+        record["left_out"],
+        serde_json::json!({"metadata_records": 2, "attachments": 1, "channels": 1,
+                           "undecodable_messages": 0}),
+    );
+    let record_text = record.to_string();
+    for s in &strings {
+        assert!(!record_text.contains(s.as_str()), "{s:?} in {record_text}");
+    }
+    assert!(
+        !kept_path.with_extension("deid.json").exists(),
+        "a record beside a clip that was not de-identified"
+    );
+}
+
+/// Bugs caught: a time left as recorded (a date) anywhere in a de-identified clip — a record's
+/// (log, publish, chunk, index, statistics times) or a payload's (ROS 2 and ROS 1
+/// `header.stamp`, foxglove `timestamp`, the annotations' `image_timestamp_ns`, video samples) —
+/// read with the official readers and decoders (mcap, mcap-protobuf-support,
+/// mcap-ros2-support, rosbags for ROS 1), in every encoding and for H.264 video; a time field lost
+/// on the way (re-encoded without it); times shifted by other offsets (the images' and the
+/// annotations' apart: no trajectory metrics) or not exactly (other intervals); per-frame metrics
+/// that differ from the same clip's not de-identified.
+#[test]
+fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    for (encoding, video) in [
+        ("protobuf", false),
+        ("ros2", false),
+        ("ros1", false),
+        ("json", false),
+        ("protobuf", true),
+    ] {
+        let name = format!("{encoding}{}", if video { "-video" } else { "" });
+        let rec = dir.path().join(format!("{name}.mcap"));
+        let mut synth = bin();
+        synth
+            .arg("synth")
+            .arg("-o")
+            .arg(&rec)
+            .args([
+                "--frames", "40", "--fps", "5", "--size", "160x128", "--seed", "7",
+            ])
+            .args(["--annotate-every", "0.4", "--encoding", encoding]);
+        if video {
+            synth.args(["--video", "h264", "--keyframe-every", "1"]);
+        }
+        run_ok(&mut synth);
+        let plain_path = dir.path().join(format!("{name}-plain.mcap"));
+        let deid_path = dir.path().join(format!("{name}-deid.mcap"));
+        clip(&rec, &plain_path, "4", "6", &[]);
+        clip(&rec, &deid_path, "4", "6", &["--deidentify"]);
+        let plain = times_and_strings(&plain_path);
+        let deid = times_and_strings(&deid_path);
+        let log_times = &plain["times"]["Message.log_time"];
+        let (first_ns, last_ns) = (
+            log_times[0].as_u64().unwrap(),
+            log_times[1].as_u64().unwrap(),
+        );
+        assert!(
+            first_ns > 1_700_000_000_000_000_000,
+            "{name}: a recorded date"
+        );
+        let length_ns = last_ns - first_ns;
+        let times = deid["times"].as_object().unwrap();
+        assert_eq!(
+            times.keys().collect::<Vec<_>>(),
+            plain["times"]
+                .as_object()
+                .unwrap()
+                .keys()
+                .collect::<Vec<_>>(),
+            "{name}: every time field of the clip is in the de-identified clip"
+        );
+        // (`header.stamp` in ROS, `timestamp` in foxglove schemas)
+        for payload in ["stamp", "image_timestamp_ns"] {
+            assert!(
+                times
+                    .keys()
+                    .any(|k| k.contains(':') && k.ends_with(payload)),
+                "{name}: no payload field {payload}: {times:?}"
+            );
+        }
+        for (field, range) in times {
+            let (lo, hi) = (range[0].as_u64().unwrap(), range[1].as_u64().unwrap());
+            assert!(
+                lo >= deid::EPOCH_NS && hi <= deid::EPOCH_NS + length_ns,
+                "{name}: {field} spans {lo}..={hi} ns, not within the epoch plus the clip's \
+                 {length_ns} ns"
+            );
+        }
+        // the same frames, the same metrics, at the same intervals
+        let a = metrics_of(&eval_json(
+            &plain_path,
+            None,
+            &dir.path().join("plain.json"),
+        ));
+        let b = metrics_of(&eval_json(&deid_path, None, &dir.path().join("deid.json")));
+        assert_eq!(
+            a.len(),
+            if video { 26 } else { 23 },
+            "{name}: frames 8..=30 (video: 5..=30)"
+        );
+        assert!(a.iter().filter(|m| !m[2].is_null()).count() >= 4, "{name}");
+        for (x, y) in a.iter().zip(&b) {
+            let shifted = x[1].as_u64().unwrap() - first_ns + deid::EPOCH_NS;
+            assert_eq!(y[1].as_u64().unwrap(), shifted, "{name}: frame {}", x[0]);
+            let (mut x, mut y) = (x.clone(), y.clone());
+            x[1] = Value::Null;
+            y[1] = Value::Null;
+            assert_eq!(x, y, "{name}: the metrics of frame {}", x[0]);
+        }
+        assert_eq!(a.len(), b.len(), "{name}");
     }
 }
 

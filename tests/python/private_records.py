@@ -4,7 +4,10 @@
         copies IN (schemas, channels, messages as recorded) and adds what a de-identified clip must
         not keep: a metadata record (the patient and operator), an attachment (a consent form) and
         a channel outside the profile (the operator's notes, JSON); the image channel gets the
-        channel metadata a ROS 2 bag carries (its QoS), which a clip keeps.
+        channel metadata a ROS 2 bag carries (its QoS), which a clip keeps, and a device serial;
+        the header's library names the hospital's recorder; every ROS 2 payload's `frame_id` and
+        every annotation's clip id are private values (re-encoded by mcap-ros2-support's own
+        serialiser, `json`).
     python tests/python/private_records.py list F.mcap
         prints {"metadata": [names], "attachments": [names], "topics": {topic: count},
         "channels": [topics], "schemas": [names], "channel_metadata": {topic: {key: value}}} as
@@ -12,9 +15,11 @@
         too); `channels` and `schemas` are those of the Channel and Schema records (a channel
         declared without a message is listed), `topics` those of the messages.
     python tests/python/private_records.py private
-        prints the identifying strings `add` writes, as a JSON list: the private topic, its schema's
-        name, the metadata records' names and values, the attachment's name, media type and
-        content, the notes' text.
+        prints the identifying strings `add` writes, as JSON: {"copied": [...], "header": [...]}:
+        those a clip without --deidentify copies (the private topic, its schema's name, the
+        metadata records' names and values, the attachment's name, media type and content, the
+        notes' text, the device serial, the frame id, the clip id) and the header's library (which
+        no clip copies: a clip names its own writer).
     python tests/python/private_records.py search F.mcap STRING...
         reads every record of F with the official reader, chunks decompressed (header, schemas,
         channels, messages, metadata, attachments, the summary's indexes and statistics, footer),
@@ -31,6 +36,8 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
+from mcap_ros2._dynamic import serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 NOTES_TOPIC = "/operator/notes"
 IMAGE_TOPIC = "/endoscope/image/compressed"
@@ -40,6 +47,26 @@ NOTES_TEXT = "patient Jane Doe, note"
 METADATA = {"patient": {"name": "Jane Doe", "mrn": "123-456"}, "operator": {"surgeon": "Dr. Example"}}
 ATTACHMENT = {"name": "consent.pdf", "media_type": "application/pdf",
               "data": b"%PDF-1.4 signed by Jane Doe"}
+DEVICE_SERIAL = {"device_serial": "CV-190 SN 7734921"}
+LIBRARY = "St. Example Hospital OR 3 recorder"
+FRAME_ID = "scope SN 0451-8812"
+CLIP_ID = "video_20251206_054640/clip_0012"
+
+
+def private_payload(schema, channel, data, ros2, encoders):
+    """The payload with the private frame id (ROS 2) or clip id (annotations) written into it."""
+    if channel.message_encoding == "cdr":
+        message = ros2.decoder_for("cdr", schema)(data)
+        target = message.header if hasattr(message, "header") else message
+        target.frame_id = FRAME_ID
+        if schema.id not in encoders:
+            encoders[schema.id] = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
+        return encoders[schema.id](message)
+    if schema is not None and schema.name == "esd.DissectionAnnotation":
+        annotation = json.loads(data)
+        annotation["clip"] = CLIP_ID
+        return json.dumps(annotation).encode()
+    return data
 
 
 def add(src, dst):
@@ -47,8 +74,9 @@ def add(src, dst):
         reader = make_reader(f_in)
         header = reader.get_header()
         writer = Writer(f_out)
-        writer.start(profile=header.profile, library="private_records.py")
+        writer.start(profile=header.profile, library=LIBRARY)
         schema_ids, channel_ids = {}, {}
+        ros2, encoders = Ros2DecoderFactory(), {}
         first_ns, last_ns = None, 0
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             if schema is not None and schema.id not in schema_ids:
@@ -57,10 +85,12 @@ def add(src, dst):
                 metadata = dict(channel.metadata)
                 if channel.topic == IMAGE_TOPIC:
                     metadata["offered_qos_profiles"] = IMAGE_QOS
+                    metadata.update(DEVICE_SERIAL)
                 channel_ids[channel.id] = writer.register_channel(
                     channel.topic, channel.message_encoding,
                     schema_ids[schema.id] if schema is not None else 0, metadata)
-            writer.add_message(channel_ids[channel.id], message.log_time, message.data, message.publish_time)
+            data = private_payload(schema, channel, message.data, ros2, encoders)
+            writer.add_message(channel_ids[channel.id], message.log_time, data, message.publish_time)
             first_ns = message.log_time if first_ns is None else min(first_ns, message.log_time)
             last_ns = max(last_ns, message.log_time)
         notes_schema = writer.register_schema(
@@ -105,7 +135,8 @@ def private_strings():
     for name, values in METADATA.items():
         strings.append(name)
         strings.extend(values.values())
-    return strings
+    strings.extend([*DEVICE_SERIAL.values(), FRAME_ID, CLIP_ID])
+    return {"copied": strings, "header": [LIBRARY]}
 
 
 def field_bytes(value):

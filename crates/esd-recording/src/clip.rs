@@ -1,14 +1,15 @@
 //! Teaching clips: a window of a recording written as a valid MCAP with what its replay needs —
 //! the trajectory model's context before the window (a video channel from the keyframe before it),
 //! the latest camera model, joint states and tip poses carried to its start, the annotations of
-//! its images — each message copied as recorded (its schema, encoding and bytes), optionally
-//! de-identified.
+//! its images — each message copied as recorded (its schema, encoding and bytes), or
+//! de-identified (`deid`).
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use crate::assemble::TimeBound;
 use crate::codec::MessageKind;
+use crate::deid::{DeidRecord, Deidentifier, LeftOut};
 use crate::error::{Error, Result};
 use crate::messages::Message;
 use crate::profile::Role;
@@ -35,7 +36,9 @@ pub struct ClipOptions {
     pub context_s: f64,
     /// `--topics role=topic` overrides (which channels play the profile's roles).
     pub topics: BTreeMap<Role, String>,
-    /// Drop metadata and attachment records and every channel that plays no role.
+    /// Drop metadata and attachment records and every channel that plays no role; shift every
+    /// time to the clip's epoch, re-encode payloads with fixed strings, drop channel metadata
+    /// ([`crate::deid`]).
     pub deidentify: bool,
 }
 
@@ -85,8 +88,21 @@ pub struct ClipSummary {
     pub attachments: u64,
     /// Channels left out by `--deidentify`.
     pub dropped_channels: Vec<String>,
+    /// What `--deidentify` did, as written to `CLIP.deid.json` beside the clip.
+    pub deid: Option<(PathBuf, DeidRecord)>,
     pub problems: ProblemLog,
 }
+
+impl ClipSummary {
+    /// `t_ns` (a recorded log time) as seconds from the clip's start: what `--start`/`--end` of a
+    /// replay of the clip take, de-identified or not.
+    pub fn clip_relative_s(&self, t_ns: u64) -> f64 {
+        t_ns.saturating_sub(self.clip_start_ns) as f64 / 1e9
+    }
+}
+
+/// The header's `library` of every clip.
+const LIBRARY: &str = concat!("esd-replay clip ", env!("CARGO_PKG_VERSION"));
 
 /// The channels of a file and its first and last log times (from the summary when it has one,
 /// else from a pass over the data).
@@ -203,7 +219,10 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         .header()
         .map(|(profile, _)| profile)
         .unwrap_or_default();
-    let mut writer = ClipWriter::new(atomic.writer()?, &profile)?;
+    let deid = options
+        .deidentify
+        .then(|| Deidentifier::new(clip_start_ns, input));
+    let mut writer = ClipWriter::new(atomic.writer()?, &profile, deid)?;
     let mut summary = ClipSummary {
         path: output.to_path_buf(),
         start_ns,
@@ -216,6 +235,7 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         metadata: 0,
         attachments: 0,
         dropped_channels,
+        deid: None,
         problems: ProblemLog::default(),
     };
 
@@ -287,8 +307,31 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
     }
     summary.messages += summary.carried.len() as u64;
     summary.problems = source.problems().clone();
-    if !options.deidentify {
-        let (metadata, attachments) = copy_records(&file, &mut writer.mcap, &mut summary.problems)?;
+    let (metadata, attachments) = copy_records(
+        &file,
+        (!options.deidentify).then_some(&mut writer.mcap),
+        &mut summary.problems,
+    )?;
+    if let Some(deid) = writer.deid.take() {
+        summary.messages -= deid.undecodable;
+        let record = DeidRecord::new(
+            LeftOut {
+                metadata_records: metadata,
+                attachments,
+                channels: summary.dropped_channels.len() as u64,
+                undecodable_messages: deid.undecodable,
+            },
+            LIBRARY,
+        );
+        summary.problems.merge(deid.problems);
+        let path = DeidRecord::path_for(output);
+        let record_file = AtomicFile::create(&path)?;
+        let mut w = record_file.writer()?;
+        serde_json::to_writer_pretty(&mut w, &record)
+            .map_err(|e| Error::encode(path.display().to_string(), e.to_string()))?;
+        record_file.commit(w)?;
+        summary.deid = Some((path, record));
+    } else {
         summary.metadata = metadata;
         summary.attachments = attachments;
     }
@@ -297,11 +340,11 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
     Ok(summary)
 }
 
-/// Copies the metadata and attachment records of `file` (a top-level pass; a damaged record
-/// ends it, counted as a problem).
+/// Counts the metadata and attachment records of `file` and copies them to `out` if given (a
+/// top-level pass; a damaged record ends it, counted as a problem).
 fn copy_records<W: std::io::Write + std::io::Seek>(
     file: &McapFile,
-    out: &mut mcap::Writer<W>,
+    mut out: Option<&mut mcap::Writer<W>>,
     problems: &mut ProblemLog,
 ) -> Result<(u64, u64)> {
     let (mut metadata, mut attachments) = (0, 0);
@@ -315,17 +358,21 @@ fn copy_records<W: std::io::Write + std::io::Seek>(
     for record in reader {
         match record {
             Ok(mcap::records::Record::Metadata(m)) => {
-                out.write_metadata(&m)?;
+                if let Some(out) = out.as_deref_mut() {
+                    out.write_metadata(&m)?;
+                }
                 metadata += 1;
             }
             Ok(mcap::records::Record::Attachment { header, data, .. }) => {
-                out.attach(&mcap::Attachment {
-                    log_time: header.log_time,
-                    create_time: header.create_time,
-                    name: header.name,
-                    media_type: header.media_type,
-                    data,
-                })?;
+                if let Some(out) = out.as_deref_mut() {
+                    out.attach(&mcap::Attachment {
+                        log_time: header.log_time,
+                        create_time: header.create_time,
+                        name: header.name,
+                        media_type: header.media_type,
+                        data,
+                    })?;
+                }
                 attachments += 1;
             }
             Ok(_) => {}
@@ -349,29 +396,39 @@ fn location(file: &McapFile) -> Location {
     }
 }
 
-/// The output: the input's schemas and channels declared on first use, messages copied.
+/// The output: the input's schemas and channels declared on first use, messages copied (or
+/// de-identified: the profile's schemas, the messages re-encoded at the clip's times).
 struct ClipWriter<W: std::io::Write + std::io::Seek> {
     mcap: mcap::Writer<W>,
     schemas: HashMap<u16, u16>,
     channels: HashMap<u16, (u16, u32)>,
+    deid: Option<Deidentifier>,
 }
 
 impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
-    fn new(sink: W, profile: &str) -> Result<Self> {
+    fn new(sink: W, profile: &str, deid: Option<Deidentifier>) -> Result<Self> {
         let mcap = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile(profile)
-            .library(concat!("esd-replay clip ", env!("CARGO_PKG_VERSION")))
+            .library(LIBRARY)
             .create(sink)?;
         Ok(ClipWriter {
             mcap,
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            deid,
         })
     }
 
     /// Writes `m` at `log_time_ns` (its channel, and schema, declared on first use).
     fn copy(&mut self, m: &RawMessage, log_time_ns: u64) -> Result<()> {
+        let (log_time_ns, data) = match &mut self.deid {
+            None => (log_time_ns, std::borrow::Cow::Borrowed(m.data.as_slice())),
+            Some(deid) => match deid.payload(m)? {
+                Some(data) => (deid.time_ns(log_time_ns), std::borrow::Cow::Owned(data)),
+                None => return Ok(()),
+            },
+        };
         let c = &m.channel;
         let (channel_id, sequence) = match self.channels.get_mut(&c.id) {
             Some(entry) => {
@@ -379,27 +436,43 @@ impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
                 *entry
             }
             None => {
-                let schema_id = match (c.schema_id, self.schemas.get(&c.schema_id)) {
-                    (0, _) => 0,
-                    (_, Some(id)) => *id,
-                    (_, None) => {
-                        let id = self.mcap.add_schema(
-                            &c.schema_name,
-                            &c.schema_encoding,
-                            &c.schema_data,
-                        )?;
-                        self.schemas.insert(c.schema_id, id);
-                        id
-                    }
-                };
-                let id =
-                    self.mcap
-                        .add_channel(schema_id, &c.topic, &c.message_encoding, &c.metadata)?;
+                let id = self.declare(c)?;
                 self.channels.insert(c.id, (id, 1));
                 (id, 1)
             }
         };
-        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, &m.data)
+        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, &data)
+    }
+
+    /// Declares the channel `c` (and its schema, on first use): as recorded, or de-identified.
+    fn declare(&mut self, c: &ChannelMeta) -> Result<u16> {
+        let deid = match &self.deid {
+            Some(deid) => Some(deid.channel(c)?),
+            None => None,
+        };
+        let schema_id = match (c.schema_id, self.schemas.get(&c.schema_id)) {
+            (0, _) => 0,
+            (_, Some(id)) => *id,
+            (_, None) => {
+                let id = match &deid {
+                    Some((spec, _)) => self.mcap.add_schema(
+                        spec.schema_name,
+                        spec.schema_encoding.as_ref(),
+                        &spec.schema_data,
+                    )?,
+                    None => {
+                        self.mcap
+                            .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)?
+                    }
+                };
+                self.schemas.insert(c.schema_id, id);
+                id
+            }
+        };
+        let metadata = deid.as_ref().map_or(&c.metadata, |(_, metadata)| metadata);
+        Ok(self
+            .mcap
+            .add_channel(schema_id, &c.topic, &c.message_encoding, metadata)?)
     }
 
     /// Writes the latest message of each kinematics and camera channel at the clip's start; their

@@ -1,9 +1,10 @@
 //! esd-recording: recordings of ESD procedures — the MCAP profile, message codecs, the recording
-//! source, frame assembly, video, clips, inspection and the MCAP writer (docs/design.md#crates).
+//! source, frame assembly, video, clips and their de-identification, inspection and the MCAP writer (docs/design.md#crates).
 
 pub mod assemble;
 pub mod clip;
 pub mod codec;
+pub mod deid;
 pub mod error;
 pub mod inspect;
 pub mod jpeg;

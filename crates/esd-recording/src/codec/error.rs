@@ -93,6 +93,12 @@ pub enum EncodeError {
         kind: MessageKind,
         encoding: WireEncoding,
     },
+    /// A channel's schema and message encoding that no form of the profile has.
+    #[error("{schema} with message encoding {message_encoding:?} is not in the profile")]
+    NotInProfile {
+        schema: String,
+        message_encoding: String,
+    },
     /// A form handed a message of another kind.
     #[error("a {got:?} message is no {form:?}")]
     KindMismatch { form: MessageKind, got: MessageKind },

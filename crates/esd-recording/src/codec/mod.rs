@@ -98,7 +98,48 @@ pub struct ChannelSpec {
 
 /// The schema and encodings for writing `kind` in a recording of `encoding`.
 pub fn channel_spec(kind: MessageKind, encoding: WireEncoding) -> Result<ChannelSpec, EncodeError> {
-    let form = table::written(kind, encoding)?;
+    spec_of(table::written(kind, encoding)?)
+}
+
+/// Encodes a message for a channel declared by `channel_spec(kind, encoding)`.
+pub fn encode(message: &Message, encoding: WireEncoding) -> Result<Vec<u8>, EncodeError> {
+    encode_in(table::written(MessageKind::of(message), encoding)?, message)
+}
+
+/// How a channel read in the form of `schema_name` and `message_encoding` is declared when its
+/// messages are written back in that form ([`reencode`]): the profile's own schema for the form.
+pub fn channel_spec_of(
+    schema_name: &str,
+    message_encoding: &str,
+) -> Result<ChannelSpec, EncodeError> {
+    spec_of(read_form(schema_name, message_encoding)?)
+}
+
+/// Encodes a message back into the form of the channel it was read from (its schema name and
+/// message encoding), for a channel declared by [`channel_spec_of`]: only the fields the profile
+/// reads survive.
+pub fn reencode(
+    schema_name: &str,
+    message_encoding: &str,
+    message: &Message,
+) -> Result<Vec<u8>, EncodeError> {
+    encode_in(read_form(schema_name, message_encoding)?, message)
+}
+
+fn read_form(
+    schema_name: &str,
+    message_encoding: &str,
+) -> Result<&'static table::Form, EncodeError> {
+    MessageEncoding::from_str(message_encoding)
+        .ok()
+        .and_then(|encoding| table::read(schema_name, encoding))
+        .ok_or_else(|| EncodeError::NotInProfile {
+            schema: schema_name.to_owned(),
+            message_encoding: message_encoding.to_owned(),
+        })
+}
+
+fn spec_of(form: &table::Form) -> Result<ChannelSpec, EncodeError> {
     let schema_data = match form.schema {
         SchemaSource::Descriptor => wire::protobuf::file_descriptor_set(form.schema_name)?,
         SchemaSource::Text(text) => text().into_bytes(),
@@ -111,9 +152,7 @@ pub fn channel_spec(kind: MessageKind, encoding: WireEncoding) -> Result<Channel
     })
 }
 
-/// Encodes a message for a channel declared by `channel_spec(kind, encoding)`.
-pub fn encode(message: &Message, encoding: WireEncoding) -> Result<Vec<u8>, EncodeError> {
-    let form = table::written(MessageKind::of(message), encoding)?;
+fn encode_in(form: &table::Form, message: &Message) -> Result<Vec<u8>, EncodeError> {
     match form.codec {
         Codec::Protobuf { write, .. } => wire::protobuf::encode(form.schema_name, message, write),
         Codec::Bytes { encode, .. } => encode(message),
