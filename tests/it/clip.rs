@@ -539,10 +539,11 @@ fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
                 "{name}: no payload field {payload}: {times:?}"
             );
         }
+        let window = deid::EPOCH_NS..=deid::EPOCH_NS + length_ns;
         for (field, range) in times {
             let (lo, hi) = (range[0].as_u64().unwrap(), range[1].as_u64().unwrap());
             assert!(
-                lo >= deid::EPOCH_NS && hi <= deid::EPOCH_NS + length_ns,
+                window.contains(&lo) && window.contains(&hi),
                 "{name}: {field} spans {lo}..={hi} ns, not within the epoch plus the clip's \
                  {length_ns} ns"
             );
