@@ -478,7 +478,8 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
 /// mcap-ros2-support, rosbags for ROS 1), in every encoding and for H.264 video; a time field lost
 /// on the way (re-encoded without it); times shifted by other offsets (the images' and the
 /// annotations' apart: no trajectory metrics) or not exactly (other intervals); per-frame metrics
-/// that differ from the same clip's not de-identified.
+/// that differ from the same clip's not de-identified; `clip` printing a recorded time, or a
+/// `--start`/`--end` that does not replay the window asked for in the de-identified clip.
 #[test]
 fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
     let dir = tempfile::tempdir().unwrap();
@@ -507,7 +508,14 @@ fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
         let plain_path = dir.path().join(format!("{name}-plain.mcap"));
         let deid_path = dir.path().join(format!("{name}-deid.mcap"));
         clip(&rec, &plain_path, "4", "6", &[]);
-        clip(&rec, &deid_path, "4", "6", &["--deidentify"]);
+        let printed = run_ok(
+            bin()
+                .arg("clip")
+                .arg(&rec)
+                .args(["--start", "4", "--end", "6", "--deidentify", "-o"])
+                .arg(&deid_path),
+        );
+        let stderr = String::from_utf8_lossy(&printed.stderr).into_owned();
         let plain = times_and_strings(&plain_path);
         let deid = times_and_strings(&deid_path);
         let log_times = &plain["times"]["Message.log_time"];
@@ -570,6 +578,44 @@ fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
             assert_eq!(x, y, "{name}: the metrics of frame {}", x[0]);
         }
         assert_eq!(a.len(), b.len(), "{name}");
+        // what `clip` prints: no recorded time (no absolute nanoseconds), and the --start/--end
+        // (seconds from the clip's start) that replay the window asked for: frames 20..=30
+        assert!(
+            stderr
+                .split(|c: char| !c.is_ascii_digit())
+                .all(|digits| digits.len() < 13),
+            "{name}: an absolute time printed: {stderr}"
+        );
+        let words: Vec<&str> = stderr
+            .split("replay its frames with ")
+            .nth(1)
+            .unwrap_or_else(|| panic!("{name}: {stderr}"))
+            .split_whitespace()
+            .collect();
+        assert_eq!((words[0], words[2]), ("--start", "--end"), "{stderr}");
+        let window_json = dir.path().join("deid-window.json");
+        run_ok(
+            bin()
+                .arg("eval")
+                .arg(&deid_path)
+                .args(["--backend", "tract", "--workers", "2", "--json"])
+                .arg(&window_json)
+                .args(["--start", words[1], "--end", words[3]]),
+        );
+        let window: Value = serde_json::from_slice(&std::fs::read(&window_json).unwrap()).unwrap();
+        // (the same frames and metrics; a ranged replay numbers its frames from 0)
+        let unnumbered = |m: &[Value]| -> Vec<Value> {
+            m.iter()
+                .map(|f| Value::Array(f.as_array().unwrap()[1..].to_vec()))
+                .collect()
+        };
+        assert_eq!(
+            unnumbered(&metrics_of(&window)),
+            unnumbered(&b[b.len() - 11..]),
+            "{name}: the printed --start {} --end {}",
+            words[1],
+            words[3]
+        );
     }
 }
 
