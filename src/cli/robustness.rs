@@ -83,6 +83,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     Ok(exit_code(
         run.failed,
+        &run.outcome.lost,
         "frame runs",
         run.outcome.pool.stopped,
     ))

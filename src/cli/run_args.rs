@@ -11,6 +11,7 @@ use esd_core::ground_truth::GtOptions;
 use esd_core::pool::default_workers;
 use esd_model::{BackendKind, Device, EngineOptions, ModelPaths};
 use esd_pipeline::{FrameOptions, Prepared, RunConfig, RunTotals};
+use esd_recording::source::problems::FramesLost;
 use esd_report::report::{FrameReport, Report, RunSetup};
 
 use super::UsageError;
@@ -245,14 +246,28 @@ pub fn finish(
             ""
         }
     );
-    Ok(exit_code(totals.failed, "frames", report.interrupted))
+    Ok(exit_code(
+        totals.failed,
+        &totals.lost,
+        "frames",
+        report.interrupted,
+    ))
 }
 
-/// The exit code of a run: 1 when some of its `what` could not be processed (said on stderr),
-/// else 130 when it was interrupted, else 0.
-pub fn exit_code(failed: u64, what: &str, interrupted: bool) -> ExitCode {
+/// The exit code of a run: 1 when some of its `what` could not be processed or frames were lost
+/// to the recordings' damage (each said on stderr), else 130 when it was interrupted, else 0.
+pub fn exit_code(failed: u64, lost: &FramesLost, what: &str, interrupted: bool) -> ExitCode {
     if failed > 0 {
         eprintln!("error: {failed} {what} could not be processed (see the events)");
+    }
+    if lost.failures() > 0 {
+        eprintln!(
+            "error: {} frames lost to the recordings' damage ({}; see the problems)",
+            lost.failures(),
+            lost.causes()
+        );
+    }
+    if failed > 0 || lost.failures() > 0 {
         return ExitCode::from(1);
     }
     if interrupted {

@@ -284,6 +284,86 @@ fn h265_is_a_problem_that_names_the_format() {
     assert!(stderr.contains("h265"), "{stderr}");
 }
 
+/// `eval REC --json` with the mock models: the exit code, stderr and the report.
+fn eval_report(rec: &Path, json: &Path) -> (Option<i32>, String, Value) {
+    let out = bin()
+        .arg("eval")
+        .arg(rec)
+        .args(["--backend", "mock", "--json"])
+        .arg(json)
+        .output()
+        .unwrap();
+    let report = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        report,
+    )
+}
+
+/// Catches frames lost to a damaged stream that pass as a finished run (exit 0: a batch would
+/// count the case as evaluated), counted under the wrong cause, or left out of `merge`'s
+/// failures: a damaged sample costs it and the 6 samples up to the next keyframe, the run exits 1
+/// saying so, the report counts them by cause, and `merge` lists the recording as failed.
+#[test]
+fn frames_lost_to_a_damaged_stream_fail_the_run_and_the_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "lost", &["--gop", "10", "--damage", "13"]);
+    let json = dir.path().join("lost.json");
+    let (code, stderr, report) = eval_report(&fx.path, &json);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr
+            .contains("7 frames lost to the recordings' damage (damaged_sample 1, after_damage 6"),
+        "{stderr}"
+    );
+    assert_eq!(report["frames_total"], 23);
+    assert_eq!(report["frames_failed"], 0);
+    assert_eq!(
+        report["frames_lost"],
+        serde_json::json!({"by_cause": {"damaged_sample": 1, "after_damage": 6},
+                           "before_first_keyframe": 0})
+    );
+    let merged = dir.path().join("dataset.json");
+    let out = bin()
+        .arg("merge")
+        .arg(&json)
+        .arg("--json")
+        .arg(&merged)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let dataset: Value = serde_json::from_slice(&std::fs::read(&merged).unwrap()).unwrap();
+    let failures = dataset["failures"].as_array().unwrap();
+    assert_eq!(failures.len(), 1, "{failures:#?}");
+    assert_eq!(failures[0]["source"], json.display().to_string());
+    assert_eq!(
+        failures[0]["error"],
+        "7 frames lost to the recording's damage (damaged_sample 1, after_damage 6)"
+    );
+    assert_eq!(
+        dataset["recordings"][0]["frames_lost"]["by_cause"]["after_damage"],
+        6
+    );
+}
+
+/// Catches the samples before a stream's first keyframe (a recording cut mid-GOP: they cannot
+/// be decoded by any decoder) counted as a failure, or not counted: exit 0, counted apart.
+#[test]
+fn samples_before_the_first_keyframe_are_counted_apart_and_do_not_fail_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "cut", &["--gop", "10", "--start-at", "5"]);
+    let (code, stderr, report) = eval_report(&fx.path, &dir.path().join("cut.json"));
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(report["frames_total"], 20);
+    assert_eq!(
+        report["frames_lost"],
+        serde_json::json!({"by_cause": {}, "before_first_keyframe": 5})
+    );
+}
+
 fn rrd_video(rrd: &Path, decoded: Option<&Path>) -> Value {
     let mut args: Vec<&std::ffi::OsStr> = vec![rrd.as_os_str()];
     if let Some(d) = decoded {

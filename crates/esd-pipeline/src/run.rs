@@ -16,7 +16,7 @@ use esd_core::cpu_clock::process_cpu_ns;
 use esd_core::pool::{PoolOptions, PoolStats, default_workers, run_pool};
 use esd_model::{Engine, EngineOptions, ModelPair, ModelPaths};
 use esd_recording::assemble::{AssembleOptions, Frame, Frames, context_window_ns};
-use esd_recording::source::problems::{ProblemKind, ProblemLog};
+use esd_recording::source::problems::{FramesLost, ProblemKind, ProblemLog};
 use esd_recording::stream::Recording;
 
 /// A validated run configuration (what `replay`, `eval` and `robustness` share).
@@ -90,6 +90,8 @@ pub struct RunTotals {
     /// CPU time of the whole process while the frames ran (every thread), ns.
     pub process_cpu_ns: u64,
     pub problems: ProblemLog,
+    /// Frames of the selection the recordings' damage cost (a failure as a failed frame is).
+    pub lost: FramesLost,
     pub interrupted: bool,
 }
 
@@ -312,6 +314,7 @@ impl Prepared {
             elapsed: started.elapsed(),
             process_cpu_ns: process_cpu_ns().saturating_sub(cpu_started_ns),
             problems: frames.problems(),
+            lost: frames.frames_lost().clone(),
         })
     }
 }
@@ -323,6 +326,8 @@ pub struct RunOutcome {
     pub elapsed: Duration,
     pub process_cpu_ns: u64,
     pub problems: ProblemLog,
+    /// Frames of the selection the recordings' damage cost, by cause.
+    pub lost: FramesLost,
 }
 
 impl RunTotals {
@@ -343,5 +348,6 @@ impl RunTotals {
         self.elapsed = outcome.elapsed;
         self.process_cpu_ns = outcome.process_cpu_ns;
         self.problems = outcome.problems;
+        self.lost = outcome.lost;
     }
 }

@@ -16,7 +16,7 @@ use crate::messages::{
     check_raw_layout,
 };
 use crate::profile::Role;
-use crate::source::problems::{Location, ProblemKind, ProblemLog};
+use crate::source::problems::{FramesLost, Location, LossCause, ProblemKind, ProblemLog};
 use crate::source::{ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles};
 use crate::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
 use crate::video::{self, StreamDecoder};
@@ -264,6 +264,8 @@ pub struct Frames<'a> {
     in_range_seen: u64,
     delivered: u64,
     problems: ProblemLog,
+    /// The image samples of the selection's time range that gave no frame, by cause.
+    lost: FramesLost,
     finished: bool,
 }
 
@@ -369,6 +371,7 @@ impl<'a> Frames<'a> {
             in_range_seen: 0,
             delivered: 0,
             problems,
+            lost: FramesLost::default(),
             finished: false,
         }
     }
@@ -458,6 +461,19 @@ impl<'a> Frames<'a> {
         all
     }
 
+    /// The frames of the selection's time range lost so far, by cause (`--every` not applied:
+    /// a lost sample leaves no frame to count it by).
+    pub fn frames_lost(&self) -> &FramesLost {
+        &self.lost
+    }
+
+    /// Counts the image sample at `t_ns` that gave no frame, when it lies in the selection.
+    fn lose(&mut self, t_ns: u64, cause: LossCause) {
+        if (self.range.0..=self.range.1).contains(&t_ns) {
+            self.lost.add(cause);
+        }
+    }
+
     pub fn channel_counts(&self) -> &BTreeMap<(usize, u16), ChannelCount> {
         &self.stream.counts
     }
@@ -530,6 +546,7 @@ impl<'a> Frames<'a> {
                         Err(why) => {
                             self.problems
                                 .report(why.problem_kind(), location, why.to_string());
+                            self.lose(m.log_time_ns, why.loss_cause());
                             return;
                         }
                     },
@@ -549,6 +566,7 @@ impl<'a> Frames<'a> {
                     (None, Err(why)) => {
                         self.problems
                             .report(ProblemKind::BadImage, location, why.to_string());
+                        self.lose(m.log_time_ns, LossCause::BadImage);
                         return;
                     }
                 };

@@ -24,6 +24,7 @@ use esd_core::metrics::{
 use esd_pipeline::compare::{AbFrame, Comparison, Thresholds, compare};
 use esd_pipeline::robustness::{ConditionRecords, RobustnessOptions, RobustnessTable};
 use esd_pipeline::{Episode, EventKind};
+use esd_recording::source::problems::FramesLost;
 
 /// How the dataset is summarised.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +67,7 @@ pub struct RecordingReport {
     pub interrupted: bool,
     pub frames_total: u64,
     pub frames_failed: u64,
+    pub frames_lost: FramesLost,
     pub frames_annotated: u64,
     /// The report's episodes, passed through with its recording.
     pub events: Vec<Episode>,
@@ -143,6 +145,7 @@ impl RecordingReport {
             interrupted: r.interrupted,
             frames_total: r.frames_total,
             frames_failed: r.frames_failed,
+            frames_lost: r.frames_lost,
             frames_annotated: r.frames_annotated,
             events: r.events,
             event_frames: r.event_frames,
@@ -201,6 +204,7 @@ pub struct RecordingEntry {
     pub interrupted: bool,
     pub frames_total: u64,
     pub frames_failed: u64,
+    pub frames_lost: FramesLost,
     pub frames_annotated: u64,
     /// Frames with at least one metric.
     pub frames: usize,
@@ -410,6 +414,17 @@ impl Dataset {
                     ),
                 });
             }
+            if r.frames_lost.failures() > 0 {
+                failures.push(Failure {
+                    source: r.source.clone(),
+                    recordings: r.recordings.clone(),
+                    error: format!(
+                        "{} frames lost to the recording's damage ({})",
+                        r.frames_lost.failures(),
+                        r.frames_lost.causes()
+                    ),
+                });
+            }
             if r.interrupted {
                 failures.push(Failure {
                     source: r.source.clone(),
@@ -431,6 +446,7 @@ impl Dataset {
                 interrupted: r.interrupted,
                 frames_total: r.frames_total,
                 frames_failed: r.frames_failed,
+                frames_lost: r.frames_lost.clone(),
                 frames_annotated: r.frames_annotated,
                 frames: summary.frames,
                 metrics: summary.metrics,

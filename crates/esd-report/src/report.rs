@@ -16,6 +16,7 @@ use esd_pipeline::compare::{
     AbFrame, Comparison, FrameDelta, MIN_CLIPS, Thresholds, VERDICT_METRICS, Verdict, compare,
 };
 use esd_pipeline::{Episode, Event, EventKind, FrameResult, RunTotals};
+use esd_recording::source::problems::FramesLost;
 
 /// One frame in the report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -127,6 +128,10 @@ pub struct Report {
     pub frames_total: u64,
     /// Frames with a decode or model failure (the exit code is non-zero when any).
     pub frames_failed: u64,
+    /// Image samples of the selection that gave no frame (a damaged, unsupported or undecodable
+    /// stream), by cause; those before a video's first keyframe apart. Any but those fails the
+    /// run as a failed frame does.
+    pub frames_lost: FramesLost,
     /// Frames with a ground truth.
     pub frames_annotated: u64,
     /// Frames written to the recording (`--log-every`), when there is one.
@@ -181,6 +186,7 @@ impl Report {
             interrupted: totals.interrupted,
             frames_total: totals.frames,
             frames_failed: totals.failed,
+            frames_lost: totals.lost.clone(),
             frames_annotated: totals.annotated,
             logged_frames,
             log_every,
@@ -589,6 +595,23 @@ pub fn frames_table(report: &Report) -> String {
 /// Episodes the summary lists (the Events view has them all).
 const MARKDOWN_EPISODES: usize = 50;
 
+/// `, 7 lost (damaged_sample 1, after_damage 6), 5 before the first keyframe`: the frames the
+/// recordings' damage cost, nothing when none.
+pub fn lost_words(lost: &FramesLost) -> String {
+    let mut out = String::new();
+    if lost.failures() > 0 {
+        let _ = write!(out, ", {} lost ({})", lost.failures(), lost.causes());
+    }
+    if lost.before_first_keyframe > 0 {
+        let _ = write!(
+            out,
+            ", {} before the first keyframe",
+            lost.before_first_keyframe
+        );
+    }
+    out
+}
+
 /// The markdown document logged as the recording's `summary`.
 pub fn markdown_summary(report: &Report) -> String {
     let mut md = String::new();
@@ -618,8 +641,11 @@ pub fn markdown_summary(report: &Report) -> String {
     setup.push([
         "frames".to_string(),
         format!(
-            "{} replayed, {} with ground truth, {} failed",
-            report.frames_total, report.frames_annotated, report.frames_failed
+            "{} replayed, {} with ground truth, {} failed{}",
+            report.frames_total,
+            report.frames_annotated,
+            report.frames_failed,
+            lost_words(&report.frames_lost)
         ),
     ]);
     setup.push([

@@ -1,8 +1,9 @@
-//! Problems found while reading recordings: counted per kind, each reported once with its location.
+//! Problems found while reading recordings: counted per kind, each reported once with its
+//! location; and the frames of the selection they cost, by cause.
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What went wrong.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -142,5 +143,72 @@ impl ProblemLog {
                 self.first.push(p);
             }
         }
+    }
+}
+
+/// Why an image sample of the selection gave no frame.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    strum::IntoStaticStr,
+)]
+#[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
+pub enum LossCause {
+    /// A damaged video sample (the decoder refused it or gave no picture).
+    DamagedSample,
+    /// A video sample after a damaged one, before the next keyframe.
+    AfterDamage,
+    /// A video stream the decoder cannot decode (a format with no decoder built in).
+    UnsupportedVideo,
+    /// The video decoder could not be started.
+    Decoder,
+    /// An image that cannot be used (an undecodable header, zero-sized, a size not matching its
+    /// data).
+    BadImage,
+    /// A video sample before the stream's first keyframe: counted apart, not a failure (a
+    /// recording that starts mid-GOP loses these by construction).
+    BeforeFirstKeyframe,
+}
+
+/// The frames of the selection that the recordings' damage cost, by cause. Every cause but
+/// [`LossCause::BeforeFirstKeyframe`] fails the run (exit 1, as a failed frame does).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FramesLost {
+    /// Frames lost per cause, the samples before the first keyframe not among them.
+    pub by_cause: BTreeMap<LossCause, u64>,
+    /// Video samples before the stream's first keyframe (not a failure).
+    pub before_first_keyframe: u64,
+}
+
+impl FramesLost {
+    pub fn add(&mut self, cause: LossCause) {
+        match cause {
+            LossCause::BeforeFirstKeyframe => self.before_first_keyframe += 1,
+            cause => *self.by_cause.entry(cause).or_insert(0) += 1,
+        }
+    }
+
+    /// The frames lost to damage: the failures (the samples before the first keyframe not in).
+    pub fn failures(&self) -> u64 {
+        self.by_cause.values().sum()
+    }
+
+    /// `damaged_sample 1, after_damage 6`: the causes of the failures, for one line.
+    pub fn causes(&self) -> String {
+        let words: Vec<String> = self
+            .by_cause
+            .iter()
+            .map(|(cause, n)| format!("{} {n}", <&str>::from(cause)))
+            .collect();
+        words.join(", ")
     }
 }

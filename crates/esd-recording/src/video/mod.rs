@@ -11,7 +11,7 @@ pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
 use image::RgbImage;
 
 use crate::messages::{ImagePayload, Message};
-use crate::source::problems::ProblemKind;
+use crate::source::problems::{LossCause, ProblemKind};
 use crate::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
 /// Why a video sample gave no frame.
@@ -48,6 +48,19 @@ impl VideoError {
             VideoError::AwaitingKeyframe
             | VideoError::Damaged { .. }
             | VideoError::Decoder { .. } => ProblemKind::BadImage,
+        }
+    }
+
+    /// Why the sample's frame is lost.
+    pub fn loss_cause(&self) -> LossCause {
+        match self {
+            VideoError::UnsupportedFormat { .. } | VideoError::BFrames => {
+                LossCause::UnsupportedVideo
+            }
+            VideoError::BeforeKeyframe => LossCause::BeforeFirstKeyframe,
+            VideoError::AwaitingKeyframe => LossCause::AfterDamage,
+            VideoError::Damaged { .. } => LossCause::DamagedSample,
+            VideoError::Decoder { .. } => LossCause::Decoder,
         }
     }
 }
