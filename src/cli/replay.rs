@@ -163,7 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (totals, frames) =
         run_with_progress(&prepared, "replay", &stop, |r| Ok(sink.log_frame(r)?))?;
     let logged = sink.logged_frames();
-    let report = args.review.compared(
+    let mut report = args.review.compared(
         &prepared,
         Report::new(
             setup(&prepared),
@@ -173,6 +173,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Some(logged),
         ),
     );
+    if let Some(note) = sink.video_note() {
+        eprintln!("note: {note}");
+        report.video_note = Some(note.to_owned());
+    }
     let problems: Vec<String> = totals
         .problems
         .first

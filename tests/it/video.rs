@@ -1,11 +1,13 @@
 //! Video in and out (#12): H.264 recordings written by an outside encoder (FFmpeg's libx264 and
 //! libx265 through PyAV, `tests/python/make_video.py`) decoded to FFmpeg's own pictures, their
-//! damage, mid-GOP starts, B-frames and H.265 handled as the profile says; the replay's
+//! damage, mid-GOP starts, B-frames (in presentation order) and H.265 handled as the profile says,
+//! frames lost failing the run; the replay's
 //! `VideoStream` read back with rerun-sdk and its samples decoded by FFmpeg
 //! (`tests/python/rrd_video.py`); synth's video recordings read by the official MCAP readers.
 
 use crate::common;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use esd_recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
@@ -69,6 +71,34 @@ impl Fixture {
             .unwrap()
             .iter()
             .map(|s| s["log_time_ns"].as_u64().unwrap())
+            .collect()
+    }
+
+    /// The samples' presentation times (`CompressedVideo.timestamp`), in coding order.
+    fn sample_stamps(&self) -> Vec<u64> {
+        self.info["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["stamp_ns"].as_u64().unwrap())
+            .collect()
+    }
+
+    /// The presentation time of each of FFmpeg's pictures, in its output order.
+    fn reference_pts(&self) -> Vec<u64> {
+        self.info["reference_pts_ns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_u64().unwrap())
+            .collect()
+    }
+
+    /// FFmpeg's pictures by presentation time.
+    fn reference_by_pts(&self) -> BTreeMap<u64, &RgbImage> {
+        self.reference_pts()
+            .into_iter()
+            .zip(&self.reference)
             .collect()
     }
 
@@ -242,22 +272,160 @@ fn start_seeks_to_the_keyframe_before_and_delivers_from_start() {
     assert_eq!(ctx, vec![times[25], times[35]]);
 }
 
-/// Catches a B-frame stream decoded into frames at the wrong times, or a panic: it is an
-/// UnsupportedVideo problem that names B-frames, and decoding stops.
+/// Catches B-frames refused, pictures in coding order, a picture given to another sample (its
+/// presentation time or pixels of a neighbour), frames lost in openh264's reorder buffer at the
+/// end: every sample of a libx264 `bframes=2` stream (keyframes every 10) is one frame, in
+/// presentation order, at the samples' log times in order, carrying the presentation time FFmpeg
+/// gives the picture at that place, and its pixels are nearest to FFmpeg's picture there (a
+/// frame one off fails).
 #[test]
-fn b_frames_are_a_problem_that_names_them() {
+fn b_frames_decode_in_presentation_order_to_ffmpegs_pictures() {
     let dir = tempfile::tempdir().unwrap();
     let src = jpeg_recording(dir.path(), 30);
-    let fx = Fixture::new(&src, "bframes", &["--gop", "30", "--bframes", "2"]);
-    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
-    let unsupported = details(&problems, ProblemKind::UnsupportedVideo);
-    assert!(!unsupported.is_empty(), "{problems:?}");
-    assert!(unsupported[0].contains("B-frames"), "{unsupported:?}");
-    assert!(frames.len() < 3, "{} frames", frames.len());
-    assert_eq!(
-        frames.len() as u64 + problems.count(ProblemKind::UnsupportedVideo),
-        30
+    let fx = Fixture::new(&src, "bframes", &["--gop", "10", "--bframes", "2"]);
+    let stamps = fx.sample_stamps();
+    assert!(
+        stamps.windows(2).any(|w| w[1] < w[0]),
+        "the fixture codes pictures out of order: {stamps:?}"
     );
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert!(problems.is_empty(), "{problems:?}");
+    let times: Vec<u64> = frames.iter().map(|f| f.log_time_ns).collect();
+    assert_eq!(times, fx.sample_times(), "the log times, in order");
+    let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
+    assert_eq!(shown, fx.reference_pts(), "FFmpeg's presentation order");
+    for (i, f) in frames.iter().enumerate() {
+        let db: Vec<f64> = fx.reference.iter().map(|r| psnr_db(pixels(f), r)).collect();
+        let best = (0..db.len())
+            .max_by(|a, b| db[*a].total_cmp(&db[*b]))
+            .unwrap();
+        assert_eq!(
+            best, i,
+            "frame {i} is nearest to FFmpeg's frame {best}: {db:.1?}"
+        );
+        assert!(db[i] >= 40.0, "frame {i}: {:.1} dB", db[i]);
+    }
+}
+
+/// Catches damage in a B-frame stream that loses more than the frames up to the next keyframe
+/// (pictures left in the reorder buffer), or feeds the rest to a lost decoder: the damaged
+/// sample and the 6 after it are lost, every other sample is a frame with FFmpeg's picture at
+/// its presentation time (the samples coded before the damage decode alike in both).
+#[test]
+fn a_damaged_b_frame_stream_loses_only_the_frames_up_to_the_next_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(
+        &src,
+        "bdamaged",
+        &["--gop", "10", "--bframes", "2", "--damage", "13"],
+    );
+    assert!(fx.keyframes()[10] && fx.keyframes()[20]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
+    let stamps = fx.sample_stamps();
+    let mut want: Vec<u64> = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
+    want.sort_unstable();
+    let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
+    assert_eq!(shown, want, "{problems:?}");
+    let reference = fx.reference_by_pts();
+    for f in &frames {
+        let db = psnr_db(pixels(f), reference[&f.image.stamp_ns]);
+        assert!(
+            db >= 40.0,
+            "frame shown at {}: {db:.1} dB",
+            f.image.stamp_ns
+        );
+    }
+}
+
+/// Catches a B-frame stream cut mid-GOP that is fed to the decoder before its first keyframe:
+/// the 5 samples before it are counted apart, the frames start there with FFmpeg's pictures.
+#[test]
+fn a_b_frame_stream_starting_without_a_keyframe_starts_at_its_first_keyframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(
+        &src,
+        "bcut",
+        &["--gop", "10", "--bframes", "2", "--start-at", "5"],
+    );
+    assert_eq!(fx.keyframes().iter().position(|k| *k), Some(5));
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert_eq!(
+        problems.count(ProblemKind::BeforeKeyframe),
+        5,
+        "{problems:?}"
+    );
+    assert_eq!(frames.len(), 20);
+    let stamps = fx.sample_stamps();
+    let mut want = stamps[5..].to_vec();
+    want.sort_unstable();
+    let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
+    assert_eq!(shown, want);
+    let reference = fx.reference_by_pts();
+    for f in &frames {
+        let db = psnr_db(pixels(f), reference[&f.image.stamp_ns]);
+        assert!(
+            db >= 40.0,
+            "frame shown at {}: {db:.1} dB",
+            f.image.stamp_ns
+        );
+    }
+}
+
+/// Catches a B-frame stream passed through to a `VideoStream` (which Rerun cannot play), the
+/// switch to encoding unsaid or said per frame, or unrecorded: the replay exits 0, says once why
+/// it encodes, the report records it, and the `.rrd` holds one freshly encoded H.264 sample per
+/// frame, at the frames' times, that FFmpeg decodes.
+#[test]
+fn a_b_frame_replay_encodes_the_view_again_and_says_so_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(&src, "bview", &["--gop", "10", "--bframes", "2"]);
+    let rrd = dir.path().join("bview.rrd");
+    let report_path = rrd.with_extension("json");
+    let out = run_ok(
+        bin()
+            .arg("replay")
+            .arg(&fx.path)
+            .args(["--backend", "mock", "-o"])
+            .arg(&rrd)
+            .arg("--report")
+            .arg(&report_path),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        stderr.matches("note: the recorded H.264").count(),
+        1,
+        "{stderr}"
+    );
+    assert!(stderr.contains("(B-frames)"), "{stderr}");
+    let report: Value = serde_json::from_slice(&std::fs::read(&report_path).unwrap()).unwrap();
+    assert!(
+        report["video_note"]
+            .as_str()
+            .unwrap()
+            .contains("encoded again"),
+        "{}",
+        report["video_note"]
+    );
+    assert_eq!(report["frames_total"], 30);
+    let v = rrd_video(&rrd, None);
+    assert_eq!(v["codec"], "H264");
+    let rows = v["samples"].as_array().unwrap();
+    assert_eq!(rows.len(), 30);
+    let recorded: Vec<String> = video_samples(&fx.path)
+        .iter()
+        .map(|s| hex_sha256(s))
+        .collect();
+    let times = fx.sample_times();
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row["capture_time_ns"], times[i], "sample {i}");
+        assert!(!recorded.contains(&row["sha256"].as_str().unwrap().to_owned()));
+    }
+    assert_eq!(rows[0]["keyframe"], true);
+    assert_eq!(v["decoded"]["frames"], 30);
 }
 
 /// Catches H.265 fed to the H.264 decoder or a panic: every sample is a problem naming the

@@ -10,9 +10,14 @@ FFmpeg's decoder.
 * `--damage K`: sample K's slice data overwritten with garbage (its NAL header kept);
 * `--start-at K`: the samples before K left out (a recording that starts mid-GOP).
 
+Samples are written in decode order, sample i at the i-th frame's log time (they arrive in the
+order the encoder gives them), with `timestamp` the presentation time of its picture (its `pts`:
+the log time of the frame it shows); without B-frames both are the same.
+
 The reference is every decoded frame as raw RGB, concatenated, decoded by FFmpeg from the samples
-as written (after the damage and the cut). Prints JSON: per sample its log time, keyframe flag,
-byte length; the frame size; per reference frame the log time of its sample.
+as written (after the damage and the cut), in FFmpeg's output (presentation) order. Prints JSON:
+per sample its log time, presentation time (`stamp_ns`), keyframe flag, byte length; the frame
+size; per reference frame the log time of its sample and its presentation time (`pts`).
 """
 
 import argparse
@@ -34,7 +39,8 @@ IMAGE_TOPIC = "/endoscope/image/compressed"
 
 
 def encode(frames, codec, gop, bframes, fps):
-    """The frames as (packet bytes, keyframe) in decode order, one packet per frame."""
+    """The frames as (packet bytes, keyframe, index of the frame it shows) in decode order, one
+    packet per frame."""
     h, w = frames[0].shape[:2]
     ctx = av.CodecContext.create("libx264" if codec == "h264" else "libx265", "w")
     ctx.width, ctx.height = w, h
@@ -61,7 +67,9 @@ def encode(frames, codec, gop, bframes, fps):
         packets.extend(ctx.encode(frame))
     packets.extend(ctx.encode(None))
     assert len(packets) == len(frames), (len(packets), len(frames))
-    return [(bytes(p), bool(p.is_keyframe)) for p in packets]
+    shown = [round(p.pts * fps / 1000) for p in packets]
+    assert sorted(shown) == list(range(len(frames))), shown
+    return [(bytes(p), bool(p.is_keyframe), k) for p, k in zip(packets, shown)]
 
 
 def damage(sample):
@@ -83,22 +91,28 @@ def damage(sample):
     return bytes(out)
 
 
-def reference(samples, codec):
-    """FFmpeg's decode of the samples in order: (frames as RGB arrays, index of each frame's sample)."""
+def reference(samples, stamps, codec):
+    """FFmpeg's decode of the samples in order, each packet given its presentation time: (frames
+    as RGB arrays, index of the sample each came out with, each frame's `pts`)."""
     ctx = av.CodecContext.create("h264" if codec == "h264" else "hevc", "r")
-    frames, owners = [], []
+    frames, owners, pts = [], [], []
     for i, data in enumerate(samples):
+        packet = av.Packet(data)
+        packet.pts = stamps[i]
+        packet.time_base = Fraction(1, 1_000_000_000)
         try:
-            decoded = ctx.decode(av.Packet(data))
+            decoded = ctx.decode(packet)
         except av.error.InvalidDataError:
             decoded = []
         for f in decoded:
             frames.append(f.to_ndarray(format="rgb24"))
             owners.append(i)
+            pts.append(f.pts)
     for f in ctx.decode(None):
         frames.append(f.to_ndarray(format="rgb24"))
         owners.append(len(samples) - 1)
-    return frames, owners
+        pts.append(f.pts)
+    return frames, owners, pts
 
 
 def main():
@@ -130,13 +144,15 @@ def main():
         frame_id = img.frame_id
     fps = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
     packets = encode(frames, args.codec, args.gop, args.bframes, fps)
-    samples = [p for p, _ in packets]
-    keyframes = [k for _, k in packets]
+    samples = [p for p, _, _ in packets]
+    keyframes = [k for _, k, _ in packets]
+    shown_ns = [stamps[s] for _, _, s in packets]
     if args.damage is not None:
         samples[args.damage] = damage(samples[args.damage])
     kept = range(args.start_at, len(samples))
 
-    ref_frames, owners = reference([samples[i] for i in kept], args.codec)
+    ref_frames, owners, ref_pts = reference(
+        [samples[i] for i in kept], [shown_ns[i] for i in kept], args.codec)
     with open(args.reference, "wb") as f:
         for rgb in ref_frames:
             f.write(np.ascontiguousarray(rgb).tobytes())
@@ -150,7 +166,7 @@ def main():
     for log_time, what, k in records:
         if what == "video":
             msg = CompressedVideo(frame_id=frame_id, data=samples[k], format=args.codec)
-            msg.timestamp.FromNanoseconds(stamps[k])
+            msg.timestamp.FromNanoseconds(shown_ns[k])
             writer.write_message(VIDEO_TOPIC, msg, log_time=log_time, publish_time=log_time)
             continue
         schema, channel, message = others[k]
@@ -167,9 +183,10 @@ def main():
     print(json.dumps({
         "width": w,
         "height": h,
-        "samples": [{"log_time_ns": stamps[i], "keyframe": keyframes[i], "bytes": len(samples[i])}
-                    for i in kept],
+        "samples": [{"log_time_ns": stamps[i], "stamp_ns": shown_ns[i], "keyframe": keyframes[i],
+                     "bytes": len(samples[i])} for i in kept],
         "reference_log_time_ns": [stamps[kept[o]] for o in owners],
+        "reference_pts_ns": ref_pts,
     }))
     return 0
 

@@ -19,7 +19,7 @@ use crate::profile::Role;
 use crate::source::problems::{FramesLost, Location, LossCause, ProblemKind, ProblemLog};
 use crate::source::{ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles};
 use crate::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
-use crate::video::{self, StreamDecoder};
+use crate::video::{self, Outcome, StreamDecoder};
 use esd_core::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use esd_core::image::resize_bilinear;
 
@@ -162,6 +162,23 @@ pub struct Frame {
     pub gt_confidence: Option<Arc<ImageMsg>>,
 }
 
+/// A video sample waiting for its picture: where it came from.
+#[derive(Debug)]
+struct VideoSample {
+    file: usize,
+    image: Arc<ImageMsg>,
+    location: Location,
+}
+
+/// The kinematics and camera model a frame takes: the latest at or before it.
+#[derive(Debug, Clone, Default)]
+struct State {
+    /// Left, right.
+    joints: [Option<Arc<JointStateMsg>>; 2],
+    tips: [Option<TipPoseMsg>; 2],
+    camera: Option<Arc<CameraModelMsg>>,
+}
+
 /// The size of an image, or why it cannot be used.
 pub fn image_size(image: &ImageMsg) -> Result<(u32, u32), PixelError> {
     let (w, h) = match &image.payload {
@@ -250,13 +267,15 @@ pub struct Frames<'a> {
     arrived: BTreeMap<u64, (Arc<DissectionAnnotation>, Arc<[AnnotationProblem]>)>,
     /// Frames waiting for their annotation to arrive (in order), with its image timestamp.
     waiting: VecDeque<(Frame, Option<u64>)>,
-    latest_joints: [Option<Arc<JointStateMsg>>; 2],
-    latest_tips: [Option<TipPoseMsg>; 2],
-    latest_camera: Option<Arc<CameraModelMsg>>,
+    /// The latest kinematics and camera model.
+    latest: State,
+    /// The state after each change, by log time, while video pictures may come out later than
+    /// their samples (a reordering stream): a frame takes the state at its own time.
+    recent: VecDeque<(u64, State)>,
     gt_maps: BTreeMap<u64, Arc<ImageMsg>>,
     history: VecDeque<ContextFrame>,
     /// The image channel's video decoder (when it carries video).
-    video: StreamDecoder,
+    video: StreamDecoder<VideoSample>,
     /// The newest image, held until the next one shows whether an annotation is nearer to it.
     pending: Option<Frame>,
     previous_image_ns: Option<u64>,
@@ -359,9 +378,8 @@ impl<'a> Frames<'a> {
             matched: BTreeSet::new(),
             arrived: BTreeMap::new(),
             waiting: VecDeque::new(),
-            latest_joints: [None, None],
-            latest_tips: [None, None],
-            latest_camera: None,
+            latest: State::default(),
+            recent: VecDeque::new(),
             gt_maps: BTreeMap::new(),
             history: VecDeque::new(),
             video: StreamDecoder::default(),
@@ -509,7 +527,8 @@ impl<'a> Frames<'a> {
                         &mut p.joints_right
                     }) = Some(j.clone());
                 }
-                self.latest_joints[usize::from(!left)] = Some(j);
+                self.latest.joints[usize::from(!left)] = Some(j);
+                self.remember_state(m.log_time_ns);
             }
             (Role::TipLeft | Role::TipRight, Message::TipPose(t)) => {
                 let left = role == Role::TipLeft;
@@ -520,14 +539,16 @@ impl<'a> Frames<'a> {
                         &mut p.tip_right
                     }) = Some(t.clone());
                 }
-                self.latest_tips[usize::from(!left)] = Some(t);
+                self.latest.tips[usize::from(!left)] = Some(t);
+                self.remember_state(m.log_time_ns);
             }
             (Role::CameraInfo, Message::CameraModel(c)) => {
                 let c = Arc::new(c);
                 if same_time && let Some(p) = self.pending.as_mut() {
                     p.camera = Some(c.clone());
                 }
-                self.latest_camera = Some(c);
+                self.latest.camera = Some(c);
+                self.remember_state(m.log_time_ns);
             }
             (Role::GtConfidence, Message::Image(img)) => {
                 let img = Arc::new(img);
@@ -538,20 +559,24 @@ impl<'a> Frames<'a> {
             }
             (Role::Image, Message::Image(img)) => {
                 let location = location(self);
+                let img = Arc::new(img);
                 // Every video sample goes through the decoder, a duplicate too (the samples
-                // after it need it).
-                let pixels = match &img.payload {
-                    ImagePayload::Video { format, data } => match self.video.decode(format, data) {
-                        Ok(rgb) => Some(Arc::new(rgb)),
-                        Err(why) => {
-                            self.problems
-                                .report(why.problem_kind(), location, why.to_string());
-                            self.lose(m.log_time_ns, why.loss_cause());
-                            return;
-                        }
-                    },
-                    _ => None,
-                };
+                // after it need it); its picture may come out with a later sample's.
+                if let ImagePayload::Video { format, data } = &img.payload {
+                    let sample = VideoSample {
+                        file,
+                        image: Arc::clone(&img),
+                        location,
+                    };
+                    let outcomes =
+                        self.video
+                            .push(sample, m.log_time_ns, img.stamp_ns, format, data);
+                    self.remember_state(m.log_time_ns);
+                    for outcome in outcomes {
+                        self.on_video_outcome(outcome);
+                    }
+                    return;
+                }
                 if self.previous_image_ns == Some(m.log_time_ns) {
                     self.problems.report(
                         ProblemKind::DuplicateFrame,
@@ -560,17 +585,14 @@ impl<'a> Frames<'a> {
                     );
                     return;
                 }
-                let (width, height) = match (&pixels, image_size(&img)) {
-                    (Some(p), _) => p.dimensions(),
-                    (None, Ok(size)) => size,
-                    (None, Err(why)) => {
+                match image_size(&img) {
+                    Ok(size) => self.on_image(file, m.log_time_ns, img, None, size),
+                    Err(why) => {
                         self.problems
                             .report(ProblemKind::BadImage, location, why.to_string());
                         self.lose(m.log_time_ns, LossCause::BadImage);
-                        return;
                     }
-                };
-                self.on_image(file, m.log_time_ns, Arc::new(img), pixels, (width, height));
+                }
             }
             (Role::Annotation, Message::Annotation(a)) => {
                 let problems = validate(&a);
@@ -590,6 +612,60 @@ impl<'a> Frames<'a> {
                     format!("message does not fit the {} role", role.name()),
                 );
             }
+        }
+    }
+
+    /// A video sample's picture (at the log time the decoder gives it), or why it has none.
+    fn on_video_outcome(&mut self, outcome: Outcome<VideoSample>) {
+        let Outcome {
+            tag,
+            log_time_ns,
+            picture,
+        } = outcome;
+        match picture {
+            Err(why) => {
+                self.problems
+                    .report(why.problem_kind(), tag.location, why.to_string());
+                self.lose(log_time_ns, why.loss_cause());
+            }
+            Ok(_) if self.previous_image_ns == Some(log_time_ns) => {
+                self.problems.report(
+                    ProblemKind::DuplicateFrame,
+                    tag.location,
+                    "a second image at the same log time; dropped",
+                );
+            }
+            Ok(rgb) => {
+                let size = rgb.dimensions();
+                self.on_image(tag.file, log_time_ns, tag.image, Some(Arc::new(rgb)), size);
+            }
+        }
+    }
+
+    /// Keeps the state after a change at `t_ns` while the video may deliver frames late.
+    fn remember_state(&mut self, t_ns: u64) {
+        if !self.video.reorders() {
+            return;
+        }
+        self.recent.push_back((t_ns, self.latest.clone()));
+        let keep_ns = context_window_ns(&self.options.context_offsets_s);
+        while self.recent.len() > 1 && self.recent[1].0.saturating_add(keep_ns) < t_ns {
+            self.recent.pop_front();
+        }
+    }
+
+    /// The kinematics and camera model at or before `t_ns`.
+    fn state_at(&self, t_ns: u64) -> State {
+        match self.recent.back() {
+            Some((newest, _)) if *newest > t_ns => self
+                .recent
+                .iter()
+                .rev()
+                .find(|(t, _)| *t <= t_ns)
+                .or(self.recent.front())
+                .map(|(_, s)| s.clone())
+                .unwrap_or_default(),
+            _ => self.latest.clone(),
         }
     }
 
@@ -642,6 +718,7 @@ impl<'a> Frames<'a> {
         while self.gt_maps.first_key_value().is_some_and(|(k, _)| *k < t) {
             self.gt_maps.pop_first();
         }
+        let state = self.state_at(t);
         self.pending = Some(Frame {
             index: 0,
             file,
@@ -649,11 +726,11 @@ impl<'a> Frames<'a> {
             width,
             height,
             context,
-            joints_left: self.latest_joints[0].clone(),
-            joints_right: self.latest_joints[1].clone(),
-            tip_left: self.latest_tips[0].clone(),
-            tip_right: self.latest_tips[1].clone(),
-            camera: self.latest_camera.clone(),
+            joints_left: state.joints[0].clone(),
+            joints_right: state.joints[1].clone(),
+            tip_left: state.tips[0].clone(),
+            tip_right: state.tips[1].clone(),
+            camera: state.camera,
             annotation: None,
             annotation_problems: Arc::from([]),
             gt_confidence: self.gt_maps.get(&t).cloned(),
@@ -746,6 +823,9 @@ impl<'a> Frames<'a> {
     }
 
     fn finish(&mut self) {
+        for outcome in self.video.drain() {
+            self.on_video_outcome(outcome);
+        }
         if let Some(p) = self.pending.take() {
             self.release(p, None);
         }

@@ -138,6 +138,10 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub logged_frames: Option<u64>,
     pub log_every: u32,
+    /// What the Rerun view did with recorded video other than pass it through, when it had to
+    /// (B-frames: encoded again).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub video_note: Option<String>,
     pub elapsed_s: f64,
     pub frames_per_s: f64,
     /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers;
@@ -190,6 +194,7 @@ impl Report {
             frames_annotated: totals.annotated,
             logged_frames,
             log_every,
+            video_note: None,
             elapsed_s: totals.elapsed.as_secs_f64(),
             frames_per_s: totals.frames_per_s(),
             stage_ms_per_frame: StageMs::of(totals),
@@ -655,6 +660,9 @@ pub fn markdown_summary(report: &Report) -> String {
             report.frames_per_s, report.elapsed_s
         ),
     ]);
+    if let Some(note) = &report.video_note {
+        setup.push(["video", note.as_str()]);
+    }
     let _ = writeln!(md, "{}\n", setup.markdown());
     let _ = writeln!(
         md,

@@ -12,7 +12,7 @@ use crate::sdk::RecordingStream;
 use super::destination::{Destination, Stream};
 use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
-use super::video::{SegmentVideo, VideoOutput};
+use super::video::{REENCODED_REORDERING, SegmentVideo, VideoOutput};
 use super::worst::WorstViews;
 use super::{blueprint, rerun_err};
 use crate::error::{Error, Result};
@@ -196,6 +196,8 @@ pub struct RerunSink {
     trajectory_inputs: Vec<String>,
     written: Vec<PathBuf>,
     logged_frames: u64,
+    /// What the view did with the recorded video that a user should know (said once).
+    video_note: Option<&'static str>,
     /// The frames' events joined into the episodes the event log lists.
     episodes: EpisodeTracker,
     /// The worst frames so far, with their views.
@@ -265,11 +267,18 @@ impl RerunSink {
             split_start_ns: None,
             written: Vec::new(),
             logged_frames: 0,
+            video_note: None,
         })
     }
 
     pub fn logged_frames(&self) -> u64 {
         self.logged_frames
+    }
+
+    /// Why the recorded video was not passed through as recorded, when it could not be (its
+    /// B-frames: encoded again).
+    pub fn video_note(&self) -> Option<&'static str> {
+        self.video_note
     }
 
     /// Every open stream: the segment (or the one recording) and the index.
@@ -343,7 +352,11 @@ impl RerunSink {
         // A video stream gets every frame; `--log-every` thins the rest.
         let image = if views || self.current.video.wants_every_frame() {
             let Segment { stream, video, .. } = &mut self.current;
-            video.frame_image(&self.opts.video, r, &stream.rec, self.opts.log_scale)?
+            let image = video.frame_image(&self.opts.video, r, &stream.rec, self.opts.log_scale)?;
+            if video.reencoded_reordering() {
+                self.video_note = Some(REENCODED_REORDERING);
+            }
+            image
         } else {
             None
         };

@@ -1,7 +1,8 @@
 //! The endoscope view as a Rerun `VideoStream` (H.264): the recorded samples passed through when
-//! the recording holds H.264 the viewer can play, else the frames encoded (`--video h264`); or as
-//! images (`--video jpeg`, and JPEG/PNG/raw input by default). Each segment of `--split` is a
-//! stream of its own that starts at a keyframe.
+//! the recording holds H.264 the viewer can play, else the frames encoded (`--video h264`, and
+//! recorded H.264 whose pictures may come out of coding order: B-frames, which `VideoStream`
+//! cannot play); or as images (`--video jpeg`, and JPEG/PNG/raw input by default). Each segment of
+//! `--split` is a stream of its own that starts at a keyframe.
 
 use crate::sdk;
 use std::sync::Arc;
@@ -74,15 +75,23 @@ enum State {
     Images,
 }
 
+/// Why recorded H.264 was encoded again rather than passed through, said once and reported.
+pub const REENCODED_REORDERING: &str = "the recorded H.264 may show its pictures out of coding \
+     order (B-frames), which Rerun's VideoStream cannot play: the view is the decoded frames \
+     encoded again as H.264 (openh264, no B-frames)";
+
 /// One segment's view stream.
 pub struct SegmentVideo {
     state: State,
+    /// Set when recorded H.264 was encoded again because of its B-frames.
+    reencoded_reordering: bool,
 }
 
 impl Default for SegmentVideo {
     fn default() -> Self {
         SegmentVideo {
             state: State::Undecided,
+            reencoded_reordering: false,
         }
     }
 }
@@ -124,14 +133,25 @@ impl SegmentVideo {
             || recorded_h264(r).is_some_and(|s| video::h264::inspect(s).keyframe)
     }
 
+    /// Whether recorded H.264 was encoded again because of its B-frames
+    /// ([`REENCODED_REORDERING`]).
+    pub fn reencoded_reordering(&self) -> bool {
+        self.reencoded_reordering
+    }
+
     fn decide(&mut self, out: &VideoOutput, r: &FrameResult, rec: &RecordingStream) -> Result<()> {
-        let passthrough = out.passthrough_allowed
-            && recorded_h264(r).is_some_and(|s| video::h264::inspect(s).keyframe);
+        let keyframe = recorded_h264(r)
+            .map(video::h264::inspect)
+            .filter(|info| info.keyframe);
+        // The keyframe's SPS says whether pictures may be shown out of coding order.
+        let reordering = keyframe.as_ref().is_some_and(|info| info.reordering);
+        let passthrough = out.passthrough_allowed && keyframe.is_some() && !reordering;
         self.state = match (out.mode, recorded_h264(r).is_some()) {
             (VideoMode::Jpeg, _) | (VideoMode::Auto, false) => State::Images,
             (VideoMode::Auto | VideoMode::H264, _) if passthrough => State::Passthrough,
             _ => State::Encode(Box::new(H264Encoder::new(out.encode)?)),
         };
+        self.reencoded_reordering = reordering && matches!(self.state, State::Encode(_));
         if self.is_video() {
             rec.log_static(
                 super::layout::IMAGE,

@@ -1,6 +1,8 @@
 //! What the decoder needs to know of an H.264 Annex B sample before decoding it: its NAL units,
-//! whether it is a keyframe (an IDR picture), its parameter sets, and whether it holds B slices.
+//! whether it is a keyframe (an IDR picture), its parameter sets, whether it holds B slices, and
+//! whether its sequence may show pictures in another order than it codes them.
 
+use h264_reader::nal::sps::SeqParameterSet;
 use h264_reader::rbsp::{BitRead, BitReader, ByteReader};
 
 /// NAL unit types (ITU-T H.264 Table 7-1).
@@ -34,6 +36,26 @@ pub struct SampleInfo {
     pub b_slices: bool,
     /// Holds any slice (a picture).
     pub slices: bool,
+    /// Holds an SPS that lets pictures be shown in another order than coded: not Baseline and
+    /// not `max_num_reorder_frames` 0 (an SPS that does not say counts as reordering).
+    pub reordering: bool,
+}
+
+/// Baseline (and Constrained Baseline): no B slices, pictures shown as coded.
+const PROFILE_BASELINE: u8 = 66;
+
+/// Whether the SPS NAL `nal` lets pictures be shown in another order than coded.
+fn sps_reorders(nal: &[u8]) -> bool {
+    let Ok(sps) = SeqParameterSet::from_bits(BitReader::new(ByteReader::skipping_h264_header(nal)))
+    else {
+        return true;
+    };
+    let declared = sps
+        .vui_parameters
+        .as_ref()
+        .and_then(|v| v.bitstream_restrictions.as_ref())
+        .map(|b| b.max_num_reorder_frames);
+    u8::from(sps.profile_idc) != PROFILE_BASELINE && declared != Some(0)
 }
 
 /// The slice type of a slice NAL: `first_mb_in_slice` then `slice_type`, both ue(v).
@@ -58,7 +80,10 @@ pub fn inspect(sample: &[u8]) -> SampleInfo {
                     info.b_slices = true;
                 }
             }
-            SPS => sps = true,
+            SPS => {
+                sps = true;
+                info.reordering |= sps_reorders(nal);
+            }
             PPS => pps = true,
             _ => {}
         }

@@ -1,14 +1,18 @@
 //! Video in: a recorded video stream decoded sample by sample, in order (a sample needs the ones
-//! before it), on the reader's thread ahead of the workers. H.264 (Annex B) through openh264;
-//! decoding starts at a keyframe, a damaged sample costs the frames up to the next keyframe, and
-//! what cannot be decoded (another format, B-frames) is a problem naming the cause.
+//! before it), on the reader's thread ahead of the workers. H.264 (Annex B, B-frames included)
+//! through openh264, pictures in presentation order; decoding starts at a keyframe, a damaged
+//! sample costs the frames up to the next keyframe, and what cannot be decoded (another format)
+//! is a problem naming the cause.
 
 mod encode;
 pub mod h264;
 
 pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
 
+use std::collections::VecDeque;
+
 use image::RgbImage;
+use openh264::decoder::{DecodeOptions, DecoderConfig, Flush};
 
 use crate::messages::{ImagePayload, Message};
 use crate::source::problems::{LossCause, ProblemKind};
@@ -22,11 +26,6 @@ pub enum VideoError {
          re-encode the stream as H.264"
     )]
     UnsupportedFormat { format: String },
-    #[error(
-        "the H.264 stream has B-frames, which openh264 does not decode (and Rerun cannot show); \
-         re-encode it without B-frames (e.g. libx264 -bf 0); the stream is not decoded from here on"
-    )]
-    BFrames,
     #[error("a sample before the stream's first keyframe (it cannot be decoded on its own)")]
     BeforeKeyframe,
     #[error("a sample after a damaged one: decoding resumes at the next keyframe")]
@@ -41,9 +40,7 @@ impl VideoError {
     /// The recording problem this is.
     pub fn problem_kind(&self) -> ProblemKind {
         match self {
-            VideoError::UnsupportedFormat { .. } | VideoError::BFrames => {
-                ProblemKind::UnsupportedVideo
-            }
+            VideoError::UnsupportedFormat { .. } => ProblemKind::UnsupportedVideo,
             VideoError::BeforeKeyframe => ProblemKind::BeforeKeyframe,
             VideoError::AwaitingKeyframe
             | VideoError::Damaged { .. }
@@ -54,9 +51,7 @@ impl VideoError {
     /// Why the sample's frame is lost.
     pub fn loss_cause(&self) -> LossCause {
         match self {
-            VideoError::UnsupportedFormat { .. } | VideoError::BFrames => {
-                LossCause::UnsupportedVideo
-            }
+            VideoError::UnsupportedFormat { .. } => LossCause::UnsupportedVideo,
             VideoError::BeforeKeyframe => LossCause::BeforeFirstKeyframe,
             VideoError::AwaitingKeyframe => LossCause::AfterDamage,
             VideoError::Damaged { .. } => LossCause::DamagedSample,
@@ -70,89 +65,240 @@ pub fn is_h264(format: &str) -> bool {
     format.eq_ignore_ascii_case("h264")
 }
 
-/// One stream's decoder state.
-#[derive(Default)]
-pub struct StreamDecoder {
+/// A sample given to the decoder, waiting for its picture.
+struct Waiting<T> {
+    /// The sample's presentation time (`CompressedVideo.timestamp`): which waiting sample a
+    /// picture shown out of coding order belongs to.
+    stamp_ns: u64,
+    tag: T,
+}
+
+/// What became of one sample: its picture (or why it has none), at a log time.
+#[derive(Debug)]
+pub struct Outcome<T> {
+    /// The caller's tag of the sample.
+    pub tag: T,
+    /// The frame's log time: the samples' log times taken in presentation order (a stream
+    /// without reordering: the sample's own), so frames stay in log-time order; a lost
+    /// sample's own log time.
+    pub log_time_ns: u64,
+    pub picture: Result<RgbImage, VideoError>,
+}
+
+/// One stream's decoder state. Pictures come out in presentation order: a stream whose SPS
+/// allows reordering (B-frames) is decoded with openh264's reorder buffer, each picture given to
+/// the waiting sample of the earliest presentation time once the stream has shown B slices (in
+/// coding order before), and the waiting samples' log times in order.
+pub struct StreamDecoder<T> {
     /// Running since the last keyframe; `None` before the first one and after a damaged sample.
     decoder: Option<openh264::decoder::Decoder>,
     /// The SPS and PPS seen last (given to a keyframe that comes without them).
     parameter_sets: Vec<u8>,
-    /// Set once the stream shows something it cannot decode.
-    refused: Option<VideoError>,
+    /// The last SPS allows reordering: pictures wait in openh264's reorder buffer.
+    reordering: bool,
+    /// B slices were seen: pictures are matched to samples by presentation time.
+    b_frames: bool,
     /// Whether a keyframe was decoded (later gaps wait for a keyframe after damage).
     started: bool,
+    /// Samples decoded whose pictures have not come out, in coding order.
+    waiting: Vec<Waiting<T>>,
+    /// Their log times, in order.
+    log_times_ns: VecDeque<u64>,
 }
 
-impl std::fmt::Debug for StreamDecoder {
+impl<T> Default for StreamDecoder<T> {
+    fn default() -> Self {
+        StreamDecoder {
+            decoder: None,
+            parameter_sets: Vec::new(),
+            reordering: false,
+            b_frames: false,
+            started: false,
+            waiting: Vec::new(),
+            log_times_ns: VecDeque::new(),
+        }
+    }
+}
+
+impl<T> std::fmt::Debug for StreamDecoder<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StreamDecoder")
             .field("running", &self.decoder.is_some())
-            .field("refused", &self.refused)
+            .field("reordering", &self.reordering)
+            .field("b_frames", &self.b_frames)
             .field("started", &self.started)
+            .field("waiting", &self.waiting.len())
             .finish()
     }
 }
 
-impl StreamDecoder {
-    /// Decodes the stream's next sample into its frame.
-    pub fn decode(&mut self, format: &str, sample: &[u8]) -> Result<RgbImage, VideoError> {
+impl<T> StreamDecoder<T> {
+    /// Whether the stream has shown B-frames (which Rerun's `VideoStream` cannot show).
+    pub fn has_b_frames(&self) -> bool {
+        self.b_frames
+    }
+
+    /// Whether pictures may come out later than their samples (the frame's log time earlier
+    /// than the sample that completes it).
+    pub fn reorders(&self) -> bool {
+        self.reordering
+    }
+
+    /// Decodes the stream's next sample (`stamp_ns`: its presentation time, `log_time_ns` its
+    /// log time); gives what became of it and of the samples before it whose pictures it
+    /// completed, in presentation order.
+    pub fn push(
+        &mut self,
+        tag: T,
+        log_time_ns: u64,
+        stamp_ns: u64,
+        format: &str,
+        sample: &[u8],
+    ) -> Vec<Outcome<T>> {
+        let lost = |tag, why| {
+            vec![Outcome {
+                tag,
+                log_time_ns,
+                picture: Err(why),
+            }]
+        };
         if !is_h264(format) {
-            return Err(VideoError::UnsupportedFormat {
-                format: format.to_owned(),
-            });
-        }
-        if let Some(why) = &self.refused {
-            return Err(why.clone());
+            return lost(
+                tag,
+                VideoError::UnsupportedFormat {
+                    format: format.to_owned(),
+                },
+            );
         }
         let info = h264::inspect(sample);
         if info.parameter_sets {
             self.parameter_sets = h264::parameter_sets(sample);
+            self.reordering = info.reordering;
         }
-        if info.b_slices {
-            self.decoder = None;
-            self.refused = Some(VideoError::BFrames);
-            return Err(VideoError::BFrames);
-        }
+        self.b_frames |= info.b_slices;
+        let mut out = Vec::new();
         if info.keyframe && self.decoder.is_none() {
-            let mut decoder =
-                openh264::decoder::Decoder::new().map_err(|e| VideoError::Decoder {
-                    message: e.to_string(),
-                })?;
-            if !info.parameter_sets && !self.parameter_sets.is_empty() {
-                // Parameter sets alone give no picture; an error shows in the keyframe's decode.
-                let _ = decoder.decode(&self.parameter_sets);
+            match new_decoder() {
+                Ok(mut decoder) => {
+                    if !info.parameter_sets && !self.parameter_sets.is_empty() {
+                        // Parameter sets alone give no picture; an error shows in the keyframe's
+                        // decode.
+                        let _ = decoder.decode(&self.parameter_sets);
+                    }
+                    self.decoder = Some(decoder);
+                }
+                Err(why) => return lost(tag, why),
             }
-            self.decoder = Some(decoder);
         }
         let Some(decoder) = self.decoder.as_mut() else {
-            return Err(if self.started {
+            let why = if self.started {
                 VideoError::AwaitingKeyframe
             } else {
                 VideoError::BeforeKeyframe
-            });
+            };
+            return lost(tag, why);
         };
-        let decoded = match decoder.decode(sample) {
+        let flush = if self.reordering {
+            Flush::NoFlush
+        } else {
+            Flush::Flush
+        };
+        let decoded = match decoder
+            .decode_with_options(sample, DecodeOptions::new().flush_after_decode(flush))
+        {
             Ok(Some(yuv)) => to_rgb(&yuv),
             Ok(None) => Ok(None),
             Err(e) => Err(e.to_string()),
         };
         match decoded {
-            Ok(Some(rgb)) if rgb.width() > 0 && rgb.height() > 0 => {
-                self.started = true;
-                Ok(rgb)
-            }
-            Ok(_) => {
-                self.decoder = None;
-                Err(VideoError::Damaged {
-                    message: "it gave no picture".into(),
-                })
+            Ok(picture) => {
+                self.waiting.push(Waiting { stamp_ns, tag });
+                self.log_times_ns.push_back(log_time_ns);
+                if let Some(rgb) = picture {
+                    out.extend(self.picture_out(rgb));
+                }
+                if !self.reordering && !self.waiting.is_empty() {
+                    // A stream shown as coded gives each sample its picture at once.
+                    self.decoder = None;
+                    out.extend(self.lose_waiting(|| VideoError::Damaged {
+                        message: "it gave no picture".into(),
+                    }));
+                }
             }
             Err(message) => {
-                self.decoder = None;
-                Err(VideoError::Damaged { message })
+                out.extend(self.drain());
+                out.extend(lost(tag, VideoError::Damaged { message }));
             }
         }
+        out
     }
+
+    /// The pictures still in the decoder at the end of the stream (or before it starts again
+    /// after damage), in presentation order; samples left without one are lost.
+    pub fn drain(&mut self) -> Vec<Outcome<T>> {
+        let mut out = Vec::new();
+        if let Some(mut decoder) = self.decoder.take() {
+            let pictures: Vec<Result<Option<RgbImage>, String>> = match decoder.flush_remaining() {
+                Ok(yuvs) => yuvs.iter().map(to_rgb).collect(),
+                Err(_) => Vec::new(),
+            };
+            for picture in pictures.into_iter().filter_map(|p| p.ok().flatten()) {
+                out.extend(self.picture_out(picture));
+            }
+        }
+        out.extend(self.lose_waiting(|| VideoError::AwaitingKeyframe));
+        out
+    }
+
+    /// The picture that came out, given to its sample: the earliest presentation time once
+    /// B-frames were seen, else the first waiting.
+    fn picture_out(&mut self, rgb: RgbImage) -> Option<Outcome<T>> {
+        let index = if self.b_frames {
+            (0..self.waiting.len()).min_by_key(|i| self.waiting[*i].stamp_ns)?
+        } else if self.waiting.is_empty() {
+            return None;
+        } else {
+            0
+        };
+        let sample = self.waiting.remove(index);
+        let log_time_ns = self.log_times_ns.pop_front()?;
+        self.started = true;
+        Some(Outcome {
+            tag: sample.tag,
+            log_time_ns,
+            picture: if rgb.width() > 0 && rgb.height() > 0 {
+                Ok(rgb)
+            } else {
+                Err(VideoError::Damaged {
+                    message: "it gave an empty picture".into(),
+                })
+            },
+        })
+    }
+
+    /// Every waiting sample, lost for `why`.
+    fn lose_waiting(&mut self, why: impl Fn() -> VideoError) -> Vec<Outcome<T>> {
+        self.waiting
+            .drain(..)
+            .zip(self.log_times_ns.drain(..))
+            .map(|(w, log_time_ns)| Outcome {
+                tag: w.tag,
+                log_time_ns,
+                picture: Err(why()),
+            })
+            .collect()
+    }
+}
+
+/// openh264's decoder, its reorder buffer flushed only when asked.
+fn new_decoder() -> Result<openh264::decoder::Decoder, VideoError> {
+    openh264::decoder::Decoder::with_api_config(
+        openh264::OpenH264API::from_source(),
+        DecoderConfig::new().flush_after_decode(Flush::NoFlush),
+    )
+    .map_err(|e| VideoError::Decoder {
+        message: e.to_string(),
+    })
 }
 
 /// A decoded picture as RGB (limited-range BT.601, as openh264's own conversion and FFmpeg's
