@@ -422,7 +422,11 @@ fn a_b_frame_replay_encodes_the_view_again_and_says_so_once() {
     let times = fx.sample_times();
     for (i, row) in rows.iter().enumerate() {
         assert_eq!(row["capture_time_ns"], times[i], "sample {i}");
-        assert!(!recorded.contains(&row["sha256"].as_str().unwrap().to_owned()));
+        let sha = row["sha256"].as_str().unwrap();
+        assert!(
+            !recorded.iter().any(|r| r == sha),
+            "sample {i} passed through"
+        );
     }
     assert_eq!(rows[0]["keyframe"], true);
     assert_eq!(v["decoded"]["frames"], 30);
