@@ -753,7 +753,8 @@ impl Export for Dataset {
 /// One report of `esd-replay eval --json` / `replay --report` or `robustness --json`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyReport {
-    Recording(RecordingReport),
+    /// Boxed: a recording's report is several times the size of a robustness table's handle.
+    Recording(Box<RecordingReport>),
     Robustness(RobustnessReport),
 }
 
@@ -766,7 +767,7 @@ impl AnyReport {
         if robustness {
             RobustnessReport::parse(path, json).map(AnyReport::Robustness)
         } else {
-            RecordingReport::parse(path, json).map(AnyReport::Recording)
+            RecordingReport::parse(path, json).map(|r| AnyReport::Recording(Box::new(r)))
         }
     }
 
@@ -964,7 +965,7 @@ impl Merged {
         let mut robustness = Vec::new();
         for r in reports {
             match r {
-                AnyReport::Recording(r) => recordings.push(r),
+                AnyReport::Recording(r) => recordings.push(*r),
                 AnyReport::Robustness(r) => robustness.push(r),
             }
         }
