@@ -16,6 +16,7 @@ use esd_pipeline::compare::{
     AbFrame, Comparison, FrameDelta, MIN_CLIPS, Thresholds, VERDICT_METRICS, Verdict, compare,
 };
 use esd_pipeline::{Episode, Event, EventKind, FrameResult, RunTotals};
+use esd_recording::source::problems::FramesLost;
 
 /// One frame in the report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,6 +133,10 @@ pub struct Report {
     pub frames_total: u64,
     /// Frames with a decode or model failure (the exit code is non-zero when any).
     pub frames_failed: u64,
+    /// Image samples of the selection that gave no frame (a damaged, unsupported or undecodable
+    /// stream), by cause; those before a video's first keyframe apart. Any but those fails the
+    /// run as a failed frame does.
+    pub frames_lost: FramesLost,
     /// Frames with a ground truth.
     pub frames_annotated: u64,
     /// The first frame's size, `[width, height]` pixels.
@@ -142,6 +147,10 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub logged_frames: Option<u64>,
     pub log_every: u32,
+    /// What the Rerun view did with recorded video other than pass it through, when it had to
+    /// (B-frames: encoded again).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub video_note: Option<String>,
     pub elapsed_s: f64,
     pub frames_per_s: f64,
     /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers;
@@ -190,11 +199,13 @@ impl Report {
             interrupted: totals.interrupted,
             frames_total: totals.frames,
             frames_failed: totals.failed,
+            frames_lost: totals.lost.clone(),
             frames_annotated: totals.annotated,
             frame_px: totals.frame_px,
             duration_s: totals.duration_s(),
             logged_frames,
             log_every,
+            video_note: None,
             elapsed_s: totals.elapsed.as_secs_f64(),
             frames_per_s: totals.frames_per_s(),
             stage_ms_per_frame: StageMs::of(totals),
@@ -600,6 +611,23 @@ pub fn frames_table(report: &Report) -> String {
 /// Episodes the summary lists (the Events view has them all).
 const MARKDOWN_EPISODES: usize = 50;
 
+/// `, 7 lost (damaged_sample 1, after_damage 6), 5 before the first keyframe`: the frames the
+/// recordings' damage cost, nothing when none.
+pub fn lost_words(lost: &FramesLost) -> String {
+    let mut out = String::new();
+    if lost.failures() > 0 {
+        let _ = write!(out, ", {} lost ({})", lost.failures(), lost.causes());
+    }
+    if lost.before_first_keyframe > 0 {
+        let _ = write!(
+            out,
+            ", {} before the first keyframe",
+            lost.before_first_keyframe
+        );
+    }
+    out
+}
+
 /// The markdown document logged as the recording's `summary`.
 pub fn markdown_summary(report: &Report) -> String {
     let mut md = String::new();
@@ -629,8 +657,11 @@ pub fn markdown_summary(report: &Report) -> String {
     setup.push([
         "frames".to_string(),
         format!(
-            "{} replayed, {} with ground truth, {} failed",
-            report.frames_total, report.frames_annotated, report.frames_failed
+            "{} replayed, {} with ground truth, {} failed{}",
+            report.frames_total,
+            report.frames_annotated,
+            report.frames_failed,
+            lost_words(&report.frames_lost)
         ),
     ]);
     setup.push([
@@ -640,6 +671,9 @@ pub fn markdown_summary(report: &Report) -> String {
             report.frames_per_s, report.elapsed_s
         ),
     ]);
+    if let Some(note) = &report.video_note {
+        setup.push(["video", note.as_str()]);
+    }
     let _ = writeln!(md, "{}\n", setup.markdown());
     let _ = writeln!(
         md,
