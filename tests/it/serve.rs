@@ -29,6 +29,9 @@ fn replay_rrd(dir: &Path, extra: &[&str]) -> PathBuf {
     replay_rrd_as(dir, "rec.rrd", extra)
 }
 
+/// The last frame of the small recording (20 frames; odd frames are not annotated).
+const LAST_FRAME: u32 = 19;
+
 /// A replay of the small recording (`DIR/rec.mcap`, written again) as `DIR/NAME`.
 fn replay_rrd_as(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let rec = dir.join("rec.mcap");
@@ -370,9 +373,24 @@ fn serve_refuses_recordings_a_browser_cannot_hold() {
     assert!(err.contains("raise --memory-limit"), "{err}");
 }
 
-/// Bugs caught: a page that does not start in a real browser (Wasm refused, assets missing), a
+/// Bugs caught: a page that does not start in a real browser (Wasm refused, assets missing, a
+/// console error: a failed load from this server, a viewer error such as an undecodable image), a
 /// page not pointed at the gRPC server or a server that does not feed it (an empty viewer), a
-/// recording served without its blueprint (no endoscope view), overlays missing from it.
+/// recording served without its blueprint (no endoscope view), the confidence overlay missing
+/// from the view (not logged, wrong entity, hidden by the blueprint), drawn in colours other than
+/// JET's or at an opacity other than --opacity's.
+///
+/// The overlay is what the page shows with it and not without: the same replay twice, as is and
+/// with `--opacity 0` (entity, transform and so the view's zoom unchanged: a replay without the
+/// entity zooms a fraction of a pixel differently and resamples the whole frame), each served and
+/// paused on the same frame (unannotated: the ground truth's overlay is cleared there). Every
+/// pixel that differs must be a JET colour blended over the frame (in linear light, as the viewer
+/// blends) at up to 0.55; the frame, the trajectories, the margin and the tips are in both and
+/// cancel out (the old colour rule took the ground truth's green, the margin's yellow and the
+/// grasper's cyan for the overlay, and the grasper's tip alone passed it). Each page is judged
+/// only once it has settled and, after its time cursor went to frame 0 and back (each move waited
+/// for until drawn), shows the same picture again: on a loaded machine the viewer draws a frame in
+/// seconds, and two equal screenshots may only mean it has not drawn since.
 #[test]
 fn chromium_shows_the_endoscope_view_with_its_overlays() {
     let chromium = Path::new("/usr/bin/chromium");
@@ -387,35 +405,95 @@ fn chromium_shows_the_endoscope_view_with_its_overlays() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let rrd = replay_rrd(dir.path(), &["--backend", "tract"]);
-    let grpc = free_port().to_string();
-    let server = serve(&[
-        rrd.as_os_str(),
-        "--port".as_ref(),
-        "0".as_ref(),
-        "--grpc-port".as_ref(),
-        grpc.as_ref(),
-    ]);
-    let shot = std::env::var_os("ESD_REPLAY_SCREENSHOT")
-        .map_or_else(|| dir.path().join("viewer.png"), PathBuf::from);
+    let with = replay_rrd_as(dir.path(), "with.rrd", &["--backend", "tract"]);
+    let without = replay_rrd_as(
+        dir.path(),
+        "without.rrd",
+        &["--backend", "tract", "--opacity", "0"],
+    );
+    let (with, without) = (serve_bound(&with, None), serve_bound(&without, None));
+    // ESD_REPLAY_BROWSER_SHOTS=DIR keeps the screenshots and the difference picture
+    let shots = std::env::var_os("ESD_REPLAY_BROWSER_SHOTS")
+        .map_or_else(|| dir.path().join("shots"), PathBuf::from);
+    let frame = LAST_FRAME.to_string();
     let stats: serde_json::Value = serde_json::from_str(&python_script(
         "web_viewer.py",
-        &[server.url.as_ref(), shot.as_os_str()],
+        &[
+            with.url.as_ref(),
+            without.url.as_ref(),
+            shots.as_os_str(),
+            "--frame".as_ref(),
+            frame.as_ref(),
+            // per page, a bound on polls: the Wasm compiles and the data streams in on shared cores
+            "--timeout-s".as_ref(),
+            "540".as_ref(),
+        ],
     ))
     .unwrap();
     eprintln!("{stats}");
-    let jet = stats["jet_fraction"].as_f64().unwrap();
-    let tissue = stats["tissue_fraction"].as_f64().unwrap();
-    assert!(tissue > 0.02, "no endoscope image on screen: {stats}");
-    assert!(jet > 0.0003, "no JET confidence overlay on screen: {stats}");
-    // Bug caught: the overlays not drawn over the frame (not logged, wrong entity, hidden by the
-    // blueprint). The recorded frames hold no JET-coloured pixel at all; the committed screenshot
-    // holds 310 inside the endoscope view (the trajectory's margin band).
-    let jet_in_view = stats["jet_in_endoscope_px"].as_u64().unwrap();
-    assert!(
-        jet_in_view >= 100,
-        "no JET overlay inside the endoscope view: {stats}"
+    if let Some(keep) = std::env::var_os("ESD_REPLAY_SCREENSHOT") {
+        std::fs::copy(shots.join("with.png"), keep).unwrap();
+    }
+    for name in ["with", "without"] {
+        let page = &stats["pages"][name];
+        assert_eq!(
+            page["ready"], true,
+            "the page {name} the overlay never showed frame {LAST_FRAME} still: {}",
+            page["note"]
+        );
+        assert_eq!(page["frame_shown"], LAST_FRAME, "{name}: {page}");
+        // Allowed (tests/python/web_viewer.py's OFFLINE_HOSTS, each with why it is benign): the
+        // page's own requests to the Internet, unreachable here — Google Fonts' stylesheet
+        // (fonts.googleapis.com), the viewer's usage analytics (tel.rerun.io), the welcome
+        // screen's examples (app.rerun.io) — and the Wasm's second log of each such failed
+        // fetch ("TypeError: Failed to fetch"). Anything else fails: a request to this server
+        // refused, a viewer error, an uncaught exception.
+        eprintln!(
+            "page {name} the overlay: console errors allowed as offline: {}",
+            page["allowed_console_errors"]
+        );
+        let unexpected: Vec<&str> = page["unexpected_console_errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|e| e.as_str())
+            .collect();
+        assert!(
+            unexpected.is_empty(),
+            "console errors on the page {name} the overlay, beyond the known offline ones:\n{}",
+            unexpected.join("\n")
+        );
+        let tissue = page["tissue_fraction"].as_f64().unwrap();
+        assert!(
+            tissue > 0.02,
+            "no endoscope image on screen ({name}): {page}"
+        );
+        assert!(page["distinct_colours"].as_u64().unwrap() > 500, "{page}");
+    }
+    let o = &stats["overlay"];
+    let (changed, jet) = (
+        o["changed_px"].as_u64().unwrap(),
+        o["jet_px"].as_u64().unwrap(),
     );
-    assert!(stats["distinct_colours"].as_u64().unwrap() > 500, "{stats}");
-    drop(server);
+    // this frame's overlay: 6355 pixels differ, 6306 of them JET blends, 3498 at an opacity of
+    // 0.25 or more (confidence 0.28 at 0.55), on Chromium 1600 x 1000
+    let visible = o["visible_jet_px"].as_u64().unwrap();
+    assert!(
+        visible >= 1000,
+        "no JET confidence overlay on screen: {changed} pixels differ with and without it, {jet} \
+         of them JET blends, {visible} plainly visible (1000 wanted): {o}"
+    );
+    assert!(
+        o["jet_share"].as_f64().unwrap() >= 0.95,
+        "what the overlay changes is not a JET blend: {jet} of {changed} pixels are (95% wanted; \
+         opacity 50th/99th percentile {}; the others within {} (y0, y1, x0, x1), magenta in \
+         diff.png, kept with ESD_REPLAY_BROWSER_SHOTS=DIR): {o}",
+        o["opacity_p50_p99"],
+        o["other_box"]
+    );
+    let opacity = o["opacity_p50_p99"][1].as_f64().unwrap();
+    assert!(
+        (0.45..=0.65).contains(&opacity),
+        "the overlay is not blended at --opacity 0.55: {opacity} at most (99th percentile): {o}"
+    );
 }
