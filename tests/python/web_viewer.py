@@ -12,16 +12,17 @@ console errors are collected and sorted into the known offline ones (OFFLINE_HOS
     python tests/python/web_viewer.py WITH_URL WITHOUT_URL OUT_DIR [--frame 19]
         [--chromium /usr/bin/chromium] [--timeout-s 600]
 
-Writes OUT_DIR/with.png, OUT_DIR/without.png and OUT_DIR/diff.png (the endoscope frame greyed,
-its JET-blended changes as on screen, any other change magenta). Prints JSON:
+Writes OUT_DIR/with.png, OUT_DIR/without.png, each round's picture (with.round1.png, ...) and
+OUT_DIR/diff.png (the endoscope frame greyed, its JET-blended changes as on screen, any other
+change magenta). Prints JSON:
 
 * `pages`: for `with` and `without`: `ready` (settled before the timeout; else `note` says what
-  happened), `waited_s`, `rounds` (screenshots taken and pixels changed since the round before),
-  `frame_shown` (where the viewer's time cursor is), `recording` (its id), `tissue_fraction` (the
-  synthetic tissue's red pixels: the frame is on screen), `distinct_colours`, `console_errors`
-  (every console error and uncaught exception, first line, with the URL it names),
-  `allowed_console_errors` (allow-list entry -> count), `unexpected_console_errors` (the rest,
-  whole), `failed_requests`;
+  happened), `waited_s`, `rounds` (screenshots taken, pixels changed since the round before and
+  where), `frame_shown` (where the viewer's time cursor is), `recording` (its id),
+  `tissue_fraction` (the synthetic tissue's red pixels: the frame is on screen),
+  `distinct_colours`, `console_errors` (every console error and uncaught exception, first line,
+  with the URL it names), `allowed_console_errors` (allow-list entry -> count),
+  `unexpected_console_errors` (the rest, whole), `failed_requests`;
 * `overlay`: inside the endoscope frame (`frame_box`: y0, y1, x0, x1 in WITHOUT), `changed_px`
   (pixels that differ by more than CHANGED in a channel), `jet_px` (those whose change is a JET
   colour blended over the pixel underneath, see `jet_fit`), `jet_share` = jet_px / changed_px,
@@ -35,6 +36,7 @@ Exit 0 once both pages were looked at (whatever they showed); the caller asserts
 
 import argparse
 import json
+import shutil
 import time
 from collections import Counter
 from pathlib import Path
@@ -274,6 +276,13 @@ def show(browser, url, out, frame, timeout_s):
                 (np.abs(rgb - previous).max(axis=2) > CHANGED).sum()
             )
             rounds.append({"screenshots": len(shots), "px_changed_since_last_round": differs})
+            if differs:
+                ys, xs = np.nonzero(np.abs(rgb - previous).max(axis=2) > CHANGED)
+                rounds[-1]["changed_box"] = [
+                    int(ys.min()), int(ys.max()), int(xs.min()), int(xs.max())
+                ]
+            # each round's picture kept beside `out` (NAME.round1.png, ...): what changed between
+            shutil.copy(out, f"{out[:-4]}.round{len(rounds)}.png")
             if differs == 0:
                 ready = True
                 break
