@@ -21,6 +21,7 @@ use esd_core::cpu_clock::process_cpu_ns;
 use esd_model::card::ModelCard;
 use esd_model::{BackendKind, EngineOptions, ModelPaths};
 use esd_pipeline::{FrameResult, Prepared, RunConfig};
+use esd_report::report::{FrameReport, Report, RunSetup};
 use esd_rerun::{Destination, RerunOptions, RerunSink};
 
 #[path = "common/mod.rs"]
@@ -85,7 +86,9 @@ fn stages_alone(
     for r in &results {
         sink.log_frame(r).unwrap();
     }
-    sink.finish("", &[], &Default::default()).unwrap();
+    let frames = results.iter().map(FrameReport::of).collect();
+    let report = Report::new(RunSetup::default(), &totals, frames, 1, None);
+    sink.finish(&report, "", &[]).unwrap();
     let log_ms = (process_cpu_ns() - cpu0_ns) as f64 / 1e6 / n;
     let work_ms = (s.total_ns() + totals.pool.read_ns) as f64 / 1e6 / n;
     let breakdown = format!(

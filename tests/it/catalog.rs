@@ -163,6 +163,7 @@ fn the_catalog_orders_the_procedures_by_mae_as_merge_does() {
 #[test]
 fn without_rerun_the_catalog_says_what_to_install() {
     let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a.rrd"), b"").unwrap();
     let out = bin()
         .arg("serve")
         .arg("--catalog")

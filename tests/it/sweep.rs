@@ -53,12 +53,12 @@ impl ArgInfo {
     fn flag(&self) -> String {
         match &self.long {
             Some(l) => format!("--{l}"),
-            None => format!(
-                "<{}>",
-                self.value_names
-                    .first()
-                    .map_or(self.id.to_uppercase(), |v| v.clone())
-            ),
+            // a positional's value name, as clap writes it: `<NAME>` when required, `[NAME]`
+            // when another option can stand in for it
+            None => self
+                .value_names
+                .first()
+                .map_or(self.id.to_uppercase(), |v| v.clone()),
         }
     }
 }
@@ -250,7 +250,7 @@ const INPUT_FILES: &[&str] = &[
     "compare_confidence_model",
     "ort_lib",
 ];
-const INPUT_DIRS: &[&str] = &["models", "dir", "compare_models"];
+const INPUT_DIRS: &[&str] = &["models", "dir", "compare_models", "catalog"];
 /// The model options (a model is named by its card `NAME.json` beside `NAME.onnx`).
 const MODEL_FILES: &[&str] = &[
     "trajectory_model",
@@ -413,6 +413,7 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
         }
         "ort_lib" => base.retain(|(k, _)| k != "backend"),
         "connect" | "spawn" | "serve_web" => base.retain(|(k, _)| k != "output"),
+        "catalog" => base.retain(|(k, _)| k != "recordings"),
         // the web viewer's options set up --serve-web
         "port" | "grpc_port" | "bind" | "memory_limit" if command == "replay" => {
             base.retain(|(k, _)| k != "output");
@@ -649,6 +650,8 @@ fn run_case(case: &Case, infos: &[ArgInfo]) -> Result<(), String> {
         None => bin(),
     };
     cmd.current_dir(work.path());
+    // `serve --catalog` runs the `rerun` program of the test environment's rerun-sdk
+    cmd.env("RERUN", crate::common::python().with_file_name("rerun"));
     cmd.args(case.command.split(' '));
     let mut argv: Vec<OsString> = Vec::new();
     for (k, v) in &case.args {

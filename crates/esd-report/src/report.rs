@@ -104,7 +104,7 @@ impl StageMs {
 }
 
 /// The model and engine a run used.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunSetup {
     pub recordings: Vec<String>,
     pub backend: String,

@@ -46,9 +46,22 @@ impl CatalogServer {
         bind_ip: IpAddr,
         port: u16,
     ) -> Result<CatalogServer> {
-        if !folder.is_dir() {
+        if folder.as_os_str().is_empty() {
+            return Err(Error::invalid("--catalog is empty: name a results folder"));
+        }
+        let entries = std::fs::read_dir(folder).map_err(|e| {
+            Error::invalid(format!(
+                "--catalog {}: not a folder ({e})",
+                folder.display()
+            ))
+        })?;
+        let recordings = entries
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().extension().is_some_and(|x| x == "rrd"))
+            .count();
+        if recordings == 0 {
             return Err(Error::invalid(format!(
-                "--catalog {}: not a folder",
+                "--catalog {}: holds no .rrd recording (`replay -o` writes them)",
                 folder.display()
             )));
         }
