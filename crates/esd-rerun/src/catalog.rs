@@ -1,6 +1,6 @@
 //! The results folder as a Rerun catalog: Rerun's own data server (`rerun server -d`, the
 //! program of the pinned rerun-sdk, not linked in: its `oss_server` brings lance into every
-//! build) over a folder of `.rrd` files, bound like `serve` (docs/design.md#serving).
+//! build) over a folder of `.rrd` files, bound like `serve` (docs/design.md#rerun-layout).
 
 use std::io::Read;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
