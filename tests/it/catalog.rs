@@ -20,7 +20,17 @@ struct Catalog {
 }
 
 impl Drop for Catalog {
+    /// Ctrl-C, as a user stops it: `serve` then stops the data server it started (a kill would
+    /// leave that server behind).
     fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGINT) };
+        for _ in 0..200 {
+            if matches!(self.child.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
@@ -150,6 +160,16 @@ fn the_catalog_orders_the_procedures_by_mae_as_merge_does() {
         })
         .collect();
     assert_eq!(got.len(), want.len(), "{got:?} vs {want:?}");
+    let server_pids = || -> Vec<String> {
+        let out = std::process::Command::new("pgrep")
+            .args(["-f", &format!("server --host 127.0.0.1 --port {port} ")])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .map(str::to_owned)
+            .collect()
+    };
     for ((gr, gm), (wr, wm)) in got.iter().zip(&want) {
         assert_eq!(gr, wr, "order: {got:?} vs merge's {want:?}");
         assert!(
@@ -157,6 +177,16 @@ fn the_catalog_orders_the_procedures_by_mae_as_merge_does() {
             "{gr}: {gm} vs {wm}"
         );
     }
+    // Stopped with Ctrl-C, it leaves no data server behind (pip's `rerun` runs the server as a
+    // child of its Python wrapper).
+    assert!(!server_pids().is_empty(), "no data server found to check");
+    drop(catalog);
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert_eq!(
+        server_pids(),
+        Vec::<String>::new(),
+        "data servers left running"
+    );
 }
 
 /// Catches: a missing `rerun` program that hangs, panics or names nothing to install.

@@ -4,6 +4,7 @@
 
 use std::io::Read;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -91,6 +92,9 @@ impl CatalogServer {
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
+            // its own process group: pip's `rerun` is a Python wrapper that runs the server as
+            // its child, and both must stop with us
+            .process_group(0)
             .spawn()
             .map_err(|e| missing(format!("{} cannot run ({e})", program.display())))?;
         // Its log, drained (a full pipe would stop it), the last of it kept for an error.
@@ -135,7 +139,7 @@ impl CatalogServer {
                 break;
             }
             if started.elapsed() > START_TIMEOUT {
-                let _ = child.kill();
+                stop_group(&mut child);
                 return Err(Error::Program(format!(
                     "rerun server over {} did not listen on {reach} within {} s",
                     folder.display(),
@@ -166,9 +170,30 @@ impl CatalogServer {
     }
 }
 
+/// Stops the server's whole process group (the wrapper and the server it runs): asked first
+/// (SIGTERM), killed after 5 s.
+fn stop_group(child: &mut Child) {
+    let Ok(pgid) = libc::pid_t::try_from(child.id()) else {
+        return;
+    };
+    // SAFETY: kill(2) on our own child's process group; no memory is touched.
+    unsafe { libc::kill(-pgid, libc::SIGTERM) };
+    let asked = Instant::now();
+    while asked.elapsed() < Duration::from_secs(5) {
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            // the wrapper is gone; its server may still be stopping
+            std::thread::sleep(Duration::from_millis(200));
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // SAFETY: as above.
+    unsafe { libc::kill(-pgid, libc::SIGKILL) };
+    let _ = child.wait();
+}
+
 impl Drop for CatalogServer {
     fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        stop_group(&mut self.child);
     }
 }
