@@ -12,7 +12,8 @@ use esd_rerun::{Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOut
 use super::UsageError;
 use super::review_args::ReviewArgs;
 use super::run_args::{
-    RunArgs, config, finish, parse_corruption, prepare, run_with_progress, setup, stop_flag,
+    RunArgs, config, finish, parse_corruption, prepare, recording_id, run_with_progress, setup,
+    stop_flag,
 };
 
 #[derive(clap::Args)]
@@ -155,6 +156,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.log_inputs {
         rr = rr.with_log_inputs(prepared.trajectory_card.frames);
     }
+    let run_setup = setup(&prepared)?;
+    // A file's id is the run's (a catalog's links outlive a re-run); a live viewer's stays the
+    // SDK's random one, so that a run streamed again is not added to the last one.
+    let id = matches!(destination, Destination::File(_)).then(|| recording_id(&run_setup));
+    if let Some(id) = &id {
+        rr = rr.with_recording_id(id.clone());
+    }
     let mut sink = RerunSink::open(rr).with_context(|| match &destination {
         Destination::Connect(url) => format!("--connect {url}"),
         _ => "Rerun".to_owned(),
@@ -165,14 +173,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let logged = sink.logged_frames();
     let mut report = args.review.compared(
         &prepared,
-        Report::new(
-            setup(&prepared)?,
-            &totals,
-            frames,
-            args.log_every,
-            Some(logged),
-        ),
+        Report::new(run_setup, &totals, frames, args.log_every, Some(logged)),
     );
+    report.recording_id = id;
     if let Some(note) = sink.video_note() {
         eprintln!("note: {note}");
         report.video_note = Some(note.to_owned());

@@ -236,6 +236,41 @@ pub fn setup(prepared: &Prepared) -> anyhow::Result<RunSetup> {
     })
 }
 
+/// The id of a run's Rerun recording: the SHA-256 (first 32 hex digits, as `rec_...`) of the
+/// recordings' and models' SHA-256 and of the command line without its output options (`-o`,
+/// `--json`/`--report`, `--csv`, `--markdown`), so the same replay run again writes the same id
+/// and a catalog's link to it stays good.
+pub fn recording_id(setup: &RunSetup) -> String {
+    const OUTPUTS: [&str; 6] = [
+        "-o",
+        "--output",
+        "--json",
+        "--report",
+        "--csv",
+        "--markdown",
+    ];
+    let mut args = Vec::new();
+    let mut skip_value = false;
+    for a in std::env::args().skip(1) {
+        if std::mem::take(&mut skip_value) {
+            continue;
+        }
+        let flag = a.split('=').next().unwrap_or_default();
+        if OUTPUTS.contains(&flag) {
+            skip_value = !a.contains('=');
+            continue;
+        }
+        args.push(a);
+    }
+    let identity = serde_json::json!({
+        "recordings": setup.recording_sha256,
+        "models": [&setup.trajectory_model_sha256, &setup.confidence_model_sha256],
+        "args": args,
+    });
+    let digest = esd_core::digest::sha256_hex(identity.to_string().as_bytes());
+    format!("rec_{}", &digest[..32])
+}
+
 /// Writes the report if asked, prints the problems and the final line; the exit code says
 /// whether every frame was processed (1 when some failed, 130 when interrupted).
 pub fn finish(

@@ -201,6 +201,38 @@ fn a_video_replay_and_an_ab_replay_are_framed_to_their_frames() {
     }
 }
 
+/// Catches: a random recording id (a catalog's link dies with every re-run), one that ignores the
+/// run's arguments (another run taken for the same), or a report that names another id.
+#[test]
+fn a_replay_run_again_keeps_its_recording_id() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids: Vec<(Value, Value)> = [
+        ("a", &["--every", "10"][..]),
+        ("b", &["--every", "10"][..]),
+        ("c", &["--every", "10", "--opacity", "0.3"][..]),
+    ]
+    .iter()
+    .map(|(sub, extra)| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir(&d).unwrap();
+        let (layout, report) = replay(&demo(), &d, extra);
+        (
+            layout["recording_id"].clone(),
+            report["recording_id"].clone(),
+        )
+    })
+    .collect();
+    for (rrd, report) in &ids {
+        assert!(rrd.as_str().unwrap().starts_with("rec_"), "{rrd}");
+        assert_eq!(rrd, report, "the report names the recording's id");
+    }
+    assert_eq!(
+        ids[0].0, ids[1].0,
+        "the same replay into other files: the same id"
+    );
+    assert_ne!(ids[0].0, ids[2].0, "another --opacity: another id");
+}
+
 #[test]
 fn the_recording_properties_are_the_reports_numbers() {
     // The bug: a replay's .rrd carried no property but Rerun's own name and start time, so a

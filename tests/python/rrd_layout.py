@@ -4,7 +4,7 @@ properties.
 
     python tests/python/rrd_layout.py OUT.rrd
 
-Prints JSON: {"views": [{"id", "class", "name", "origin", "contents", "bounds"}],
+Prints JSON: {"recording_id", "views": [{"id", "class", "name", "origin", "contents", "bounds"}],
 "properties": {group: {field: value}}} — a one-element list is given as its element; a view's
 `bounds` is [[x0, x1], [y0, y1]] or null.
 """
@@ -60,7 +60,14 @@ def main():
                 continue
             field = k.split(":", 1)[-1]
             group[field] = v[0] if isinstance(v, list) and len(v) == 1 else v
-    json.dump({"views": out_views, "properties": properties}, sys.stdout, default=str)
+    recordings = reader.recordings()
+    if len(recordings) != 1:
+        sys.exit(f"expected one recording, found {len(recordings)}")
+    json.dump(
+        {"recording_id": recordings[0].recording_id, "views": out_views, "properties": properties},
+        sys.stdout,
+        default=str,
+    )
 
 
 if __name__ == "__main__":

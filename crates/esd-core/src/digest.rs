@@ -5,6 +5,15 @@ use sha2::{Digest, Sha256};
 use std::io::Read;
 use std::path::Path;
 
+/// `bytes`' SHA-256 as 64 lowercase hex digits.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
+}
+
+fn hex(digest: &[u8]) -> String {
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The file's SHA-256 as 64 lowercase hex digits.
 pub fn file_sha256_hex(path: &Path) -> std::io::Result<String> {
     let mut file = std::fs::File::open(path)?;
@@ -17,11 +26,7 @@ pub fn file_sha256_hex(path: &Path) -> std::io::Result<String> {
         }
         hasher.update(&buf[..n]);
     }
-    Ok(hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect())
+    Ok(hex(&hasher.finalize()))
 }
 
 #[cfg(test)]
@@ -37,5 +42,6 @@ mod tests {
             file_sha256_hex(f.path()).unwrap(),
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
+        assert_eq!(sha256_hex(b"abc"), file_sha256_hex(f.path()).unwrap());
     }
 }

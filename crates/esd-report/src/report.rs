@@ -126,6 +126,11 @@ pub struct RunSetup {
 pub struct Report {
     pub tool: String,
     pub version: String,
+    /// The Rerun recording's id (a catalog's segment id), when the run wrote one: made from the
+    /// recordings' and models' contents and the command line but its output options, so a
+    /// replay run again keeps it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording_id: Option<String>,
     #[serde(flatten)]
     pub setup: RunSetup,
     pub interrupted: bool,
@@ -195,6 +200,7 @@ impl Report {
         Report {
             tool: "esd-replay".into(),
             version: env!("CARGO_PKG_VERSION").into(),
+            recording_id: None,
             setup,
             interrupted: totals.interrupted,
             frames_total: totals.frames,

@@ -54,10 +54,15 @@ impl Stream {
     pub fn open(
         application_id: &'static str,
         name: &str,
+        recording_id: Option<String>,
         layout: Layout,
         destination: &Destination,
     ) -> Result<Stream> {
-        let builder = RecordingStreamBuilder::new(application_id).recording_name(name.to_owned());
+        let mut builder =
+            RecordingStreamBuilder::new(application_id).recording_name(name.to_owned());
+        if let Some(id) = recording_id {
+            builder = builder.recording_id(id);
+        }
         let (rec, file) = match destination {
             Destination::File(path) => {
                 let file = AtomicFile::create(path)?;

@@ -32,6 +32,7 @@ impl RobustnessRecording {
         let stream = Stream::open(
             "esd-replay",
             "robustness",
+            None,
             blueprint::robustness(corruptions, severities),
             &Destination::File(path.to_path_buf()),
         )?;

@@ -57,6 +57,9 @@ pub struct RerunOptions {
     pub destination: Destination,
     pub application_id: &'static str,
     pub recording_name: String,
+    /// The recording's id (its catalog segment id), made from the run; `None`: the SDK's random
+    /// one. With `--split`, a segment's is this id and its file's key.
+    pub recording_id: Option<String>,
     /// Log every N-th frame (metrics and events are logged for every frame).
     pub log_every: u32,
     /// Re-encode logged frames at this scale (1: the recorded bytes, passed through).
@@ -80,6 +83,7 @@ impl RerunOptions {
             destination,
             application_id: "esd-replay",
             recording_name: "esd-replay".into(),
+            recording_id: None,
             log_every: 1,
             log_scale: 1.0,
             log_inputs: None,
@@ -103,6 +107,11 @@ impl RerunOptions {
 
     pub fn with_video(mut self, video: VideoOutput) -> Self {
         self.video = video;
+        self
+    }
+
+    pub fn with_recording_id(mut self, id: impl Into<String>) -> Self {
+        self.recording_id = Some(id.into());
         self
     }
 
@@ -142,10 +151,16 @@ impl RerunOptions {
         self.log_scale != 1.0
     }
 
-    fn open(&self, destination: &Destination, name: &str) -> Result<Stream> {
+    /// Opens a stream; `segment`: the key of a `--split` segment (its id is the run's and it).
+    fn open(&self, destination: &Destination, name: &str, segment: Option<&str>) -> Result<Stream> {
+        let id = self.recording_id.as_ref().map(|id| match segment {
+            Some(key) => format!("{id}-{key}"),
+            None => id.clone(),
+        });
         let s = Stream::open(
             self.application_id,
             name,
+            id,
             blueprint::replay(self.log_inputs, self.compare),
             destination,
         )?;
@@ -220,12 +235,25 @@ fn segment_path(base: &Path, key: &str, taken: &BTreeSet<PathBuf>) -> PathBuf {
     path
 }
 
+/// What `segment_path` added to the base's name (`clip-3`, `clip-3-2`): unique in the run.
+fn segment_suffix(base: &Path, segment: &Path) -> String {
+    let stem = |p: &Path| {
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let (base, segment) = (stem(base), stem(segment));
+    segment
+        .strip_prefix(&format!("{base}-"))
+        .map_or(segment.clone(), str::to_owned)
+}
+
 impl RerunSink {
     pub fn open(opts: RerunOptions) -> Result<RerunSink> {
         let mut taken = BTreeSet::new();
         let (stream, index, key, path) = match (opts.split, &opts.destination) {
             (None, d) => (
-                opts.open(d, &opts.recording_name)?,
+                opts.open(d, &opts.recording_name, None)?,
                 None,
                 String::new(),
                 None,
@@ -234,11 +262,16 @@ impl RerunSink {
                 let index = opts.open(
                     &Destination::File(path.clone()),
                     &format!("{} (index)", opts.recording_name),
+                    None,
                 )?;
                 let key = split.first_key();
                 let first = segment_path(path, &key, &taken);
                 taken.insert(first.clone());
-                let stream = opts.open(&Destination::File(first.clone()), &opts.recording_name)?;
+                let stream = opts.open(
+                    &Destination::File(first.clone()),
+                    &opts.recording_name,
+                    Some(&segment_suffix(path, &first)),
+                )?;
                 (stream, Some(index), key, Some(first))
             }
             (Some(_), _) => {
@@ -320,6 +353,7 @@ impl RerunSink {
         let stream = self.opts.open(
             &Destination::File(path.clone()),
             &format!("{} {key}", self.opts.recording_name),
+            Some(&segment_suffix(base, &path)),
         )?;
         self.taken.insert(path.clone());
         let next = Segment {
