@@ -2,8 +2,9 @@
 //! program of the pinned rerun-sdk, not linked in: its `oss_server` brings lance into every
 //! build) over a folder of `.rrd` files, bound like `serve` (docs/design.md#rerun-layout).
 
-use std::io::Read;
-use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -11,9 +12,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::error::{Error, Result};
+use crate::serve::port_free;
 
 /// The rerun-sdk whose `rerun` program serves the catalog: the SDK version this crate links.
 pub const RERUN_VERSION: &str = "0.36.3";
+
+/// The server's last log lines an error quotes.
+const LOG_LINES_KEPT: usize = 20;
 
 /// How long the server may take to load the folder and listen.
 const START_TIMEOUT: Duration = Duration::from_secs(300);
@@ -22,7 +27,6 @@ const START_TIMEOUT: Duration = Duration::from_secs(300);
 pub struct CatalogServer {
     child: Child,
     url: String,
-    dataset: String,
 }
 
 /// The `rerun` program: `$RERUN`, else `rerun` on the PATH.
@@ -79,10 +83,7 @@ impl CatalogServer {
                 version.lines().next().unwrap_or_default()
             )));
         }
-        let addr = SocketAddr::new(bind_ip, port);
-        TcpListener::bind(addr).map_err(|e| {
-            Error::Listen(format!("--grpc-port {port}: cannot listen on {addr}: {e}"))
-        })?;
+        port_free(SocketAddr::new(bind_ip, port), "--grpc-port")?;
         let mut child = Command::new(&program)
             .arg("server")
             // its own default host is 0.0.0.0: always say where
@@ -97,20 +98,17 @@ impl CatalogServer {
             .process_group(0)
             .spawn()
             .map_err(|e| missing(format!("{} cannot run ({e})", program.display())))?;
-        // Its log, drained (a full pipe would stop it), the last of it kept for an error.
-        let log = Arc::new(Mutex::new(String::new()));
-        if let Some(mut stderr) = child.stderr.take() {
+        // Its log, drained (a full pipe would stop it), its last lines kept for an error.
+        let log = Arc::new(Mutex::new(VecDeque::new()));
+        if let Some(stderr) = child.stderr.take() {
             let log = Arc::clone(&log);
             std::thread::spawn(move || {
-                let mut buf = [0u8; 4096];
-                while let Ok(n @ 1..) = stderr.read(&mut buf) {
+                for line in BufReader::new(stderr).lines().map_while(|l| l.ok()) {
                     if let Ok(mut l) = log.lock() {
-                        l.push_str(&String::from_utf8_lossy(&buf[..n]));
-                        if l.len() > 8192 {
-                            let cut = l.len() - 4096;
-                            let cut = (cut..l.len()).find(|&i| l.is_char_boundary(i)).unwrap_or(0);
-                            l.drain(..cut);
+                        if l.len() == LOG_LINES_KEPT {
+                            l.pop_front();
                         }
+                        l.push_back(line);
                     }
                 }
             });
@@ -128,7 +126,10 @@ impl CatalogServer {
                 .map_err(|e| Error::Program(e.to_string()))?
             {
                 std::thread::sleep(Duration::from_millis(100));
-                let err = log.lock().map(|l| l.clone()).unwrap_or_default();
+                let err = log
+                    .lock()
+                    .map(|l| Vec::from(l.clone()).join("\n"))
+                    .unwrap_or_default();
                 return Err(Error::Program(format!(
                     "rerun server over {} stopped ({status}): {}",
                     folder.display(),
@@ -151,17 +152,12 @@ impl CatalogServer {
         Ok(CatalogServer {
             child,
             url: format!("rerun+http://{reach}"),
-            dataset: dataset.to_owned(),
         })
     }
 
     /// The catalog's address (`rerun+http://HOST:PORT`), for the viewer and `CatalogClient`.
     pub fn url(&self) -> &str {
         &self.url
-    }
-
-    pub fn dataset(&self) -> &str {
-        &self.dataset
     }
 
     /// The server's process id (its memory is the user's to watch).

@@ -112,13 +112,10 @@ impl WebViewer {
     pub fn start(options: &ServeOptions) -> Result<WebViewer> {
         // The gRPC server binds in its own thread and only logs a failure there: try the port
         // first so that a port in use is an error here.
-        let grpc_addr = SocketAddr::new(options.bind_ip, options.grpc_port);
-        TcpListener::bind(grpc_addr).map_err(|e| {
-            Error::Listen(format!(
-                "--grpc-port {}: cannot listen on {grpc_addr}: {e}",
-                options.grpc_port
-            ))
-        })?;
+        port_free(
+            SocketAddr::new(options.bind_ip, options.grpc_port),
+            "--grpc-port",
+        )?;
         // The address a browser on this machine reaches (all interfaces: loopback).
         let host = if options.bind_ip.is_unspecified() {
             IpAddr::V4(Ipv4Addr::LOCALHOST)
@@ -197,6 +194,17 @@ impl WebViewer {
             .map_err(|e| Error::Rerun(format!("{}: {e}", path.display())))?;
         Ok(messages)
     }
+}
+
+/// Fails, naming `option` and the address, unless this machine can listen on `addr` now (a
+/// server that binds in a thread of its own, or in another process, only logs its failure).
+pub(crate) fn port_free(addr: SocketAddr, option: &str) -> Result<()> {
+    TcpListener::bind(addr).map(drop).map_err(|e| {
+        Error::Listen(format!(
+            "{option} {}: cannot listen on {addr}: {e}",
+            addr.port()
+        ))
+    })
 }
 
 /// Hosts the viewer's page and Wasm over HTTP (until the process ends) on `options`' address and

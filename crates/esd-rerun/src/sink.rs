@@ -220,32 +220,20 @@ pub struct RerunSink {
 }
 
 /// `OUT.rrd` + `key` → `OUT-key.rrd` (the key made a safe file name), or `OUT-key-2.rrd`, ...
-/// when that name is taken.
-fn segment_path(base: &Path, key: &str, taken: &BTreeSet<PathBuf>) -> PathBuf {
+/// when that name is taken; with what it added to the base's name (`key`, `key-2`: unique in
+/// the run, the segment's part of its recording id).
+fn segment_path(base: &Path, key: &str, taken: &BTreeSet<PathBuf>) -> (PathBuf, String) {
     let stem = base
         .file_stem()
         .map_or_else(|| "replay".into(), |s| s.to_string_lossy().into_owned());
     let slug = file_name::slug(key);
-    let mut path = base.with_file_name(format!("{stem}-{slug}.rrd"));
+    let mut suffix = slug.clone();
     let mut n = 2;
-    while taken.contains(&path) {
-        path = base.with_file_name(format!("{stem}-{slug}-{n}.rrd"));
+    while taken.contains(&base.with_file_name(format!("{stem}-{suffix}.rrd"))) {
+        suffix = format!("{slug}-{n}");
         n += 1;
     }
-    path
-}
-
-/// What `segment_path` added to the base's name (`clip-3`, `clip-3-2`): unique in the run.
-fn segment_suffix(base: &Path, segment: &Path) -> String {
-    let stem = |p: &Path| {
-        p.file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    };
-    let (base, segment) = (stem(base), stem(segment));
-    segment
-        .strip_prefix(&format!("{base}-"))
-        .map_or(segment.clone(), str::to_owned)
+    (base.with_file_name(format!("{stem}-{suffix}.rrd")), suffix)
 }
 
 impl RerunSink {
@@ -265,12 +253,12 @@ impl RerunSink {
                     None,
                 )?;
                 let key = split.first_key();
-                let first = segment_path(path, &key, &taken);
+                let (first, suffix) = segment_path(path, &key, &taken);
                 taken.insert(first.clone());
                 let stream = opts.open(
                     &Destination::File(first.clone()),
                     &opts.recording_name,
-                    Some(&segment_suffix(path, &first)),
+                    Some(&suffix),
                 )?;
                 (stream, Some(index), key, Some(first))
             }
@@ -349,11 +337,11 @@ impl RerunSink {
         if self.current.key == key || !self.current.video.may_cut_before(r) {
             return Ok(());
         }
-        let path = segment_path(base, &key, &self.taken);
+        let (path, suffix) = segment_path(base, &key, &self.taken);
         let stream = self.opts.open(
             &Destination::File(path.clone()),
             &format!("{} {key}", self.opts.recording_name),
-            Some(&segment_suffix(base, &path)),
+            Some(&suffix),
         )?;
         self.taken.insert(path.clone());
         let next = Segment {
@@ -580,15 +568,19 @@ mod tests {
         // file, and its first segment was overwritten.
         let base = Path::new("/out/run.rrd");
         let mut taken = BTreeSet::new();
-        let first = segment_path(base, "synth_0001/clip_0002", &taken);
+        let (first, suffix) = segment_path(base, "synth_0001/clip_0002", &taken);
         assert_eq!(first, Path::new("/out/run-synth_0001-clip_0002.rrd"));
+        assert_eq!(suffix, "synth_0001-clip_0002");
         taken.insert(first);
         assert_eq!(
             segment_path(base, "synth_0001-clip_0002", &taken),
-            Path::new("/out/run-synth_0001-clip_0002-2.rrd")
+            (
+                PathBuf::from("/out/run-synth_0001-clip_0002-2.rrd"),
+                "synth_0001-clip_0002-2".to_string()
+            )
         );
         assert_eq!(
-            segment_path(base, "000", &taken),
+            segment_path(base, "000", &taken).0,
             Path::new("/out/run-000.rrd")
         );
     }
