@@ -2,87 +2,24 @@
 //! Rerun's own data server, queried with rerun-sdk's `CatalogClient` (SQL over the segment
 //! table), against `esd-replay merge` over the same folder; and the refusal without `rerun`.
 
-use std::io::{BufRead, BufReader, Read};
-use std::net::TcpListener;
 use std::path::Path;
-use std::process::{Child, Stdio};
 
 use serde_json::Value;
 
-use crate::common::{bin, demo, python, python_script, run_ok, synth};
+use crate::common::{
+    Server, bin, demo, free_port, python_script, rerun_program, run_ok, serve_until, synth,
+};
 
-struct Catalog {
-    child: Child,
-    /// The page's URL, pointed at the catalog (stdout's one line).
-    page: String,
-    /// What it said on stderr up to then (the catalog's own URL among it).
-    said: String,
-}
-
-impl Drop for Catalog {
-    /// Ctrl-C, as a user stops it: `serve` then stops the data server it started (a kill would
-    /// leave that server behind).
-    fn drop(&mut self) {
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGINT) };
-        for _ in 0..200 {
-            if matches!(self.child.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(50));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// The `rerun` program of the test environment's rerun-sdk.
-fn rerun() -> std::path::PathBuf {
-    python().parent().unwrap().join("rerun")
-}
-
-fn serve_catalog(dir: &Path, grpc_port: u16) -> Catalog {
-    let mut child = bin()
-        .arg("serve")
-        .arg("--catalog")
-        .arg(dir)
-        .args(["--port", "0", "--grpc-port", &grpc_port.to_string()])
-        .env("RERUN", rerun())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut page = String::new();
-    stdout.read_line(&mut page).unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut said = String::new();
-    while !said.contains("catalog rerun+http://") {
-        let mut line = String::new();
-        if err.read_line(&mut line).unwrap() == 0 {
-            break;
-        }
-        said.push_str(&line);
-    }
-    assert!(page.starts_with("http://"), "no URL: {page:?}\n{said}");
-    std::thread::spawn(move || {
-        let mut rest = String::new();
-        let _ = err.read_to_string(&mut rest);
-        let _ = stdout.read_to_string(&mut rest);
-    });
-    Catalog {
-        child,
-        page: page.trim().to_owned(),
-        said,
-    }
+fn serve_catalog(dir: &Path, grpc_port: u16) -> Server {
+    serve_until(
+        bin()
+            .arg("serve")
+            .arg("--catalog")
+            .arg(dir)
+            .args(["--port", "0", "--grpc-port", &grpc_port.to_string()])
+            .env("RERUN", rerun_program()),
+        "catalog rerun+http://",
+    )
 }
 
 /// Catches: properties the catalog cannot see or sort (the segment table showed only Rerun's
@@ -135,13 +72,13 @@ fn the_catalog_orders_the_procedures_by_mae_as_merge_does() {
     let port = free_port();
     let catalog = serve_catalog(&results, port);
     let url = format!("rerun+http://127.0.0.1:{port}");
-    assert!(catalog.said.contains(&url), "{}", catalog.said);
+    assert!(catalog.stderr.contains(&url), "{}", catalog.stderr);
     assert!(
         catalog
-            .page
+            .url
             .contains("url=rerun%2Bhttp%3A%2F%2F127%2E0%2E0%2E1"),
         "the page is not pointed at the catalog: {}",
-        catalog.page
+        catalog.url
     );
     let got: Value = serde_json::from_str(&python_script(
         "catalog_query.py",

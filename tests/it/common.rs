@@ -8,6 +8,93 @@ use esd_recording::codec::Unsupported;
 use esd_recording::messages::{ImagePayload, Message};
 use esd_recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
+/// `data`'s SHA-256 as lowercase hex (sha2, beside the tool's own digests).
+pub fn sha256_hex(data: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(data)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A running `serve` (the viewer, or `--catalog`); stopped with Ctrl-C when dropped, as a user
+/// stops it (a kill would leave the data server `--catalog` started behind).
+pub struct Server {
+    pub child: std::process::Child,
+    /// The URL it printed (stdout's one line).
+    pub url: String,
+    /// What it said on stderr up to the line holding the marker.
+    pub stderr: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGINT) };
+        for _ in 0..200 {
+            if matches!(self.child.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `cmd` (a `serve`) and reads the URL it prints once it serves, and its stderr up to the
+/// line with `marker` (where it listens).
+pub fn serve_until(cmd: &mut Command, marker: &str) -> Server {
+    use std::io::{BufRead, BufReader, Read};
+    use std::process::Stdio;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut url = String::new();
+    stdout.read_line(&mut url).unwrap();
+    let mut stderr = String::new();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    while !stderr.contains(marker) {
+        let mut line = String::new();
+        if err.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        stderr.push_str(&line);
+    }
+    assert!(
+        url.starts_with("http://"),
+        "no URL from serve: {url:?}\n{stderr}"
+    );
+    // keep reading what it says (a closed pipe would fail its next line)
+    std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = err.read_to_string(&mut rest);
+        let _ = stdout.read_to_string(&mut rest);
+    });
+    Server {
+        child,
+        url: url.trim().to_owned(),
+        stderr,
+    }
+}
+
+/// The `rerun` program of the test environment's rerun-sdk (what `serve --catalog` runs).
+pub fn rerun_program() -> PathBuf {
+    python().with_file_name("rerun")
+}
+
+/// A port nobody listens on now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
 /// The binary, with the test environment set up first: `--backend auto` then finds the pinned
 /// ONNX Runtime wheel in `.venv` on a fresh machine too, as it will in CI.
 pub fn bin() -> Command {

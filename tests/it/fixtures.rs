@@ -9,13 +9,12 @@ use crate::common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::{bin, python, repo_root, run_ok};
+use common::{bin, python, repo_root, run_ok, sha256_hex};
 use esd_recording::codec::{MessageKind, Unsupported, channel_spec};
 use esd_recording::messages::{ImageMsg, ImagePayload, Message, PixelEncoding};
 use esd_recording::profile::WireEncoding;
 use esd_recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 use serde_json::Value;
-use sha2::{Digest as _, Sha256};
 
 fn fixtures_dir() -> PathBuf {
     repo_root().join("tests/fixtures")
@@ -73,13 +72,6 @@ fn decode(path: &Path) -> Decoded {
     }
     assert!(source.problems().is_empty(), "{:?}", source.problems());
     out
-}
-
-fn sha256_hex(data: &[u8]) -> String {
-    Sha256::digest(data)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 /// Equal, or within 1e-12 (relative): serde_json as the crate builds it (without

@@ -17,9 +17,8 @@ use std::sync::Arc;
 use strum::VariantArray as _;
 
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 
-use common::{bin, python_script, run_ok};
+use common::{bin, python_script, run_ok, sha256_hex};
 use esd_core::annotation::DissectionAnnotation;
 use esd_recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
 use esd_recording::inspect::inspect;
@@ -48,7 +47,7 @@ fn read(path: &Path) -> Read {
         messages
             .entry(m.channel.topic.clone())
             .or_default()
-            .push((m.log_time_ns, hex(&Sha256::digest(&m.data))));
+            .push((m.log_time_ns, sha256_hex(&m.data)));
     }
     Read {
         indexed: source.mode() == ReadMode::Indexed,
@@ -57,10 +56,6 @@ fn read(path: &Path) -> Read {
         topic_counts: source.topic_counts().cloned(),
         problems: problems_text(source.problems()),
     }
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 fn problems_text(p: &esd_recording::source::problems::ProblemLog) -> String {

@@ -3,10 +3,9 @@
 //! the frame, JPEG and video) and the recording's properties (the report's numbers).
 
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 use std::path::Path;
 
-use crate::common::{bin, demo, python_script, repo_root, run_ok, synth};
+use crate::common::{bin, demo, python_script, repo_root, run_ok, sha256_hex, synth};
 use esd_core::metrics::{METRICS, UNIT_INTERVAL_PANEL};
 
 /// The blueprint's views and the properties of `rrd`.
@@ -56,11 +55,8 @@ fn assert_framed(layout: &Value, report: &Value, names: &[&str]) {
     }
 }
 
-fn sha256_hex(path: &Path) -> String {
-    Sha256::digest(std::fs::read(path).unwrap())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+fn file_sha256(path: &Path) -> String {
+    sha256_hex(&std::fs::read(path).unwrap())
 }
 
 #[test]
@@ -246,7 +242,7 @@ fn the_recording_properties_are_the_reports_numbers() {
     );
     let p = &layout["properties"];
     let procedure = &p["procedure"];
-    assert_eq!(procedure["recording_sha256"], sha256_hex(&demo()));
+    assert_eq!(procedure["recording_sha256"], file_sha256(&demo()));
     assert_eq!(
         procedure["frames"],
         report["frames_total"].as_f64().unwrap()
@@ -276,11 +272,11 @@ fn the_recording_properties_are_the_reports_numbers() {
     let m = &p["models"];
     assert_eq!(
         m["trajectory_sha256"],
-        sha256_hex(&models.join("trajectory.onnx"))
+        file_sha256(&models.join("trajectory.onnx"))
     );
     assert_eq!(
         m["confidence_sha256"],
-        sha256_hex(&models.join("confidence.onnx"))
+        file_sha256(&models.join("confidence.onnx"))
     );
     assert_eq!(m["trajectory_sha256"], report["trajectory_model_sha256"]);
     assert_eq!(m["backend"], report["backend"]);

@@ -7,22 +7,12 @@
 
 use crate::common;
 
-use std::io::{BufRead, BufReader, Read};
-use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
-use common::{bin, python_script, run_ok};
-
-/// A port nobody listens on now.
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+use common::{Server, bin, free_port, python_script, run_ok, serve_until};
 
 /// A replay of a small recording, as `.rrd`.
 fn replay_rrd(dir: &Path, extra: &[&str]) -> PathBuf {
@@ -58,57 +48,9 @@ fn replay_rrd_as(dir: &Path, name: &str, extra: &[&str]) -> PathBuf {
     rrd
 }
 
-/// A running `serve`, killed when dropped.
-struct Server {
-    child: Child,
-    url: String,
-    stderr: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
 /// Starts `serve` and reads the URL it prints once the recordings are loaded.
 fn serve(args: &[&std::ffi::OsStr]) -> Server {
-    let mut child = bin()
-        .arg("serve")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut url = String::new();
-    stdout.read_line(&mut url).unwrap();
-    let mut stderr = String::new();
-    // what it said before the URL (where it listens)
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    while !stderr.contains("serving on") {
-        let mut line = String::new();
-        if err.read_line(&mut line).unwrap() == 0 {
-            break;
-        }
-        stderr.push_str(&line);
-    }
-    assert!(
-        url.starts_with("http://"),
-        "no URL from serve: {url:?}\n{stderr}"
-    );
-    // keep reading what it says (a closed pipe would fail its next line)
-    std::thread::spawn(move || {
-        let mut rest = String::new();
-        let _ = err.read_to_string(&mut rest);
-        let _ = stdout.read_to_string(&mut rest);
-    });
-    Server {
-        child,
-        url: url.trim().to_owned(),
-        stderr,
-    }
+    serve_until(bin().arg("serve").args(args), "serving on")
 }
 
 fn get(url: &str) -> (String, Vec<u8>) {

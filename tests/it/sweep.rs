@@ -651,7 +651,7 @@ fn run_case(case: &Case, infos: &[ArgInfo]) -> Result<(), String> {
     };
     cmd.current_dir(work.path());
     // `serve --catalog` runs the `rerun` program of the test environment's rerun-sdk
-    cmd.env("RERUN", crate::common::python().with_file_name("rerun"));
+    cmd.env("RERUN", crate::common::rerun_program());
     cmd.args(case.command.split(' '));
     let mut argv: Vec<OsString> = Vec::new();
     for (k, v) in &case.args {

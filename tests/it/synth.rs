@@ -4,10 +4,9 @@ use crate::common;
 
 use std::collections::BTreeMap;
 
-use common::{bin, decode_all, synth};
+use common::{bin, decode_all, sha256_hex, synth};
 use esd_recording::messages::{ImagePayload, Message};
 use esd_recording::profile::topics;
-use sha2::{Digest as _, Sha256};
 
 #[test]
 fn same_seed_gives_identical_files_and_another_seed_another_scene() {
@@ -103,10 +102,7 @@ fn a_fixed_seed_still_gives_the_recording_of_the_grid_renderer() {
             "--encoding",
             encoding,
         ]));
-        let got: String = Sha256::digest(std::fs::read(&path).unwrap())
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let got = sha256_hex(&std::fs::read(&path).unwrap());
         assert_eq!(got, want, "{encoding}");
     }
 }

@@ -16,9 +16,8 @@ use esd_recording::source::problems::{ProblemKind, ProblemLog};
 use esd_recording::stream::Recording;
 use image::RgbImage;
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 
-use common::{bin, decode_all, metrics_of, python_script, rrd_contents, run_ok, synth};
+use common::{bin, decode_all, metrics_of, python_script, rrd_contents, run_ok, sha256_hex, synth};
 
 /// A JPEG recording of `frames` frames at 10 fps, 160x128, annotated every second.
 fn jpeg_recording(dir: &Path, frames: u32) -> PathBuf {
@@ -324,19 +323,8 @@ fn a_damaged_b_frame_stream_loses_only_the_frames_up_to_the_next_keyframe() {
     let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
     assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
     let stamps = fx.sample_stamps();
-    let mut want: Vec<u64> = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
-    want.sort_unstable();
-    let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
-    assert_eq!(shown, want, "{problems:?}");
-    let reference = fx.reference_by_pts();
-    for f in &frames {
-        let db = psnr_db(pixels(f), reference[&f.image.stamp_ns]);
-        assert!(
-            db >= 40.0,
-            "frame shown at {}: {db:.1} dB",
-            f.image.stamp_ns
-        );
-    }
+    let kept = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
+    assert_ffmpegs_pictures_in_presentation_order(&fx, &frames, kept, &format!("{problems:?}"));
 }
 
 /// Catches a B-frame stream cut mid-GOP that is fed to the decoder before its first keyframe:
@@ -359,12 +347,22 @@ fn a_b_frame_stream_starting_without_a_keyframe_starts_at_its_first_keyframe() {
     );
     assert_eq!(frames.len(), 20);
     let stamps = fx.sample_stamps();
-    let mut want = stamps[5..].to_vec();
-    want.sort_unstable();
+    assert_ffmpegs_pictures_in_presentation_order(&fx, &frames, stamps[5..].to_vec(), "");
+}
+
+/// The frames are the pictures of the samples stamped `kept`, in presentation order (by stamp),
+/// each nearest FFmpeg's picture of its presentation time (>= 40 dB).
+fn assert_ffmpegs_pictures_in_presentation_order(
+    fx: &Fixture,
+    frames: &[Frame],
+    mut kept: Vec<u64>,
+    context: &str,
+) {
+    kept.sort_unstable();
     let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
-    assert_eq!(shown, want);
+    assert_eq!(shown, kept, "{context}");
     let reference = fx.reference_by_pts();
-    for f in &frames {
+    for f in frames {
         let db = psnr_db(pixels(f), reference[&f.image.stamp_ns]);
         assert!(
             db >= 40.0,
@@ -417,7 +415,7 @@ fn a_b_frame_replay_encodes_the_view_again_and_says_so_once() {
     assert_eq!(rows.len(), 30);
     let recorded: Vec<String> = video_samples(&fx.path)
         .iter()
-        .map(|s| hex_sha256(s))
+        .map(|s| sha256_hex(s))
         .collect();
     let times = fx.sample_times();
     for (i, row) in rows.iter().enumerate() {
@@ -566,13 +564,6 @@ fn video_samples(path: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
-fn hex_sha256(data: &[u8]) -> String {
-    Sha256::digest(data)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
 /// Catches samples re-encoded instead of passed through, a sample per frame missing, wrong
 /// times or keyframe flags, a codec other than H.264: rerun-sdk reads one sample per frame, the
 /// recorded bytes, at the frames' times, keyframes flagged as FFmpeg made them; FFmpeg decodes
@@ -595,7 +586,7 @@ fn the_replay_passes_recorded_h264_through_as_a_video_stream() {
         assert_eq!(row["frame"], i as u64);
         assert_eq!(row["capture_time_ns"], times[i]);
         assert_eq!(row["keyframe"], keyframes[i], "sample {i}");
-        assert_eq!(row["sha256"], hex_sha256(&recorded[i]), "sample {i}");
+        assert_eq!(row["sha256"], sha256_hex(&recorded[i]), "sample {i}");
     }
     assert_eq!(v["decoded"]["frames"], 30);
 }
@@ -725,7 +716,7 @@ fn synth_video_writes_the_same_scene_as_compressed_video_the_official_readers_re
         let samples = video_samples(&video);
         for (m, s) in topic["messages"].as_array().unwrap().iter().zip(&samples) {
             assert_eq!(m["format"], "h264");
-            assert_eq!(m["sha256"], hex_sha256(s));
+            assert_eq!(m["sha256"], sha256_hex(s));
             assert_eq!(m["stamp_ns"], m["log_time_ns"]);
         }
         let (video_frames, problems) = frames_of(&video, AssembleOptions::default());
@@ -834,7 +825,7 @@ fn split_segments_of_a_video_replay_each_start_at_a_keyframe() {
                 let frame = row["frame"].as_u64().unwrap();
                 frames.push(frame);
                 if name == "passthrough" {
-                    assert_eq!(row["sha256"], hex_sha256(&recorded[frame as usize]));
+                    assert_eq!(row["sha256"], sha256_hex(&recorded[frame as usize]));
                 }
             }
         }
