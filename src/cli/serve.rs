@@ -8,7 +8,10 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use super::UsageError;
+use esd_report::{Export, OutputOptions};
 use esd_rerun::catalog::CatalogServer;
+use esd_rerun::links::{self, CatalogWorst, EntryId};
 use esd_rerun::serve::{
     ServeOptions, WebViewer, check_rrd, file_bytes, host_page, page_url, parse_memory_limit,
 };
@@ -52,6 +55,14 @@ pub struct Args {
     /// the procedures with their properties (mean MAE, models, worst frames...).
     #[arg(long, value_name = "DIR", conflicts_with = "recordings")]
     catalog: Option<PathBuf>,
+    /// With --catalog: how many recordings' worst frames to list per metric, each with a link
+    /// that opens the recording at the frame.
+    #[arg(long, value_name = "N", default_value_t = 5, requires = "catalog")]
+    worst: usize,
+    /// With --catalog: the worst frames and their links as JSON, CSV and markdown (the links
+    /// hold the dataset's id of this start of the server: they last as long as it runs).
+    #[command(flatten)]
+    output: super::output_args::OutputArgs,
     #[command(flatten)]
     serve: ServeArgs,
 }
@@ -83,8 +94,14 @@ pub fn wait_for_stop(stop: &AtomicBool) {
     }
 }
 
-/// The catalog: the data server over the folder, and the page pointed at it.
-fn catalog(folder: &std::path::Path, options: &ServeOptions) -> anyhow::Result<ExitCode> {
+/// The catalog: the data server over the folder, the page pointed at it, and the links to the
+/// worst frames across its recordings.
+fn catalog(
+    folder: &std::path::Path,
+    options: &ServeOptions,
+    worst: usize,
+    output: &OutputOptions,
+) -> anyhow::Result<ExitCode> {
     let dataset = folder
         .canonicalize()
         .ok()
@@ -93,8 +110,21 @@ fn catalog(folder: &std::path::Path, options: &ServeOptions) -> anyhow::Result<E
                 .map(|n| esd_core::file_name::slug(&n.to_string_lossy()))
         })
         .unwrap_or_else(|| "results".into());
-    let server = CatalogServer::start(folder, &dataset, options.bind_ip, options.grpc_port)?;
     let page = host_page(options)?;
+    // A page opened from another machine comes from this one's address on the web port.
+    let page_origin = (!options.bind_ip.is_loopback()).then(|| {
+        let web_port = page.rsplit(':').next().unwrap_or_default();
+        format!("http://*:{web_port}")
+    });
+    let server = CatalogServer::start(
+        folder,
+        &dataset,
+        options.bind_ip,
+        options.grpc_port,
+        page_origin.as_deref(),
+    )?;
+    // the dataset's id, new at every start of the server: the page opens its Segments table
+    let entry = links::dataset_entry_id(server.addr(), &dataset)?;
     eprintln!(
         "catalog {} of {} (dataset {dataset:?}, server pid {}) on {}",
         server.url(),
@@ -102,7 +132,13 @@ fn catalog(folder: &std::path::Path, options: &ServeOptions) -> anyhow::Result<E
         server.pid(),
         options.bind_ip
     );
-    println!("{}", page_url(&page, server.url()));
+    println!(
+        "{}",
+        page_url(&page, &links::dataset_url(server.addr(), &entry))
+    );
+    let links = worst_links(folder, &dataset, &server, &entry, &page, worst)?;
+    println!("{}", links.terminal());
+    output.write(&links)?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
@@ -111,10 +147,44 @@ fn catalog(folder: &std::path::Path, options: &ServeOptions) -> anyhow::Result<E
     Ok(ExitCode::SUCCESS)
 }
 
+/// The worst frames of the folder's recordings (read from their properties), each linked to its
+/// recording and frame on the running server.
+fn worst_links(
+    folder: &std::path::Path,
+    dataset: &str,
+    server: &CatalogServer,
+    entry: &EntryId,
+    page: &str,
+    per_metric: usize,
+) -> anyhow::Result<CatalogWorst> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(folder)?
+        .filter_map(|e| Some(e.ok()?.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
+        .collect();
+    files.sort();
+    let recordings = files
+        .iter()
+        .map(|f| links::read_recording(f))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(CatalogWorst::build(
+        dataset,
+        &recordings,
+        per_metric,
+        |r, frame| {
+            let segment = links::segment_url(server.url(), entry, &r.recording_id, frame)?;
+            Ok(page_url(page, &segment))
+        },
+    )?)
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let options = args.serve.options();
+    let output = args.output.checked()?;
     if let Some(folder) = &args.catalog {
-        return catalog(folder, &options);
+        return catalog(folder, &options, args.worst, &output);
+    }
+    if output != OutputOptions::default() {
+        return Err(UsageError("--json, --csv and --markdown go with --catalog".into()).into());
     }
     let bytes = file_bytes(&args.recordings)?;
     let names: Vec<String> = args

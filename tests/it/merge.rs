@@ -418,7 +418,10 @@ fn csv_and_markdown_carry_the_figures() {
     );
     assert!(out.status.success());
     let mut csv = csv::Reader::from_path(&csv_path).unwrap();
-    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    let (worst, rows): (Vec<csv::StringRecord>, Vec<csv::StringRecord>) = csv
+        .records()
+        .map(Result::unwrap)
+        .partition(|r| &r[0] == "worst");
     let n = |v: &Value| v.as_object().unwrap().len();
     let clips: usize = dataset["clips"]
         .as_array()
@@ -433,6 +436,23 @@ fn csv_and_markdown_carry_the_figures() {
         .map(|r| n(&r["metrics"]))
         .sum();
     assert_eq!(rows.len(), n(&dataset["metrics"]) + recs + clips);
+    // then the worst frames, in rank order (their recording ids: tests/it/catalog.rs)
+    let frames: Vec<(String, u64)> = worst
+        .iter()
+        .map(|r| (r[1].to_owned(), r[13].parse().unwrap()))
+        .collect();
+    let want: Vec<(String, u64)> = dataset["worst"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| {
+            (
+                w["recording"].as_str().unwrap().to_owned(),
+                w["frame"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(frames, want, "the CSV's worst frames");
     let ade = rows
         .iter()
         .find(|r| &r[0] == "dataset" && &r[4] == "ade_128")

@@ -14,7 +14,7 @@ use crate::export::Export;
 use crate::report::{
     MeansRow, Report, ab_clip_table, ab_run_table, distribution_table, means_table, verdict_reason,
 };
-use crate::table::TableModel;
+use crate::table::{TableModel, fmt};
 use crate::{Error, Result};
 use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::{
@@ -63,6 +63,8 @@ pub struct RecordingReport {
     pub source: String,
     /// The recordings replayed (several files of one procedure).
     pub recordings: Vec<String>,
+    /// The Rerun recording's id (a catalog's segment id), when the run wrote one.
+    pub recording_id: Option<String>,
     pub setup: Setup,
     pub interrupted: bool,
     pub frames_total: u64,
@@ -142,6 +144,7 @@ impl RecordingReport {
                 confidence_model: r.setup.confidence_model,
             },
             recordings: r.setup.recordings,
+            recording_id: r.recording_id,
             interrupted: r.interrupted,
             frames_total: r.frames_total,
             frames_failed: r.frames_failed,
@@ -188,6 +191,10 @@ pub struct Failure {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DatasetWorstFrame {
     pub recording: String,
+    /// Its Rerun recording's id (the catalog's segment id), when the report names one: with
+    /// `frame`, where a viewer opens it (`#when=frame@N`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_id: Option<String>,
     pub frame: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clip: Option<String>,
@@ -199,6 +206,9 @@ pub struct DatasetWorstFrame {
 pub struct RecordingEntry {
     /// Its files joined by `;`.
     pub recording: String,
+    /// Its Rerun recording's id, when the report names one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_id: Option<String>,
     /// The report it was read from.
     pub report: String,
     pub interrupted: bool,
@@ -367,6 +377,7 @@ impl Dataset {
                 let (i, frame) = origin[w.frame as usize];
                 DatasetWorstFrame {
                     recording: reports[i].name(),
+                    recording_id: reports[i].recording_id.clone(),
                     frame,
                     clip: w.clip,
                     value: w.value,
@@ -442,6 +453,7 @@ impl Dataset {
             }));
             recordings.push(RecordingEntry {
                 recording: r.name(),
+                recording_id: r.recording_id.clone(),
                 report: r.source.clone(),
                 interrupted: r.interrupted,
                 frames_total: r.frames_total,
@@ -487,7 +499,9 @@ impl Dataset {
         serde_json::to_string_pretty(self).expect("the dataset serialises")
     }
 
-    /// Every summary in long form: one row per scope (dataset, recording, clip) and metric.
+    /// Every summary in long form: one row per scope (dataset, recording, clip) and metric; then
+    /// the worst frames (scope `worst`, in rank order: the recording, its Rerun recording's id and
+    /// the frame, where a viewer opens it).
     pub fn csv(&self) -> String {
         let mut w = csv::Writer::from_writer(Vec::new());
         w.write_record([
@@ -502,11 +516,16 @@ impl Dataset {
             "median",
             "p90",
             "max",
+            "recording_id",
+            "rank",
+            "frame",
+            "value",
         ])
         .expect("writing to memory");
         let num = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
         let mut write = |scope: &str,
                          recording: &str,
+                         recording_id: Option<&str>,
                          clip: &str,
                          frames: usize,
                          metrics: &BTreeMap<Metric, Summary>| {
@@ -523,25 +542,72 @@ impl Dataset {
                     num(s.median),
                     num(s.p90),
                     num(s.max),
+                    recording_id.unwrap_or_default().to_string(),
+                    String::new(),
+                    String::new(),
+                    String::new(),
                 ])
                 .expect("writing to memory");
             }
         };
-        write("dataset", "", "", self.frames, &self.metrics);
+        write("dataset", "", None, "", self.frames, &self.metrics);
         for r in &self.recordings {
-            write("recording", &r.recording, "", r.frames, &r.metrics);
+            write(
+                "recording",
+                &r.recording,
+                r.recording_id.as_deref(),
+                "",
+                r.frames,
+                &r.metrics,
+            );
         }
         for c in &self.clips {
             let s = &c.summary;
             write(
                 "clip",
                 &c.recording,
+                None,
                 s.clip.as_deref().unwrap_or_default(),
                 s.frames,
                 &s.metrics,
             );
         }
+        for (rank, f) in self.worst.iter().enumerate() {
+            let mut row = vec![String::new(); 15];
+            row[0] = "worst".into();
+            row[1] = f.recording.clone();
+            row[2] = f.clip.clone().unwrap_or_default();
+            row[4] = self.worst_by.name().into();
+            row[11] = f.recording_id.clone().unwrap_or_default();
+            row[12] = (rank + 1).to_string();
+            row[13] = f.frame.to_string();
+            row[14] = format!("{}", f.value);
+            w.write_record(&row).expect("writing to memory");
+        }
         String::from_utf8(w.into_inner().expect("in memory")).expect("CSV of UTF-8 fields")
+    }
+
+    /// The worst frames as a table: rank, recording, clip, frame, value, the recording's id.
+    fn worst_table(&self) -> TableModel {
+        let mut t = TableModel::new([
+            "rank".to_string(),
+            "recording".into(),
+            "clip".into(),
+            "frame".into(),
+            self.worst_by.header().into(),
+            "recording id".into(),
+        ]);
+        for (rank, f) in self.worst.iter().enumerate() {
+            t.push([
+                (rank + 1).to_string(),
+                f.recording.clone(),
+                f.clip.clone().unwrap_or_else(|| "-".into()),
+                f.frame.to_string(),
+                fmt(Some(f.value)),
+                f.recording_id.clone().unwrap_or_else(|| "-".into()),
+            ]);
+        }
+        t
     }
 
     fn recording_rows(&self) -> impl Iterator<Item = MeansRow<'_>> {
@@ -658,8 +724,13 @@ impl Dataset {
             "\n## Dataset (every frame with a ground truth; trajectory in the 128 x 128 frame)\n"
         );
         let _ = writeln!(md, "{}", distribution_table(&self.metrics).markdown());
-        if let Some(line) = self.worst_line() {
-            let _ = writeln!(md, "\n{line}");
+        if !self.worst.is_empty() {
+            let _ = writeln!(
+                md,
+                "\n## Worst frames by {}\n\n{}",
+                self.worst_by.header(),
+                self.worst_table().markdown()
+            );
         }
         let per_recording = means_table(
             "recording",

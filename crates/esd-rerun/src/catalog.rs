@@ -26,6 +26,7 @@ const START_TIMEOUT: Duration = Duration::from_secs(300);
 /// A running `rerun server` over one folder; stopped when dropped.
 pub struct CatalogServer {
     child: Child,
+    addr: SocketAddr,
     url: String,
 }
 
@@ -45,11 +46,14 @@ fn missing(why: String) -> Error {
 impl CatalogServer {
     /// Starts the server on `bind_ip:port` with `folder`'s recordings as the dataset `dataset`,
     /// and waits until it listens (a busy port, a missing or other `rerun` is an error here).
+    /// `page_origin`: the origin of a page on another machine's browser allowed to query it
+    /// (the server allows only localhost pages on its own).
     pub fn start(
         folder: &Path,
         dataset: &str,
         bind_ip: IpAddr,
         port: u16,
+        page_origin: Option<&str>,
     ) -> Result<CatalogServer> {
         if folder.as_os_str().is_empty() {
             return Err(Error::invalid("--catalog is empty: name a results folder"));
@@ -84,10 +88,15 @@ impl CatalogServer {
             )));
         }
         port_free(SocketAddr::new(bind_ip, port), "--grpc-port")?;
-        let mut child = Command::new(&program)
+        let mut command = Command::new(&program);
+        command
             .arg("server")
             // its own default host is 0.0.0.0: always say where
-            .args(["--host", &bind_ip.to_string(), "--port", &port.to_string()])
+            .args(["--host", &bind_ip.to_string(), "--port", &port.to_string()]);
+        if let Some(origin) = page_origin {
+            command.args(["--cors-allow-origin", origin]);
+        }
+        let mut child = command
             .arg("--dataset")
             .arg(format!("{dataset}={}", folder.display()))
             .stdin(Stdio::null())
@@ -151,6 +160,7 @@ impl CatalogServer {
         }
         Ok(CatalogServer {
             child,
+            addr: reach,
             url: format!("rerun+http://{reach}"),
         })
     }
@@ -158,6 +168,11 @@ impl CatalogServer {
     /// The catalog's address (`rerun+http://HOST:PORT`), for the viewer and `CatalogClient`.
     pub fn url(&self) -> &str {
         &self.url
+    }
+
+    /// Where this machine reaches the server.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
     }
 
     /// The server's process id (its memory is the user's to watch).

@@ -10,6 +10,8 @@ mod destination;
 mod entities;
 pub mod error;
 pub mod layout;
+#[cfg(feature = "web")]
+pub mod links;
 mod properties;
 mod robustness;
 mod sdk;
