@@ -111,10 +111,14 @@ def load(path: Path):
 
 def without_report_paths(dataset: dict) -> dict:
     """The dataset less where each report was read from (the only field that names the run's
-    folders)."""
+    folders) and the recordings' Rerun ids (a replay's reports name the .rrd it wrote; eval
+    writes none)."""
     d = json.loads(json.dumps(dataset))
     for r in d["recordings"]:
         r.pop("report")
+        r.pop("recording_id", None)
+    for w in d["worst"]:
+        w.pop("recording_id", None)
     return d
 
 
@@ -260,7 +264,12 @@ exec {esd_bin} "$@"
     for rec in data["recordings"]:
         runs = [line for line in replays if f"{rec} " in line + " "]
         assert len(runs) == (2 if rec.name == "rec2.mcap" else 1), (rec, runs)
-    assert without_report_paths(load(out / "dataset.json")) == without_report_paths(baseline["dataset"])
+    dataset = load(out / "dataset.json")
+    assert without_report_paths(dataset) == without_report_paths(baseline["dataset"])
+    # the replays' .rrd ids, each named beside its recording and its worst frames
+    ids = {r["recording"]: r.get("recording_id") for r in dataset["recordings"]}
+    assert all(i and i.startswith("rec_") for i in ids.values()), ids
+    assert all(w["recording_id"] == ids[w["recording"]] for w in dataset["worst"]), dataset["worst"]
     procedures = load(out / "procedures.json")
     assert [p["status"] for p in procedures] == ["done"] * 4
     ids = sorted(p["id"] for p in procedures)

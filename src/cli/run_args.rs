@@ -238,17 +238,33 @@ pub fn setup(prepared: &Prepared) -> anyhow::Result<RunSetup> {
 
 /// The id of a run's Rerun recording: the SHA-256 (first 32 hex digits, as `rec_...`) of the
 /// recordings' and models' SHA-256 and of the command line without its output options (`-o`,
-/// `--json`/`--report`, `--csv`, `--markdown`), so the same replay run again writes the same id
-/// and a catalog's link to it stays good.
+/// `--json`/`--report`, `--csv`, `--markdown`), the options that change how fast it runs, not
+/// what it writes (`--workers`, `--intra-threads`, `--ort-lib`: the same run on another machine
+/// or with another worker count writes the same frames), and the paths of the recordings and the
+/// models (`--models`, `--trajectory-model`, `--confidence-model`), whose contents count instead
+/// (a relative or an absolute path, a copy elsewhere: the same procedure). So the same replay run
+/// again writes the same id and a catalog's link to it stays good.
 pub fn recording_id(setup: &RunSetup) -> String {
-    const OUTPUTS: [&str; 6] = [
+    const NOT_IDENTITY: [&str; 12] = [
         "-o",
         "--output",
         "--json",
         "--report",
         "--csv",
         "--markdown",
+        "--workers",
+        "--intra-threads",
+        "--ort-lib",
+        "--models",
+        "--trajectory-model",
+        "--confidence-model",
     ];
+    let canonical = |p: &str| std::fs::canonicalize(p).ok();
+    let recordings: Vec<_> = setup
+        .recordings
+        .iter()
+        .filter_map(|r| canonical(r))
+        .collect();
     let mut args = Vec::new();
     let mut skip_value = false;
     for a in std::env::args().skip(1) {
@@ -256,8 +272,11 @@ pub fn recording_id(setup: &RunSetup) -> String {
             continue;
         }
         let flag = a.split('=').next().unwrap_or_default();
-        if OUTPUTS.contains(&flag) {
+        if NOT_IDENTITY.contains(&flag) {
             skip_value = !a.contains('=');
+            continue;
+        }
+        if canonical(&a).is_some_and(|p| recordings.contains(&p)) {
             continue;
         }
         args.push(a);

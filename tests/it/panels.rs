@@ -202,16 +202,20 @@ fn a_video_replay_and_an_ab_replay_are_framed_to_their_frames() {
 #[test]
 fn a_replay_run_again_keeps_its_recording_id() {
     let dir = tempfile::tempdir().unwrap();
+    // the demo copied elsewhere: the same procedure under another path
+    let copy = dir.path().join("copy.mcap");
+    std::fs::copy(demo(), &copy).unwrap();
     let ids: Vec<(Value, Value)> = [
-        ("a", &["--every", "10"][..]),
-        ("b", &["--every", "10"][..]),
-        ("c", &["--every", "10", "--opacity", "0.3"][..]),
+        ("a", demo(), &["--every", "10"][..]),
+        // another path and another worker count (a Ray retry may get another): the same frames
+        ("b", copy, &["--every", "10", "--workers", "1"][..]),
+        ("c", demo(), &["--every", "10", "--opacity", "0.3"][..]),
     ]
     .iter()
-    .map(|(sub, extra)| {
+    .map(|(sub, recording, extra)| {
         let d = dir.path().join(sub);
         std::fs::create_dir(&d).unwrap();
-        let (layout, report) = replay(&demo(), &d, extra);
+        let (layout, report) = replay(recording, &d, extra);
         (
             layout["recording_id"].clone(),
             report["recording_id"].clone(),
@@ -224,7 +228,7 @@ fn a_replay_run_again_keeps_its_recording_id() {
     }
     assert_eq!(
         ids[0].0, ids[1].0,
-        "the same replay into other files: the same id"
+        "the same replay of a copy into other files, with another --workers: the same id"
     );
     assert_ne!(ids[0].0, ids[2].0, "another --opacity: another id");
 }
