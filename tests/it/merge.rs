@@ -471,7 +471,7 @@ fn csv_and_markdown_carry_the_figures() {
 }
 
 /// The metrics of the markdown tables, by column header: their keys in the JSON.
-const MARKDOWN_METRICS: [(&str, &str); 9] = [
+const MARKDOWN_METRICS: [(&str, &str); 10] = [
     ("ADE (128)", "ade_128"),
     ("FDE (128)", "fde_128"),
     ("FD (128)", "frechet_128"),
@@ -481,6 +481,7 @@ const MARKDOWN_METRICS: [(&str, &str); 9] = [
     ("ADE (px)", "ade"),
     ("FDE (px)", "fde"),
     ("FD (px)", "frechet"),
+    ("Tip conf.", "tip_confidence"),
 ];
 
 fn metric_key(header: &str) -> &'static str {

@@ -70,9 +70,6 @@ fn every_plot_holds_one_unit_and_says_it() {
     // Each metric curve is in exactly one plot, the plot named by the metric's unit, and no plot
     // holds curves of two units.
     let unit_of = |path: &str| -> String {
-        if path == "/metrics/tip_confidence" {
-            return "0..1".into();
-        }
         METRICS
             .iter()
             .find(|s| s.series.is_some_and(|c| format!("/{}", c.path) == path))
@@ -104,7 +101,6 @@ fn every_plot_holds_one_unit_and_says_it() {
     let mut expected: Vec<String> = METRICS
         .iter()
         .filter_map(|s| s.series.map(|c| format!("/{}", c.path)))
-        .chain(["/metrics/tip_confidence".to_string()])
         .collect();
     placed.sort();
     expected.sort();

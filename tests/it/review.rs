@@ -458,7 +458,15 @@ fn eval(rec: &Path, extra: &[&std::ffi::OsStr], json: &Path) -> Value {
 }
 
 /// The A/B metrics of the metric table, by report key.
-const AB_METRICS: [&str; 6] = ["ade_128", "fde_128", "frechet_128", "mae", "mse", "iou"];
+const AB_METRICS: [&str; 7] = [
+    "ade_128",
+    "fde_128",
+    "frechet_128",
+    "mae",
+    "mse",
+    "iou",
+    "tip_confidence",
+];
 
 /// Catches: B − A not exactly 0 for a model against itself (B run on other inputs, another
 /// ground truth, or its metrics mixed with A's), and a tie reported as "better" with an
@@ -534,6 +542,7 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
             "frechet_128" => rec["trajectory"]["model_128"]["frechet"].as_f64(),
             "mae" => rec["confidence"]["mae"].as_f64(),
             "mse" => rec["confidence"]["mse"].as_f64(),
+            "tip_confidence" => rec["tip_confidence"].as_f64(),
             _ => rec["confidence"]["iou"].as_f64(),
         }
     };
@@ -558,6 +567,27 @@ fn another_model_gives_the_difference_of_the_two_single_runs_and_both_overlays()
     assert!(
         nonzero > 0,
         "B gives the same metrics as A: nothing was tested"
+    );
+    // The knife-tip confidence (every frame has one) is compared where the other metrics are:
+    // on the frames with a ground truth (its delta on the others does not count).
+    let annotated = |f: &&Value| f["trajectory"].is_object() || f["confidence"].is_object();
+    let tip = |f: &Value| f["compare"]["delta"]["tip_confidence"].as_f64();
+    assert!(
+        frames.iter().any(|f| !annotated(&f) && tip(f).is_some()),
+        "no tip delta on a frame without a ground truth: nothing tested"
+    );
+    let on_gt: Vec<f64> = frames.iter().filter(annotated).filter_map(tip).collect();
+    let mean = on_gt.iter().sum::<f64>() / on_gt.len() as f64;
+    let run = ab["compare"]["run"]["delta"]["tip_confidence"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (run - mean).abs() <= 1e-12 * mean.abs().max(1.0),
+        "ΔTip conf. over the run {run}, over the annotated frames {mean}"
+    );
+    assert_eq!(
+        ab["compare"]["stats"]["tip_confidence"]["clips"], ab["compare"]["stats"]["mae"]["clips"],
+        "the tip confidence over other clips than the metrics"
     );
     let verdict = ab["compare"]["verdict"].as_str().unwrap();
     assert!(

@@ -48,8 +48,6 @@ VIEW_PREFIXES = ("endoscope/", "kinematics/", "inputs/")
 
 # The A/B delta curves' folder (docs/design.md#rerun-layout).
 DELTA = "metrics/delta"
-# The knife-tip confidence's curve (not a metric of the table: a frame's own value).
-TIP_CONFIDENCE = ("metrics/tip_confidence", ("tip_confidence",))
 
 
 def metric_curves(table_path):
@@ -61,7 +59,7 @@ def metric_curves(table_path):
         raise SystemExit(f"{table_path}: no metric has a curve")
     # the A/B delta curves: B − A of each A/B metric, in the frame's `compare.delta`
     deltas = {f"{DELTA}/{m['key']}": ("compare", "delta", m["key"]) for m in table if m["ab"]}
-    return dict([*curves.items(), *deltas.items(), TIP_CONFIDENCE])
+    return dict([*curves.items(), *deltas.items()])
 
 
 SCALAR_COLUMN = "{entity}:Scalars:scalars"

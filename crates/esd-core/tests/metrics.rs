@@ -333,6 +333,7 @@ fn record(frame: u64, clip: &str, mae: f64, ade: Option<f64>) -> FrameRecord {
             mse: mae * mae,
             iou: 1.0 - mae / 100.0,
         }),
+        tip_confidence: None,
     }
 }
 

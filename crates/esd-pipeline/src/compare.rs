@@ -215,15 +215,21 @@ fn row(clip: Option<String>, frames: &[&AbFrame<'_>]) -> AbRow {
     }
 }
 
-/// Compares the frames (in order); the model names of B label the report.
+/// Compares the frames (in order) with a ground truth (the knife-tip confidence, which every
+/// frame has, is compared where the other metrics are: on the clips' annotated frames); the model
+/// names of B label the report.
 pub fn compare(
     frames: &[AbFrame<'_>],
     thresholds: Thresholds,
     trajectory_model_b: String,
     confidence_model_b: String,
 ) -> Comparison {
+    let frames: Vec<&AbFrame<'_>> = frames
+        .iter()
+        .filter(|f| f.a.has_metrics() || f.b.has_metrics())
+        .collect();
     let mut order: Vec<Option<&str>> = Vec::new();
-    for f in frames {
+    for f in &frames {
         let c = f.a.clip.as_deref();
         if !order.contains(&c) {
             order.push(c);
@@ -234,14 +240,14 @@ pub fn compare(
         .map(|c| {
             let of_clip: Vec<&AbFrame<'_>> = frames
                 .iter()
+                .copied()
                 .filter(|f| f.a.clip.as_deref() == *c)
                 .collect();
             row(c.map(str::to_string), &of_clip)
         })
         .filter(|r| r.frames > 0)
         .collect();
-    let all: Vec<&AbFrame<'_>> = frames.iter().collect();
-    let run = row(None, &all);
+    let run = row(None, &frames);
     let regressions = frames
         .iter()
         .filter(|f| {
@@ -366,6 +372,7 @@ mod tests {
                 mse: mae,
                 iou: 0.5,
             }),
+            tip_confidence: Some(0.5),
         }
     }
 

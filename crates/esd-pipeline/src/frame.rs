@@ -194,8 +194,6 @@ pub struct FrameResult {
     /// Projected tips (left = grasper, right = knife), image pixels.
     pub tip_left_px: Option<PointPx>,
     pub tip_right_px: Option<PointPx>,
-    /// Predicted confidence (0..1) at the knife tip.
-    pub tip_confidence: Option<f64>,
     pub joints_left: Option<Arc<JointStateMsg>>,
     pub joints_right: Option<Arc<JointStateMsg>>,
     pub events: Vec<Event>,
@@ -213,8 +211,6 @@ pub struct CompareResult {
     /// B's predicted trajectory in image pixels.
     pub trajectory_px: Option<Vec<PointPx>>,
     pub confidence: Option<PredictedMap>,
-    /// B's predicted confidence (0..1) at the knife tip.
-    pub tip_confidence: Option<f64>,
 }
 
 /// Model pair B of an A/B comparison, with its own cache of resized context frames.
@@ -368,6 +364,7 @@ impl Processor {
                 clip: frame.annotation.as_ref().and_then(|a| a.clip.clone()),
                 trajectory: None,
                 confidence: None,
+                tip_confidence: None,
             },
             log_time_ns: frame.log_time_ns,
             width: frame.width,
@@ -385,7 +382,6 @@ impl Processor {
                 .map(|a| a.scaled_to(frame.width, frame.height)),
             tip_left_px,
             tip_right_px,
-            tip_confidence: None,
             joints_left: frame.joints_left.clone(),
             joints_right: frame.joints_right.clone(),
             events: Vec::new(),
@@ -449,10 +445,10 @@ impl Processor {
                     clip: result.record.clip.clone(),
                     trajectory: b_checks.trajectory,
                     confidence: b_checks.confidence,
+                    tip_confidence: b_checks.tip_confidence,
                 },
                 trajectory_px: b_trajectory.points_px,
                 confidence: b_confidence.map,
-                tip_confidence: b_checks.tip_confidence,
             }));
         }
         result.events.extend(decoded.events);
@@ -462,7 +458,7 @@ impl Processor {
         result.events.extend(checks.events);
         result.record.trajectory = checks.trajectory;
         result.record.confidence = checks.confidence;
-        result.tip_confidence = checks.tip_confidence;
+        result.record.tip_confidence = checks.tip_confidence;
         result.trajectory_px = trajectory.points_px;
         result.confidence = confidence.map;
         result.gt_map = gt.map;

@@ -24,8 +24,6 @@ pub struct FrameReport {
     #[serde(flatten)]
     pub record: FrameRecord,
     pub log_time_ns: u64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tip_confidence: Option<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<Event>,
     /// Model pair B's metrics and the deltas, in an A/B comparison.
@@ -50,12 +48,11 @@ impl FrameReport {
         FrameReport {
             record: r.record.clone(),
             log_time_ns: r.log_time_ns,
-            tip_confidence: r.tip_confidence,
             events: r.events.clone(),
             compare: r.compare.as_ref().map(|b| FrameCompare {
                 trajectory: b.record.trajectory.clone(),
                 confidence: b.record.confidence,
-                tip_confidence: b.tip_confidence,
+                tip_confidence: b.record.tip_confidence,
                 delta: FrameDelta::of(&r.record, &b.record),
             }),
         }
@@ -68,6 +65,7 @@ impl FrameReport {
             clip: self.record.clip.clone(),
             trajectory: c.trajectory.clone(),
             confidence: c.confidence,
+            tip_confidence: c.tip_confidence,
         })
     }
 }
@@ -320,7 +318,7 @@ pub fn frames_csv(frames: &[FrameReport]) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     let mut header = vec!["frame", "log_time_ns", "clip"];
     header.extend(Metric::all().map(|m| m.spec().csv_column));
-    header.extend(["tip_confidence", "events"]);
+    header.push("events");
     w.write_record(header).expect("writing to memory");
     let num = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     for f in frames.iter().filter(|f| f.record.has_metrics()) {
@@ -331,7 +329,7 @@ pub fn frames_csv(frames: &[FrameReport]) -> String {
             f.record.clip.clone().unwrap_or_default(),
         ];
         row.extend(Metric::all().map(|m| num(m.of(&f.record))));
-        row.extend([num(f.tip_confidence), events.join("; ")]);
+        row.push(events.join("; "));
         w.write_record(row).expect("writing to memory");
     }
     String::from_utf8(w.into_inner().expect("in memory")).expect("CSV of UTF-8 fields")
@@ -806,9 +804,9 @@ mod tests {
                     mse: 9.0,
                     iou: 0.5,
                 }),
+                tip_confidence: None,
             },
             log_time_ns: frame,
-            tip_confidence: None,
             events,
             compare: None,
         };

@@ -277,9 +277,6 @@ pub fn metrics(rec: &RecordingStream, r: &FrameResult) -> Result<()> {
             scalar(rec, path, v)?;
         }
     }
-    if let Some(t) = r.tip_confidence {
-        scalar(rec, layout::TIP_CONFIDENCE, t)?;
-    }
     Ok(())
 }
 

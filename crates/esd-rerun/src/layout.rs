@@ -5,7 +5,7 @@
 use crate::sdk::{EntityPath, EntityPathPart};
 
 use esd_core::corrupt::{Corruption, Severity};
-use esd_core::metrics::{Metric, UNIT_INTERVAL_PANEL};
+use esd_core::metrics::Metric;
 
 pub const ENDOSCOPE: &str = "endoscope";
 pub const IMAGE: &str = "endoscope/image";
@@ -23,7 +23,6 @@ pub const TIP_RIGHT: &str = "endoscope/tip/right";
 pub const KINEMATICS: &str = "kinematics";
 /// Where the trajectory metrics' curves are (each metric's path is in the metric table).
 pub const METRICS_TRAJECTORY: &str = "metrics/trajectory";
-pub const TIP_CONFIDENCE: &str = "metrics/tip_confidence";
 pub const EVENTS: &str = "events";
 /// One 0/1 curve per kind of event: 1 over its episodes.
 pub const EPISODES: &str = "episodes";
@@ -55,7 +54,7 @@ pub fn metric_path(metric: Metric) -> Option<&'static str> {
     metric.spec().series.map(|s| s.path)
 }
 
-/// The per-frame curves: every metric of the table that has one, and the knife-tip confidence.
+/// The per-frame curves: every metric of the table that has one.
 pub fn curves() -> Vec<Curve> {
     Metric::all()
         .filter_map(|m| {
@@ -67,12 +66,6 @@ pub fn curves() -> Vec<Curve> {
                 panel: s.panel.to_string(),
             })
         })
-        .chain(std::iter::once(Curve {
-            path: TIP_CONFIDENCE.to_string(),
-            name: "knife-tip confidence".to_string(),
-            rgb: [220, 60, 160],
-            panel: UNIT_INTERVAL_PANEL.to_string(),
-        }))
         .collect()
 }
 

@@ -116,6 +116,7 @@ mod tests {
                 mse: mae * mae,
                 iou,
             }),
+            tip_confidence: None,
         }
     }
 

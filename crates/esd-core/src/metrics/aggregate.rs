@@ -19,6 +19,10 @@ pub struct FrameRecord {
     pub trajectory: Option<TrajectoryMetrics>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub confidence: Option<ConfidenceErrors>,
+    /// The predicted confidence (0..1) at the knife tip, on every frame with a projected tip
+    /// (it needs no ground truth; the tables and the A/B compare it on the annotated frames).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_confidence: Option<f64>,
 }
 
 impl FrameRecord {

@@ -29,8 +29,7 @@ pub struct Series {
     pub panel: &'static str,
 }
 
-/// The plot of the 0..1 curves (the margin IoU and the knife-tip confidence, which is no metric of
-/// the table but shares the unit).
+/// The plot of the 0..1 curves (the margin IoU and the knife-tip confidence).
 pub const UNIT_INTERVAL_PANEL: &str = "Margin IoU, knife-tip confidence (0..1)";
 
 /// One row of the metric table.
@@ -158,6 +157,15 @@ metric_table! {
         paper: true, ab: true, rank: 5,
         series: series("metrics/confidence/iou", "margin IoU", UNIT_INTERVAL_PANEL), rgb: [60, 180, 90],
         value: |r| r.confidence.as_ref().map(|c| c.iou),
+    }
+    /// The predicted confidence (0..1) at the knife tip: where the knife went, how sure the
+    /// safety-margin model was (no ground truth needed; a frame has it wherever a tip projects).
+    TipConfidence = "tip_confidence" {
+        frame_path: &["tip_confidence"],
+        csv_column: "tip_confidence", header: "Tip conf.", unit: "0..1", better: Better::Higher,
+        paper: false, ab: true, rank: 9,
+        series: series("metrics/tip_confidence", "knife-tip confidence", UNIT_INTERVAL_PANEL), rgb: [220, 60, 160],
+        value: |r| r.tip_confidence,
     }
 }
 
@@ -316,6 +324,7 @@ mod tests {
                 mse: 32.0,
                 iou: 0.33,
             }),
+            tip_confidence: Some(0.44),
         };
         let json = serde_json::to_value(&rec).unwrap();
         for s in METRICS {
