@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use crate::assemble::TimeBound;
 use crate::codec::MessageKind;
+use crate::deid::fov::FovMask;
+use crate::deid::frames::{self, Frames, MaskUsed};
 use crate::deid::{DeidRecord, Deidentifier, LeftOut};
 use crate::error::{Error, Result};
 use crate::messages::Message;
@@ -40,6 +42,12 @@ pub struct ClipOptions {
     /// time to the clip's epoch, re-encode payloads with fixed strings, drop channel metadata
     /// ([`crate::deid`]).
     pub deidentify: bool,
+    /// `--mask`: the field of view kept by `deidentify` (white pixels of a PNG); found from the
+    /// frames when not given.
+    pub mask: Option<PathBuf>,
+    /// `--blank`: ranges of seconds from the clip's start (inclusive) whose frames `deidentify`
+    /// replaces by black ones, their joint states and tip poses left out.
+    pub blank_s: Vec<(f64, f64)>,
 }
 
 impl ClipOptions {
@@ -50,6 +58,8 @@ impl ClipOptions {
             context_s: 2.0,
             topics: BTreeMap::new(),
             deidentify: false,
+            mask: None,
+            blank_s: Vec::new(),
         }
     }
     pub fn with_context_s(mut self, context_s: f64) -> Self {
@@ -62,6 +72,14 @@ impl ClipOptions {
     }
     pub fn with_deidentify(mut self, deidentify: bool) -> Self {
         self.deidentify = deidentify;
+        self
+    }
+    pub fn with_mask(mut self, mask: Option<PathBuf>) -> Self {
+        self.mask = mask;
+        self
+    }
+    pub fn with_blank_s(mut self, ranges: Vec<(f64, f64)>) -> Self {
+        self.blank_s = ranges;
         self
     }
 }
@@ -131,6 +149,22 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
             options.context_s
         )));
     }
+    if !options.deidentify && (options.mask.is_some() || !options.blank_s.is_empty()) {
+        return Err(Error::invalid("--mask and --blank go with --deidentify"));
+    }
+    for (a, b) in &options.blank_s {
+        if !(a.is_finite() && b.is_finite() && *a >= 0.0 && a <= b) {
+            return Err(Error::invalid(format!(
+                "--blank {a}-{b}: a range is START-END, seconds from the clip's start, 0 <= START                  <= END"
+            )));
+        }
+    }
+    // (read first: a bad mask is refused before any work)
+    let given_mask = options
+        .mask
+        .as_deref()
+        .map(FovMask::load)
+        .transpose()?;
     let file = McapFile::open(input)?;
     let (channels, span) = survey(&file);
     let Some((first_ns, last_ns)) = span else {
@@ -219,9 +253,32 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         .header()
         .map(|(profile, _)| profile)
         .unwrap_or_default();
-    let deid = options
-        .deidentify
-        .then(|| Deidentifier::new(clip_start_ns, input));
+    let deid = if options.deidentify {
+        let image_topic = &roles[&Role::Image];
+        let found = frames::survey(
+            &file,
+            image_topic,
+            clip_start_ns,
+            end_ns,
+            given_mask.is_none(),
+        )?;
+        let mask = match (given_mask, found.mask) {
+            (Some(given), _) => MaskUsed::given(given),
+            (None, found) => found.ok_or_else(|| Error::invalid("no field of view found"))?,
+        };
+        let blank_ns = options
+            .blank_s
+            .iter()
+            .map(|(a, b)| ((a * 1e9).round() as u64, (b * 1e9).round() as u64))
+            .collect();
+        Some(Deidentifier::new(
+            clip_start_ns,
+            input,
+            Frames::new(mask, blank_ns, found.video),
+        ))
+    } else {
+        None
+    };
     let mut writer = ClipWriter::new(atomic.writer()?, &profile, deid)?;
     let mut summary = ClipSummary {
         path: output.to_path_buf(),
@@ -270,7 +327,6 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
                 }
                 writer.copy(&m, m.log_time_ns)?;
                 summary.annotations += 1;
-                summary.messages += 1;
             }
             continue;
         }
@@ -300,12 +356,12 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
             summary.carried = writer.carry(&mut latest, clip_start_ns)?;
         }
         writer.copy(&m, m.log_time_ns)?;
-        summary.messages += 1;
     }
     if !in_clip {
         summary.carried = writer.carry(&mut latest, clip_start_ns)?;
     }
-    summary.messages += summary.carried.len() as u64;
+    writer.finish_frames()?;
+    summary.messages = writer.written;
     summary.problems = source.problems().clone();
     let (metadata, attachments) = copy_records(
         &file,
@@ -313,7 +369,6 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         &mut summary.problems,
     )?;
     if let Some(deid) = writer.deid.take() {
-        summary.messages -= deid.undecodable;
         let record = DeidRecord::new(
             LeftOut {
                 metadata_records: metadata,
@@ -322,6 +377,8 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
                 undecodable_messages: deid.undecodable,
             },
             LIBRARY,
+            &deid,
+            &options.blank_s,
         );
         summary.problems.merge(deid.problems);
         let path = DeidRecord::path_for(output);
@@ -403,6 +460,8 @@ struct ClipWriter<W: std::io::Write + std::io::Seek> {
     schemas: HashMap<u16, u16>,
     channels: HashMap<u16, (u16, u32)>,
     deid: Option<Deidentifier>,
+    /// Messages written.
+    written: u64,
 }
 
 impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
@@ -417,19 +476,35 @@ impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             deid,
+            written: 0,
         })
     }
 
-    /// Writes `m` at `log_time_ns` (its channel, and schema, declared on first use).
+    /// Writes `m` at `log_time_ns` (its channel, and schema, declared on first use); de-identified,
+    /// what [`Deidentifier::payloads`] gives for it.
     fn copy(&mut self, m: &RawMessage, log_time_ns: u64) -> Result<()> {
-        let (log_time_ns, data) = match &mut self.deid {
-            None => (log_time_ns, std::borrow::Cow::Borrowed(m.data.as_slice())),
-            Some(deid) => match deid.payload(m)? {
-                Some(data) => (deid.time_ns(log_time_ns), std::borrow::Cow::Owned(data)),
-                None => return Ok(()),
-            },
-        };
-        let c = &m.channel;
+        match &mut self.deid {
+            None => self.write_on(&m.channel, log_time_ns, &m.data),
+            Some(deid) => {
+                for (t_ns, data) in deid.payloads(m, log_time_ns)? {
+                    self.write_on(&m.channel, t_ns, &data)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes the frames still in the de-identifier's video decoders.
+    fn finish_frames(&mut self) -> Result<()> {
+        if let Some(deid) = &mut self.deid {
+            for (channel, t_ns, data) in deid.finish_frames()? {
+                self.write_on(&channel, t_ns, &data)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn write_on(&mut self, c: &ChannelMeta, log_time_ns: u64, data: &[u8]) -> Result<()> {
         let (channel_id, sequence) = match self.channels.get_mut(&c.id) {
             Some(entry) => {
                 entry.1 += 1;
@@ -441,7 +516,8 @@ impl<W: std::io::Write + std::io::Seek> ClipWriter<W> {
                 (id, 1)
             }
         };
-        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, &data)
+        self.written += 1;
+        write_message(&mut self.mcap, channel_id, sequence, log_time_ns, data)
     }
 
     /// Declares the channel `c` (and its schema, on first use): as recorded, or de-identified.

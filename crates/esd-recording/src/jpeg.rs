@@ -4,6 +4,10 @@
 //! libjpeg reports fatal errors by unwinding (`error_exit`, caught here) and damaged data it can
 //! decode past as warnings; the first warning is handed back, so a damaged frame is an event
 //! rather than silently different pixels.
+//!
+//! Also a JPEG's quantisation tables and chroma sampling read from its markers ([`JpegLayout`]),
+//! the IJG quality they were made at, and a frame encoded again with the same tables and sampling
+//! (`jpeg-encoder`): a de-identified clip's frames keep their recorded quality.
 
 use std::cell::RefCell;
 use std::os::raw::c_int;
@@ -120,6 +124,234 @@ extern "C-unwind" fn emit_message(cinfo: &mut jpeg_common_struct, level: c_int) 
     }
 }
 
+/// The coefficient order of a DQT segment: the `k`-th value written is the coefficient at
+/// `ZIGZAG[k]` of the row-major 8x8 block (ITU T.81 figure A.6).
+const ZIGZAG: [usize; 64] = [
+    0, 1, 8, 16, 9, 2, 3, 10, 17, 24, 32, 25, 18, 11, 4, 5, 12, 19, 26, 33, 40, 48, 41, 34, 27, 20,
+    13, 6, 7, 14, 21, 28, 35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23, 30, 37, 44, 51, 58, 59,
+    52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63,
+];
+
+/// ITU T.81 Annex K's example tables (row-major), which libjpeg (and `jpeg-encoder`) scale by the
+/// quality.
+const ANNEX_K: [[u16; 64]; 2] = [
+    [
+        16, 11, 10, 16, 24, 40, 51, 61, 12, 12, 14, 19, 26, 58, 60, 55, 14, 13, 16, 24, 40, 57, 69,
+        56, 14, 17, 22, 29, 51, 87, 80, 62, 18, 22, 37, 56, 68, 109, 103, 77, 24, 35, 55, 64, 81,
+        104, 113, 92, 49, 64, 78, 87, 103, 121, 120, 101, 72, 92, 95, 98, 112, 100, 103, 99,
+    ],
+    [
+        17, 18, 24, 47, 99, 99, 99, 99, 18, 21, 26, 66, 99, 99, 99, 99, 24, 26, 56, 99, 99, 99, 99,
+        99, 47, 66, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99,
+        99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99,
+    ],
+];
+
+/// One component of a frame (SOF): its id, sampling factors and quantisation table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Component {
+    pub id: u8,
+    pub h: u8,
+    pub v: u8,
+    pub table: u8,
+}
+
+/// What a JPEG was encoded with: its quantisation tables (row-major, by table id) and its
+/// components.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JpegLayout {
+    pub tables: [Option<[u16; 64]>; 4],
+    pub components: Vec<Component>,
+}
+
+impl JpegLayout {
+    /// Reads the DQT and SOF segments before the first scan.
+    pub fn read(data: &[u8]) -> Result<JpegLayout, String> {
+        if !data.starts_with(&[0xFF, 0xD8]) {
+            return Err("no JPEG start of image".into());
+        }
+        let mut layout = JpegLayout {
+            tables: [None; 4],
+            components: Vec::new(),
+        };
+        let mut i = 2;
+        loop {
+            while data.get(i) == Some(&0xFF) && data.get(i + 1) == Some(&0xFF) {
+                i += 1; // (fill bytes)
+            }
+            let (Some(0xFF), Some(&marker)) = (data.get(i), data.get(i + 1)) else {
+                return Err(format!("no marker at byte {i}"));
+            };
+            if marker == 0xDA {
+                break;
+            }
+            if marker == 0x01 || (0xD0..=0xD7).contains(&marker) {
+                i += 2;
+                continue;
+            }
+            let len = data
+                .get(i + 2..i + 4)
+                .map(|b| usize::from(u16::from_be_bytes([b[0], b[1]])))
+                .filter(|len| *len >= 2)
+                .ok_or_else(|| format!("a marker 0x{marker:02X} without its length"))?;
+            let segment = data
+                .get(i + 4..i + 2 + len)
+                .ok_or_else(|| format!("a marker 0x{marker:02X} past the end of the data"))?;
+            match marker {
+                0xDB => layout.read_dqt(segment)?,
+                0xC0..=0xC3 | 0xC5..=0xC7 | 0xC9..=0xCB | 0xCD..=0xCF => {
+                    layout.read_sof(segment)?
+                }
+                _ => {}
+            }
+            i += 2 + len;
+        }
+        if layout.components.is_empty() {
+            return Err("no frame header (SOF) before the scan".into());
+        }
+        for c in &layout.components {
+            if layout.table(c).is_none() {
+                return Err(format!(
+                    "component {} uses quantisation table {}, which is not defined",
+                    c.id, c.table
+                ));
+            }
+        }
+        Ok(layout)
+    }
+
+    fn read_dqt(&mut self, mut s: &[u8]) -> Result<(), String> {
+        while let Some((&pq_tq, rest)) = s.split_first() {
+            let (wide, id) = (pq_tq >> 4 == 1, usize::from(pq_tq & 0x0F));
+            let n = if wide { 128 } else { 64 };
+            if id > 3 || rest.len() < n {
+                return Err("a damaged quantisation table (DQT)".into());
+            }
+            let mut table = [0u16; 64];
+            for (k, at) in ZIGZAG.iter().enumerate() {
+                table[*at] = if wide {
+                    u16::from_be_bytes([rest[2 * k], rest[2 * k + 1]])
+                } else {
+                    u16::from(rest[k])
+                };
+            }
+            self.tables[id] = Some(table);
+            s = &rest[n..];
+        }
+        Ok(())
+    }
+
+    fn read_sof(&mut self, s: &[u8]) -> Result<(), String> {
+        let n = usize::from(*s.get(5).ok_or("a damaged frame header (SOF)")?);
+        let comps = s
+            .get(6..6 + 3 * n)
+            .ok_or("a damaged frame header (SOF)")?;
+        self.components = comps
+            .chunks_exact(3)
+            .map(|c| Component {
+                id: c[0],
+                h: c[1] >> 4,
+                v: c[1] & 0x0F,
+                table: c[2],
+            })
+            .collect();
+        Ok(())
+    }
+
+    fn table(&self, c: &Component) -> Option<&[u16; 64]> {
+        self.tables.get(usize::from(c.table))?.as_ref()
+    }
+
+    /// The IJG quality (1-100) whose scaled Annex K tables are nearest to this JPEG's (the
+    /// summed difference over the luma and, in colour, the chroma table) and whether they are
+    /// exactly its tables; `None` without a luma table.
+    pub fn ijg_quality(&self) -> Option<(u8, bool)> {
+        let luma = self.table(self.components.first()?)?;
+        let chroma = self.components.get(1).and_then(|c| self.table(c));
+        (1..=100u8)
+            .map(|q| {
+                let scale = if q < 50 {
+                    5000 / u32::from(q)
+                } else {
+                    200 - 2 * u32::from(q)
+                };
+                let scaled = |base: &[u16; 64], table: &[u16; 64]| -> u32 {
+                    base.iter()
+                        .zip(table)
+                        .map(|(b, t)| {
+                            let want = ((u32::from(*b) * scale + 50) / 100).clamp(1, 255);
+                            want.abs_diff(u32::from(*t))
+                        })
+                        .sum()
+                };
+                let diff = scaled(&ANNEX_K[0], luma) + chroma.map_or(0, |c| scaled(&ANNEX_K[1], c));
+                (diff, q)
+            })
+            .min()
+            .map(|(diff, q)| (q, diff == 0))
+    }
+
+    /// The chroma subsampling of a three-component JPEG whose chroma components are sampled once
+    /// per MCU, as `jpeg-encoder` names it; `None` for any other.
+    fn sampling(&self) -> Option<jpeg_encoder::SamplingFactor> {
+        use jpeg_encoder::SamplingFactor as F;
+        let [y, cb, cr] = self.components.as_slice() else {
+            return None;
+        };
+        if (cb.h, cb.v, cr.h, cr.v) != (1, 1, 1, 1) {
+            return None;
+        }
+        Some(match (y.h, y.v) {
+            (1, 1) => F::F_1_1,
+            (2, 1) => F::F_2_1,
+            (1, 2) => F::F_1_2,
+            (2, 2) => F::F_2_2,
+            (4, 1) => F::F_4_1,
+            (4, 2) => F::F_4_2,
+            (1, 4) => F::F_1_4,
+            (2, 4) => F::F_2_4,
+            _ => return None,
+        })
+    }
+
+    /// `rgb` encoded as a baseline JPEG with this JPEG's quantisation tables and chroma sampling
+    /// (a layout `jpeg-encoder` cannot write — chroma sampled unevenly — is written 4:4:4, which
+    /// loses no chroma); one component: greyscale, from `rgb`'s red channel.
+    pub fn encode_like(&self, rgb: &RgbImage) -> Result<Vec<u8>, String> {
+        use jpeg_encoder::{ColorType, Encoder, QuantizationTableType as Q};
+        let luma = self
+            .components
+            .first()
+            .and_then(|c| self.table(c))
+            .ok_or("no luma quantisation table")?;
+        let chroma = self
+            .components
+            .get(1)
+            .and_then(|c| self.table(c))
+            .unwrap_or(luma);
+        let (w, h) = rgb.dimensions();
+        let side = |n: u32| u16::try_from(n).map_err(|_| format!("{w}x{h} is too large for JPEG"));
+        let mut bytes = Vec::with_capacity(rgb.as_raw().len() / 8);
+        let mut encoder = Encoder::new(&mut bytes, 100);
+        encoder.set_quantization_tables(Q::Custom(Box::new(*luma)), Q::Custom(Box::new(*chroma)));
+        let grey: Vec<u8>;
+        let (data, colour) = if self.components.len() == 1 {
+            grey = rgb.pixels().map(|p| p.0[0]).collect();
+            (grey.as_slice(), ColorType::Luma)
+        } else {
+            encoder.set_sampling_factor(
+                self.sampling()
+                    .unwrap_or(jpeg_encoder::SamplingFactor::F_1_1),
+            );
+            (rgb.as_raw().as_slice(), ColorType::Rgb)
+        };
+        encoder
+            .encode(data, side(w)?, side(h)?, colour)
+            .map_err(|e| e.to_string())?;
+        Ok(bytes)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,5 +426,34 @@ mod tests {
         assert!(!err.is_empty());
         let err = decode_covering(b"\xFF\xD8\xFFnot a jpeg at all", 224, 224).unwrap_err();
         assert!(!err.is_empty(), "{err}");
+    }
+
+    #[test]
+    fn a_frame_encoded_like_another_has_its_tables_sampling_and_quality() {
+        // The bug: tables read or written in the wrong coefficient order (zigzag vs row-major),
+        // the chroma table taken for the luma's, the sampling lost, or a quality estimate off
+        // the IJG scaling.
+        let img = RgbImage::from_fn(64, 48, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, 90]));
+        for (quality, sampling) in [
+            (75u8, jpeg_encoder::SamplingFactor::F_2_2),
+            (30, jpeg_encoder::SamplingFactor::F_1_1),
+            (93, jpeg_encoder::SamplingFactor::F_2_1),
+        ] {
+            let mut bytes = Vec::new();
+            let mut encoder = jpeg_encoder::Encoder::new(&mut bytes, quality);
+            encoder.set_sampling_factor(sampling);
+            encoder
+                .encode(img.as_raw(), 64, 48, jpeg_encoder::ColorType::Rgb)
+                .unwrap();
+            let layout = JpegLayout::read(&bytes).unwrap();
+            assert_eq!(layout.ijg_quality(), Some((quality, true)), "q{quality}");
+            let again = layout.encode_like(&img).unwrap();
+            assert_eq!(JpegLayout::read(&again).unwrap(), layout, "q{quality}");
+            // the same tables as image's decoder reads them: a valid JPEG
+            let decoded = image::load_from_memory(&again).unwrap().into_rgb8();
+            assert_eq!(decoded.dimensions(), (64, 48));
+        }
+        assert!(JpegLayout::read(b"\xFF\xD8\xFF\xDB\x00").is_err());
+        assert!(JpegLayout::read(b"not a jpeg").is_err());
     }
 }

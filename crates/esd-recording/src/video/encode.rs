@@ -97,6 +97,12 @@ impl H264Encoder {
         })
     }
 
+    /// Makes the next frame an IDR: a keyframe where a stream being encoded again had one
+    /// (`clip --deidentify`).
+    pub fn force_keyframe(&mut self) {
+        self.encoder.force_intra_frame();
+    }
+
     /// Encodes the frame at `t_ns` (frame time). Every frame must have the first frame's size
     /// (even width and height, as 4:2:0 needs).
     pub fn encode(&mut self, rgb: &RgbImage, t_ns: u64) -> Result<EncodedSample> {
