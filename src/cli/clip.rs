@@ -185,7 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 /// `START-END`, seconds (a `--blank` range).
-fn parse_range_s(s: &str) -> Result<(f64, f64), String> {
+pub(super) fn parse_range_s(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s
         .split_once('-')
         .ok_or_else(|| format!("{s:?}: a range is START-END, in seconds"))?;

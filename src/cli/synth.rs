@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use esd_core::atomic::AtomicFile;
 use esd_core::pool::default_workers;
 use esd_recording::profile::WireEncoding;
-use esd_synth::{SynthOptions, synthesize};
+use esd_synth::{MonitorShape, SynthOptions, synthesize};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -43,9 +43,24 @@ pub struct Args {
     video: FramesFormat,
     #[command(flatten)]
     encode: super::video::EncodeArgs,
+    /// Frame the lens's image as an endoscopy monitor shows it: this field of view at the right,
+    /// black around it, a patient's name, ID, birth date and the exam's date and time written
+    /// in the bar at its left (test data for `clip --deidentify`); --json gives its geometry.
+    #[arg(long, value_enum)]
+    monitor: Option<MonitorArg>,
+    /// Frames from outside the body (a grey room with skin-coloured blobs instead of tissue):
+    /// START-END ranges of seconds from the recording's start, e.g. 0-1,7.5-8.
+    #[arg(long, value_name = "S-E[,S-E...]", value_delimiter = ',', value_parser = super::clip::parse_range_s)]
+    out_of_body: Vec<(f64, f64)>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MonitorArg {
+    Circle,
+    RoundedRect,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -64,7 +79,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_annotate_every_s(args.annotate_every)
         .with_jpeg_quality(args.jpeg_quality)
         .with_workers(args.workers.map_or_else(default_workers, usize::from))
-        .with_video((args.video == FramesFormat::H264).then(|| args.encode.options()));
+        .with_video((args.video == FramesFormat::H264).then(|| args.encode.options()))
+        .with_monitor(args.monitor.map(|m| match m {
+            MonitorArg::Circle => MonitorShape::Circle,
+            MonitorArg::RoundedRect => MonitorShape::RoundedRect,
+        }))
+        .with_out_of_body_s(args.out_of_body.clone());
     options.validate()?;
     let out = AtomicFile::create(&args.output)?;
     let bar = super::progress_bar(u64::from(args.frames), "synth");

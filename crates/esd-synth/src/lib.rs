@@ -3,6 +3,7 @@
 pub mod error;
 mod field;
 mod frames_out;
+pub mod monitor;
 pub mod render;
 pub mod scene;
 
@@ -20,7 +21,10 @@ use esd_recording::video::EncodeOptions;
 use esd_recording::writer::{RecordingWriter, WriterOptions};
 use frames_out::FramesOut;
 
+pub use monitor::{Monitor, MonitorShape};
 pub use scene::{Scene, SceneConfig, SceneState};
+
+use esd_recording::deid::fov::FieldOfView;
 
 /// Log time of the first frame: 2025-01-01T00:00:00Z.
 pub const START_TIME_NS: u64 = 1_735_689_600_000_000_000;
@@ -43,6 +47,12 @@ pub struct SynthOptions {
     /// Write the frames as one H.264 video stream (`CompressedVideo` on `/endoscope/video`)
     /// instead of JPEG images.
     pub video: Option<EncodeOptions>,
+    /// Frame the lens's image as an endoscopy monitor shows it: this field of view, text in the
+    /// black bar beside it ([`monitor`]).
+    pub monitor: Option<MonitorShape>,
+    /// Ranges of seconds (inclusive) whose frames are from outside the body: a grey room with
+    /// skin-coloured blobs instead of tissue.
+    pub out_of_body_s: Vec<(f64, f64)>,
 }
 
 impl Default for SynthOptions {
@@ -59,6 +69,8 @@ impl Default for SynthOptions {
             jpeg_quality: 75,
             workers: default_workers(),
             video: None,
+            monitor: None,
+            out_of_body_s: Vec::new(),
         }
     }
 }
@@ -103,6 +115,22 @@ impl SynthOptions {
         self
     }
 
+    pub fn with_monitor(mut self, monitor: Option<MonitorShape>) -> Self {
+        self.monitor = monitor;
+        self
+    }
+    pub fn with_out_of_body_s(mut self, ranges: Vec<(f64, f64)>) -> Self {
+        self.out_of_body_s = ranges;
+        self
+    }
+
+    /// Whether the frame at `t_s` is from outside the body.
+    fn out_of_body(&self, t_s: f64) -> bool {
+        self.out_of_body_s
+            .iter()
+            .any(|(a, b)| (*a..=*b).contains(&t_s))
+    }
+
     /// Checks the options before anything is written.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::invalid(m));
@@ -129,6 +157,16 @@ impl SynthOptions {
                 "--jpeg-quality must be 1..=100, got {}",
                 self.jpeg_quality
             ));
+        }
+        for (a, b) in &self.out_of_body_s {
+            if !(a.is_finite() && b.is_finite() && *a >= 0.0 && a <= b) {
+                return bad(format!(
+                    "--out-of-body {a}-{b}: a range is START-END seconds, 0 <= START <= END"
+                ));
+            }
+        }
+        if let Some(shape) = self.monitor {
+            Monitor::new(shape, self.width, self.height, self.seed)?;
         }
         if !(self.clip_duration_s.is_finite() && self.clip_duration_s > 0.0) {
             return bad("clip duration must be positive".into());
@@ -170,6 +208,10 @@ pub struct SynthSummary {
     pub kinematics_samples: u32,
     pub camera_infos: u32,
     pub clips: usize,
+    /// `--monitor`: the field of view drawn (every pixel outside it is black or text).
+    pub field_of_view: Option<FieldOfView>,
+    /// `--out-of-body`: frames of the room.
+    pub out_of_body_frames: u32,
 }
 
 fn ns_at(t_s: f64) -> u64 {
@@ -271,8 +313,13 @@ pub fn synthesize<W: Write + Seek>(
         duration_s: options.duration_s(),
     });
     let mut writer = RecordingWriter::new(sink, &WriterOptions::new(options.encoding))?;
+    let monitor = options
+        .monitor
+        .map(|shape| Monitor::new(shape, options.width, options.height, options.seed))
+        .transpose()?;
     let mut summary = SynthSummary {
         clips: scene.clips.len(),
+        field_of_view: monitor.as_ref().map(|m| m.fov),
         ..SynthSummary::default()
     };
     let frame_period_s = 1.0 / options.fps;
@@ -296,8 +343,15 @@ pub fn synthesize<W: Write + Seek>(
         PoolOptions::new(options.workers),
         |_| Ok(RgbImage::new(options.width, options.height)),
         |image, _, frame| {
-            let state = scene.state_at(f64::from(frame) * frame_period_s);
-            render::render(&scene, &state, image);
+            let t_s = f64::from(frame) * frame_period_s;
+            if options.out_of_body(t_s) {
+                monitor::room(image, options.seed, t_s);
+            } else {
+                render::render(&scene, &scene.state_at(t_s), image);
+            }
+            if let Some(monitor) = &monitor {
+                monitor.frame(image);
+            }
             let rendered =
                 FramesOut::worker_side(options.video.is_some(), image, options.jpeg_quality);
             (frame, rendered)
@@ -354,6 +408,7 @@ pub fn synthesize<W: Write + Seek>(
             let (topic, img) = frames_out.message(rendered?, stamp, &scene.camera.frame_id)?;
             writer.write(topic, stamp, &Message::Image(img))?;
             summary.frames += 1;
+            summary.out_of_body_frames += u32::from(options.out_of_body(t_frame));
             if annotate_every_frames.is_some_and(|n| frame % n == 0) {
                 let state = scene.state_at(t_frame);
                 let annotation = scene.annotation(&state, stamp);

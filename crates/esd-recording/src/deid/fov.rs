@@ -373,10 +373,31 @@ fn filled(region: &[bool], w: u32, h: u32) -> Vec<bool> {
 }
 
 /// The circle or rounded rectangle that differs from `region` in fewer pixels (`None`: an empty
-/// region).
+/// region). A rounded rectangle that is a square within [`CIRCLE_WITHIN_PX`] whose corner radius
+/// is half its side within as much is a circle (the two fits then differ by a few edge pixels,
+/// either way).
 pub fn fit(region: &[bool], w: u32, h: u32) -> Option<FieldOfView> {
-    let candidates = [fit_rounded_rect(region, w, h), fit_circle(region, w, h)];
-    candidates
+    let rect = fit_rounded_rect(region, w, h);
+    let circle = fit_circle(region, w, h);
+    if let (
+        Some(FieldOfView::RoundedRect {
+            left_px,
+            top_px,
+            right_px,
+            bottom_px,
+            corner_radius_px,
+        }),
+        Some(circle),
+    ) = (rect, circle)
+    {
+        let (a, b) = (right_px - left_px, bottom_px - top_px);
+        if (a - b).abs() <= CIRCLE_WITHIN_PX
+            && corner_radius_px >= a.min(b) / 2.0 - CIRCLE_WITHIN_PX
+        {
+            return Some(circle);
+        }
+    }
+    [rect, circle]
         .into_iter()
         .flatten()
         .map(|fov| {
@@ -392,6 +413,9 @@ pub fn fit(region: &[bool], w: u32, h: u32) -> Option<FieldOfView> {
         .min_by_key(|(differ, _)| *differ)
         .map(|(_, fov)| fov)
 }
+
+/// See [`fit`].
+const CIRCLE_WITHIN_PX: f64 = 2.0;
 
 /// The region's bounding box, the corner radius from its area (a rounded rectangle of sides
 /// `a` x `b` and radius `r` covers `ab - (4 - pi) r^2`).

@@ -32,6 +32,11 @@ pub const OUT_OF_BODY_RULE: &str = "tissue-coloured pixels (hue 300-30 deg or 19
      saturation >= 0.08, value >= 0.10) below 35% of the field of view (every other pixel in x \
      and y)";
 
+/// A video stream is encoded again at this many times its recorded bitrate: a second generation
+/// of lossy coding at the first one's rate loses detail the models see (measured on synth's
+/// 320x256 H.264: the confidence model's IoU 0.61 -> 0.36 at 1x).
+pub const VIDEO_BITRATE_FACTOR: f64 = 4.0;
+
 /// Frames sampled to find the field of view: one at least this often (log time).
 const FOV_SAMPLE_EVERY_NS: u64 = 100_000_000;
 
@@ -220,7 +225,7 @@ pub(crate) fn survey(
         let interval_s = (last - first) as f64 / 1e9 / (video_samples - 1) as f64;
         let span_s = interval_s * video_samples as f64;
         if span_s > 0.0 {
-            let kbps = (video_bytes as f64 * 8.0 / 1000.0 / span_s).ceil();
+            let kbps = (VIDEO_BITRATE_FACTOR * video_bytes as f64 * 8.0 / 1000.0 / span_s).ceil();
             video = video
                 .with_bitrate_kbps((kbps as u32).max(100))
                 .with_fps((1.0 / interval_s) as f32);
@@ -446,7 +451,7 @@ impl Frames {
             if outcome.tag.keyframe {
                 encoder.force_keyframe();
             }
-            let sample = encoder.encode(&rgb, outcome.tag.stamp_ns)?;
+            let sample = encoder.encode_yuv(&to_yuv420(&rgb)?, outcome.tag.stamp_ns)?;
             self.video_frames += 1;
             out.push((
                 outcome.log_time_ns,
@@ -478,6 +483,41 @@ impl Frames {
         }
         Ok(out)
     }
+}
+
+/// `rgb` as 4:2:0 limited-range BT.601, rounded (`yuvutils-rs`): the exact inverse of the
+/// decoder's conversion ([`crate::video`]), so a stream encoded again keeps its colours
+/// (openh264's own conversion truncates: each generation darkened the frames by about a level).
+fn to_yuv420(rgb: &RgbImage) -> Result<openh264::formats::YUVBuffer> {
+    use yuvutils_rs::{
+        YuvChromaSubsampling, YuvConversionMode, YuvPlanarImageMut, YuvRange, YuvStandardMatrix,
+    };
+    let (w, h) = rgb.dimensions();
+    if w % 2 == 1 || h % 2 == 1 {
+        return Err(Error::encode(
+            "a de-identified H.264 frame",
+            format!("a {w}x{h} frame: H.264 4:2:0 needs an even width and height"),
+        ));
+    }
+    let mut planar = YuvPlanarImageMut::alloc(w, h, YuvChromaSubsampling::Yuv420);
+    yuvutils_rs::rgb_to_yuv420(
+        &mut planar,
+        rgb.as_raw(),
+        w * 3,
+        YuvRange::Limited,
+        YuvStandardMatrix::Bt601,
+        YuvConversionMode::Balanced,
+    )
+    .map_err(|e| Error::encode("a de-identified H.264 frame", e.to_string()))?;
+    let mut yuv = Vec::with_capacity((w * h * 3 / 2) as usize);
+    yuv.extend_from_slice(planar.y_plane.borrow());
+    yuv.extend_from_slice(planar.u_plane.borrow());
+    yuv.extend_from_slice(planar.v_plane.borrow());
+    Ok(openh264::formats::YUVBuffer::from_vec(
+        yuv,
+        w as usize,
+        h as usize,
+    ))
 }
 
 /// `rgb` written back in a raw layout (`step` bytes a row; BGR(A) and mono as recorded, alpha

@@ -63,6 +63,15 @@ pub struct H264Encoder {
     last_keyframe_ns: Option<u64>,
 }
 
+fn check_even(w: u32, h: u32) -> Result<()> {
+    if w % 2 == 1 || h % 2 == 1 {
+        return Err(encode_err(format!(
+            "a {w}x{h} frame: H.264 4:2:0 needs an even width and height"
+        )));
+    }
+    Ok(())
+}
+
 fn encode_err(message: impl std::fmt::Display) -> Error {
     Error::Core(esd_core::Error::Encode {
         what: "H.264 video".into(),
@@ -107,11 +116,20 @@ impl H264Encoder {
     /// (even width and height, as 4:2:0 needs).
     pub fn encode(&mut self, rgb: &RgbImage, t_ns: u64) -> Result<EncodedSample> {
         let (w, h) = rgb.dimensions();
-        if w % 2 == 1 || h % 2 == 1 {
-            return Err(encode_err(format!(
-                "a {w}x{h} frame: H.264 4:2:0 needs an even width and height"
-            )));
-        }
+        check_even(w, h)?;
+        let yuv =
+            YUVBuffer::from_rgb8_source(RgbSliceU8::new(rgb.as_raw(), (w as usize, h as usize)));
+        self.encode_yuv(&yuv, t_ns)
+    }
+
+    /// Encodes a frame converted to 4:2:0 by the caller (`clip --deidentify` converts with the
+    /// exact inverse of the decoder's conversion, so that a stream encoded again keeps its
+    /// colours).
+    pub fn encode_yuv(&mut self, yuv: &YUVBuffer, t_ns: u64) -> Result<EncodedSample> {
+        use openh264::formats::YUVSource as _;
+        let (w, h) = yuv.dimensions();
+        let (w, h) = (w as u32, h as u32);
+        check_even(w, h)?;
         match self.last_keyframe_ns {
             None => self.size_px = (w, h),
             Some(_) if self.size_px != (w, h) => {
@@ -127,14 +145,12 @@ impl H264Encoder {
                 }
             }
         }
-        let yuv =
-            YUVBuffer::from_rgb8_source(RgbSliceU8::new(rgb.as_raw(), (w as usize, h as usize)));
         // Frame time drives the rate control (frames may come at any rate).
         let first_ns = *self.first_ns.get_or_insert(t_ns);
         let at = Timestamp::from_millis(t_ns.saturating_sub(first_ns) / 1_000_000);
         let data = self
             .encoder
-            .encode_at(&yuv, at)
+            .encode_at(yuv, at)
             .map_err(encode_err)?
             .to_vec();
         let info = h264::inspect(&data);
