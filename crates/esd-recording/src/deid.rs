@@ -244,8 +244,8 @@ pub struct ImagesRecord {
     pub jpeg_quality: Option<u8>,
     pub jpeg_quality_exact: Option<bool>,
     pub video_frames: u64,
-    /// H.264 video: encoded again at this bitrate ([`frames::VIDEO_BITRATE_FACTOR`] times the
-    /// recorded stream's), keyframes where the recording had them.
+    /// H.264 video: encoded again at this bitrate (the recorded stream's), keyframes where the
+    /// recording had them.
     pub video_bitrate_kbps: Option<u32>,
 }
 

@@ -32,11 +32,6 @@ pub const OUT_OF_BODY_RULE: &str = "tissue-coloured pixels (hue 300-30 deg or 19
      saturation >= 0.08, value >= 0.10) below 35% of the field of view (every other pixel in x \
      and y)";
 
-/// A video stream is encoded again at this many times its recorded bitrate: a second generation
-/// of lossy coding at the first one's rate loses detail the models see (measured on synth's
-/// 320x256 H.264: the confidence model's IoU 0.61 -> 0.36 at 1x).
-pub const VIDEO_BITRATE_FACTOR: f64 = 4.0;
-
 /// Frames sampled to find the field of view: one at least this often (log time).
 const FOV_SAMPLE_EVERY_NS: u64 = 100_000_000;
 
@@ -225,7 +220,7 @@ pub(crate) fn survey(
         let interval_s = (last - first) as f64 / 1e9 / (video_samples - 1) as f64;
         let span_s = interval_s * video_samples as f64;
         if span_s > 0.0 {
-            let kbps = (VIDEO_BITRATE_FACTOR * video_bytes as f64 * 8.0 / 1000.0 / span_s).ceil();
+            let kbps = (video_bytes as f64 * 8.0 / 1000.0 / span_s).ceil();
             video = video
                 .with_bitrate_kbps((kbps as u32).max(100))
                 .with_fps((1.0 / interval_s) as f32);
