@@ -9,6 +9,7 @@ mod bad_input;
 mod catalog;
 mod clip;
 mod dataset;
+mod deid_frames;
 mod distributed;
 mod dump_inputs;
 mod entry_points;
