@@ -159,9 +159,16 @@ fn assert_black_outside(name: &str, plain: &Value, deid: &Value, video: bool) {
     assert_eq!(deid["frames"], plain["frames"], "{name}");
     let far = u(&deid["outside_far_max"]);
     if video {
-        assert!(far <= H264_BLACK_WITHIN, "{name}: {far} beyond {BAND_PX} px");
+        assert!(
+            far <= H264_BLACK_WITHIN,
+            "{name}: {far} beyond {BAND_PX} px"
+        );
     } else {
-        assert_eq!(far, 0, "{name}: {} values not 0", deid["outside_far_nonzero"]);
+        assert_eq!(
+            far, 0,
+            "{name}: {} values not 0",
+            deid["outside_far_nonzero"]
+        );
     }
     let near = u(&deid["outside_near_max"]);
     assert!(near <= RINGING_AT_MOST, "{name}: {near} near the edge");
@@ -210,10 +217,16 @@ fn deidentify_blacks_out_the_burned_in_text_outside_the_field_of_view() {
             "{name}: {found:?}"
         );
         let off = found.edge_distance_px(&drawn);
-        assert!(off <= 2.0, "{name}: found {found:?}, drawn {drawn:?}: {off} px");
+        assert!(
+            off <= 2.0,
+            "{name}: found {found:?}, drawn {drawn:?}: {off} px"
+        );
         if video == "jpeg" {
             // the recorded quality: the same quantisation tables
-            assert_eq!(deid["jpeg_quantization"], plain["jpeg_quantization"], "{name}");
+            assert_eq!(
+                deid["jpeg_quantization"], plain["jpeg_quantization"],
+                "{name}"
+            );
             assert_eq!(record["images"]["jpeg_quality"], 75, "{name}");
             assert_eq!(record["images"]["jpeg_quality_exact"], true, "{name}");
         } else {
@@ -329,7 +342,11 @@ fn blank_replaces_frames_by_black_ones_and_drops_their_kinematics() {
             &out,
             "4",
             "6",
-            &["--deidentify".as_ref(), "--blank".as_ref(), "1-1.5,3-3.1".as_ref()],
+            &[
+                "--deidentify".as_ref(),
+                "--blank".as_ref(),
+                "1-1.5,3-3.1".as_ref(),
+            ],
         );
         let blanked = |t: f64| ranges.iter().any(|(a, b)| t >= a - 1e-9 && t <= b + 1e-9);
         let frames = fov_check(&out, &fov_json);
@@ -339,9 +356,18 @@ fn blank_replaces_frames_by_black_ones_and_drops_their_kinematics() {
             .iter()
             .map(|t| t.as_f64().unwrap())
             .collect();
-        let maxima: Vec<u64> = frames["frame_max"].as_array().unwrap().iter().map(u).collect();
+        let maxima: Vec<u64> = frames["frame_max"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(u)
+            .collect();
         assert_eq!(times.len(), maxima.len(), "{video}: one picture a frame");
-        let black_within = if video == "h264" { H264_BLACK_WITHIN } else { 0 };
+        let black_within = if video == "h264" {
+            H264_BLACK_WITHIN
+        } else {
+            0
+        };
         let mut n_blank = 0;
         for (t, max) in times.iter().zip(&maxima) {
             if blanked(*t) {

@@ -160,11 +160,7 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
         }
     }
     // (read first: a bad mask is refused before any work)
-    let given_mask = options
-        .mask
-        .as_deref()
-        .map(FovMask::load)
-        .transpose()?;
+    let given_mask = options.mask.as_deref().map(FovMask::load).transpose()?;
     let file = McapFile::open(input)?;
     let (channels, span) = survey(&file);
     let Some((first_ns, last_ns)) = span else {

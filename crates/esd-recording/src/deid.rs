@@ -151,7 +151,7 @@ impl Deidentifier {
     }
 
     /// The frames still in the video decoders at the clip's end, with their channels.
-    pub(crate) fn finish_frames(&mut self) -> Result<Vec<(Arc<ChannelMeta>, u64, Vec<u8>)>> {
+    pub(crate) fn finish_frames(&mut self) -> Result<Vec<ChannelMessage>> {
         let mut out = Vec::new();
         for (channel, frame) in self.frames.finish()? {
             for (t_ns, data) in self.frames_out(&channel, 0, vec![frame])? {
@@ -196,6 +196,9 @@ impl Deidentifier {
         FRAME_ID.clone_into(frame_id);
     }
 }
+
+/// A message to write: its channel, log time and payload.
+pub(crate) type ChannelMessage = (Arc<ChannelMeta>, u64, Vec<u8>);
 
 /// `message` encoded in `channel`'s form.
 fn encode(channel: &ChannelMeta, message: &Message) -> Result<Vec<u8>> {

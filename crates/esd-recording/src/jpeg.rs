@@ -243,9 +243,7 @@ impl JpegLayout {
 
     fn read_sof(&mut self, s: &[u8]) -> Result<(), String> {
         let n = usize::from(*s.get(5).ok_or("a damaged frame header (SOF)")?);
-        let comps = s
-            .get(6..6 + 3 * n)
-            .ok_or("a damaged frame header (SOF)")?;
+        let comps = s.get(6..6 + 3 * n).ok_or("a damaged frame header (SOF)")?;
         self.components = comps
             .chunks_exact(3)
             .map(|c| Component {
@@ -433,7 +431,9 @@ mod tests {
         // The bug: tables read or written in the wrong coefficient order (zigzag vs row-major),
         // the chroma table taken for the luma's, the sampling lost, or a quality estimate off
         // the IJG scaling.
-        let img = RgbImage::from_fn(64, 48, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, 90]));
+        let img = RgbImage::from_fn(64, 48, |x, y| {
+            image::Rgb([(x * 4) as u8, (y * 5) as u8, 90])
+        });
         for (quality, sampling) in [
             (75u8, jpeg_encoder::SamplingFactor::F_2_2),
             (30, jpeg_encoder::SamplingFactor::F_1_1),

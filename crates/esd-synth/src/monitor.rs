@@ -121,13 +121,17 @@ impl Monitor {
                  of view, too narrow for text (8 characters of {advance} px); use a wider frame"
             )));
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d6f_6e69_746f_72);
-        let pick = |rng: &mut ChaCha8Rng, from: &[&'static str]| from[rng.random_range(0..from.len())];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006d_6f6e_6974_6f72);
+        let pick =
+            |rng: &mut ChaCha8Rng, from: &[&'static str]| from[rng.random_range(0..from.len())];
         let family = pick(
             &mut rng,
             &["DOE", "SMITH", "TANAKA", "MULLER", "ROSSI", "NOVAK"],
         );
-        let given = pick(&mut rng, &["JANE", "JOHN", "KEIKO", "ANNA", "MARCO", "PETRA"]);
+        let given = pick(
+            &mut rng,
+            &["JANE", "JOHN", "KEIKO", "ANNA", "MARCO", "PETRA"],
+        );
         let texts = [
             format!("{family} {given}"),
             format!("ID {:07}", rng.random_range(0..10_000_000u32)),
@@ -230,8 +234,14 @@ pub fn room(image: &mut RgbImage, seed: u64, t_s: f64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x726f_6f6d);
     let faces: Vec<([f64; 2], [f64; 2], [f64; 3])> = (0..3)
         .map(|_| {
-            let centre = [rng.random_range(0.2..0.8) * w, rng.random_range(0.25..0.7) * h];
-            let radii = [rng.random_range(0.06..0.09) * w, rng.random_range(0.09..0.12) * h];
+            let centre = [
+                rng.random_range(0.2..0.8) * w,
+                rng.random_range(0.25..0.7) * h,
+            ];
+            let radii = [
+                rng.random_range(0.06..0.09) * w,
+                rng.random_range(0.09..0.12) * h,
+            ];
             let skin = [
                 rng.random_range(200.0..235.0),
                 rng.random_range(150.0..180.0),
@@ -260,7 +270,10 @@ pub fn room(image: &mut RgbImage, seed: u64, t_s: f64) {
         let mut colour = [v, v, v + 3.0];
         for (i, (centre, radii, skin)) in faces.iter().enumerate() {
             let drift = 0.03 * w * (0.4 * t_s + i as f64).sin();
-            let (dx, dy) = ((fx - centre[0] - drift) / radii[0], (fy - centre[1]) / radii[1]);
+            let (dx, dy) = (
+                (fx - centre[0] - drift) / radii[0],
+                (fy - centre[1]) / radii[1],
+            );
             let d2 = dx * dx + dy * dy;
             if d2 <= 1.0 {
                 let shade = 1.0 - 0.25 * d2;
@@ -295,7 +308,9 @@ mod tests {
             monitor.frame(&mut image);
             let mut text_px = 0;
             for (x, y, px) in image.enumerate_pixels() {
-                let outside = monitor.fov.outside_px(f64::from(x) + 0.5, f64::from(y) + 0.5);
+                let outside = monitor
+                    .fov
+                    .outside_px(f64::from(x) + 0.5, f64::from(y) + 0.5);
                 if outside > 1.0 && px.0 != [0, 0, 0] {
                     text_px += 1;
                     assert!(outside >= GAP_CELLS as f64 - 1.0, "text at ({x}, {y})");

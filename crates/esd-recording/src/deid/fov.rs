@@ -402,12 +402,7 @@ pub fn fit(region: &[bool], w: u32, h: u32) -> Option<FieldOfView> {
         .flatten()
         .map(|fov| {
             let mask = FovMask::of(&fov, w, h);
-            let differ = mask
-                .keep
-                .iter()
-                .zip(region)
-                .filter(|(a, b)| a != b)
-                .count();
+            let differ = mask.keep.iter().zip(region).filter(|(a, b)| a != b).count();
             (differ, fov)
         })
         .min_by_key(|(differ, _)| *differ)
@@ -494,8 +489,9 @@ fn solve3(mut m: [[f64; 3]; 3], mut v: [f64; 3]) -> Option<[f64; 3]> {
         v.swap(col, pivot);
         for row in col + 1..3 {
             let k = m[row][col] / m[col][col];
-            for c in col..3 {
-                m[row][c] -= k * m[col][c];
+            let pivot_row = m[col];
+            for (x, p) in m[row].iter_mut().zip(pivot_row).skip(col) {
+                *x -= k * p;
             }
             v[row] -= k * v[col];
         }
@@ -561,7 +557,10 @@ mod tests {
                 std::mem::discriminant(&drawn),
                 "{found:?}"
             );
-            assert!(found.edge_distance_px(&drawn) <= 1.0, "{found:?} vs {drawn:?}");
+            assert!(
+                found.edge_distance_px(&drawn) <= 1.0,
+                "{found:?} vs {drawn:?}"
+            );
             assert!(!mask.keeps(10, 25), "text kept");
         }
     }

@@ -509,9 +509,7 @@ fn to_yuv420(rgb: &RgbImage) -> Result<openh264::formats::YUVBuffer> {
     yuv.extend_from_slice(planar.u_plane.borrow());
     yuv.extend_from_slice(planar.v_plane.borrow());
     Ok(openh264::formats::YUVBuffer::from_vec(
-        yuv,
-        w as usize,
-        h as usize,
+        yuv, w as usize, h as usize,
     ))
 }
 
@@ -549,10 +547,21 @@ mod tests {
     fn tissue_colours_count_and_a_grey_room_does_not() {
         // The bug: a hue range that misses pink (wrapping through 0°) or the dye's blue, or one
         // that counts grey walls and steel as tissue.
-        for tissue in [[204, 117, 102], [170, 120, 140], [150, 170, 220], [153, 43, 38]] {
+        for tissue in [
+            [204, 117, 102],
+            [170, 120, 140],
+            [150, 170, 220],
+            [153, 43, 38],
+        ] {
             assert!(is_tissue_coloured(tissue), "{tissue:?}");
         }
-        for other in [[128, 128, 128], [150, 152, 158], [10, 5, 5], [90, 160, 90], [200, 200, 60]] {
+        for other in [
+            [128, 128, 128],
+            [150, 152, 158],
+            [10, 5, 5],
+            [90, 160, 90],
+            [200, 200, 60],
+        ] {
             assert!(!is_tissue_coloured(other), "{other:?}");
         }
     }
