@@ -3,7 +3,8 @@
 //! starts at the keyframe before its context); the official Python reader reads the clip;
 //! `--deidentify` (issue #29) leaves no metadata, attachment, channel outside the profile or
 //! private string in a file whose private records were written by the official Python writers,
-//! and no recorded time (every time shifted to the epoch, the metrics kept).
+//! and no recorded time (every time shifted to the epoch, the metrics kept within the
+//! tolerance of its frames blacked out and encoded again, `deid_frames`).
 
 use crate::common;
 
@@ -478,7 +479,8 @@ fn deidentify_leaves_no_metadata_attachment_or_foreign_channel() {
 /// mcap-ros2-support, rosbags for ROS 1), in every encoding and for H.264 video; a time field lost
 /// on the way (re-encoded without it); times shifted by other offsets (the images' and the
 /// annotations' apart: no trajectory metrics) or not exactly (other intervals); per-frame metrics
-/// that differ from the same clip's not de-identified; `clip` printing a recorded time, or a
+/// that differ from the same clip's not de-identified by more than the tolerance of its frames
+/// encoded again (`deid_frames::metrics_within`); `clip` printing a recorded time, or a
 /// `--start`/`--end` that does not replay the window asked for in the de-identified clip.
 #[test]
 fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
@@ -572,12 +574,10 @@ fn deidentify_shifts_every_time_to_the_epoch_and_keeps_the_metrics() {
         for (x, y) in a.iter().zip(&b) {
             let shifted = x[1].as_u64().unwrap() - first_ns + deid::EPOCH_NS;
             assert_eq!(y[1].as_u64().unwrap(), shifted, "{name}: frame {}", x[0]);
-            let (mut x, mut y) = (x.clone(), y.clone());
-            x[1] = Value::Null;
-            y[1] = Value::Null;
-            assert_eq!(x, y, "{name}: the metrics of frame {}", x[0]);
         }
-        assert_eq!(a.len(), b.len(), "{name}");
+        // (the frames are blacked outside the field of view and encoded again, item 2: their
+        // metrics within the stated tolerance)
+        crate::deid_frames::metrics_within(&name, &a, &b);
         // what `clip` prints: no recorded time (no absolute nanoseconds), and the --start/--end
         // (seconds from the clip's start) that replay the window asked for: frames 20..=30
         assert!(

@@ -11,7 +11,7 @@ use crate::common;
 
 use std::path::Path;
 
-use common::{bin, demo, python_script, run_ok};
+use common::{bin, demo, metrics_of, python_script, run_ok};
 use esd_recording::deid::fov::{FieldOfView, FovMask};
 use serde_json::Value;
 
@@ -95,11 +95,13 @@ fn eval(rec: &Path, json: &Path) -> Vec<Value> {
             .arg(json),
     );
     let report: Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
-    report["frames"].as_array().unwrap().clone()
+    metrics_of(&report)
 }
 
-/// Every per-frame metric of `b` within the tolerances of `a`'s, frame by frame.
-fn metrics_within(name: &str, a: &[Value], b: &[Value]) {
+/// Every per-frame metric of `b` within the tolerances of `a`'s, frame by frame (rows of
+/// `common::metrics_of`: frame, log time, trajectory, confidence, tip confidence; the log times
+/// not compared).
+pub(crate) fn metrics_within(name: &str, a: &[Value], b: &[Value]) {
     assert_eq!(a.len(), b.len(), "{name}: frames");
     let close = |what: &str, x: &Value, y: &Value, within: f64, frame: &Value| {
         let (x, y) = (x.as_f64(), y.as_f64());
@@ -111,42 +113,28 @@ fn metrics_within(name: &str, a: &[Value], b: &[Value]) {
             );
         }
     };
-    let mut compared = 0;
     for (fa, fb) in a.iter().zip(b) {
-        let frame = &fa["frame"];
+        let frame = &fa[0];
+        assert_eq!(fa[0], fb[0], "{name}: frame numbers");
         for m in ["ade", "fde"] {
             close(
                 m,
-                &fa["trajectory"]["image_px"][m],
-                &fb["trajectory"]["image_px"][m],
+                &fa[2]["image_px"][m],
+                &fb[2]["image_px"][m],
                 TRAJECTORY_WITHIN_PX,
                 frame,
             );
         }
-        close(
-            "iou",
-            &fa["confidence"]["iou"],
-            &fb["confidence"]["iou"],
-            IOU_WITHIN,
-            frame,
-        );
-        close(
-            "mae",
-            &fa["confidence"]["mae"],
-            &fb["confidence"]["mae"],
-            MAE_WITHIN,
-            frame,
-        );
+        close("iou", &fa[3]["iou"], &fb[3]["iou"], IOU_WITHIN, frame);
+        close("mae", &fa[3]["mae"], &fb[3]["mae"], MAE_WITHIN, frame);
         close(
             "tip confidence",
-            &fa["tip_confidence"],
-            &fb["tip_confidence"],
+            &fa[4],
+            &fb[4],
             TIP_CONFIDENCE_WITHIN,
             frame,
         );
-        compared += usize::from(fa["confidence"]["iou"].is_number());
     }
-    assert!(compared >= 10, "{name}: {compared} annotated frames");
 }
 
 /// The frames outside the field of view: black after `--deidentify`, bright text before.
@@ -233,11 +221,15 @@ fn deidentify_blacks_out_the_burned_in_text_outside_the_field_of_view() {
             assert_eq!(u(&record["images"]["video_frames"]), u(&deid["frames"]));
         }
         // the models see the same tissue
-        metrics_within(
-            &name,
-            &eval(&plain_path, &dir.path().join(format!("{name}-plain.json"))),
-            &eval(&deid_path, &dir.path().join(format!("{name}-deid.json"))),
+        let (a, b) = (
+            eval(&plain_path, &dir.path().join(format!("{name}-plain.json"))),
+            eval(&deid_path, &dir.path().join(format!("{name}-deid.json"))),
         );
+        assert!(
+            a.iter().filter(|m| m[3].is_object()).count() >= 10,
+            "{name}"
+        );
+        metrics_within(&name, &a, &b);
         // --mask: the drawn field of view as a PNG
         let mask_png = dir.path().join(format!("{name}-mask.png"));
         let mask = FovMask::of(&drawn, 320, 256);
@@ -404,5 +396,50 @@ fn blank_replaces_frames_by_black_ones_and_drops_their_kinematics() {
         let dropped = u(&record["blanked"]["kinematics_messages_left_out"]);
         assert_eq!(dropped, 4 * (26 + 6), "{video}: {printed}");
         assert!(printed.contains("blanked: 4 frames"), "{printed}");
+    }
+}
+
+/// Bugs caught: a mask of another size than the frames applied anyway (a panic, or a clip
+/// written with the wrong pixels kept), or `--mask`/`--blank` silently ignored without
+/// `--deidentify`.
+#[test]
+fn a_mask_of_another_size_or_without_deidentify_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    common::synth(&rec, &[]);
+    let mask = dir.path().join("mask.png");
+    image::GrayImage::from_pixel(100, 80, image::Luma([255]))
+        .save(&mask)
+        .unwrap();
+    let out = dir.path().join("clip.mcap");
+    let run = bin()
+        .arg("clip")
+        .arg(&rec)
+        .args(["--start", "0", "--end", "1", "--deidentify", "--mask"])
+        .arg(&mask)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("a 160x128 frame, but the field-of-view mask is 100x80"),
+        "{stderr}"
+    );
+    assert!(!out.exists() && !out.with_extension("deid.json").exists());
+    for extra in [["--mask", mask.to_str().unwrap()], ["--blank", "0-1"]] {
+        let run = bin()
+            .arg("clip")
+            .arg(&rec)
+            .args(["--start", "0", "--end", "1"])
+            .args(extra)
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{extra:?}: {stderr}");
+        assert!(stderr.contains("--deidentify"), "{stderr}");
     }
 }
