@@ -249,6 +249,7 @@ const INPUT_FILES: &[&str] = &[
     "compare_trajectory_model",
     "compare_confidence_model",
     "ort_lib",
+    "mask",
 ];
 const INPUT_DIRS: &[&str] = &["models", "dir", "compare_models", "catalog"];
 /// The model options (a model is named by its card `NAME.json` beside `NAME.onnx`).
@@ -414,6 +415,8 @@ fn cases_of(command: &str, arg: &ArgInfo, fx: &Fixtures) -> Vec<Case> {
         "ort_lib" => base.retain(|(k, _)| k != "backend"),
         "connect" | "spawn" | "serve_web" => base.retain(|(k, _)| k != "output"),
         "catalog" => base.retain(|(k, _)| k != "recordings"),
+        // a mask and blanked frames are part of a de-identified clip
+        "mask" | "blank" => base.push(("deidentify".into(), None)),
         // the web viewer's options set up --serve-web
         "port" | "grpc_port" | "bind" | "memory_limit" if command == "replay" => {
             base.retain(|(k, _)| k != "output");
