@@ -27,10 +27,19 @@ use clap::{Parser, Subcommand};
 
 /// Replays robot-assisted ESD recordings (MCAP): dissection-trajectory and safety-margin
 /// confidence models on every frame, ground truth and error curves, into Rerun recordings.
+/// `--version`: the version and the video decoders this build has (docs/design.md#video-decoders).
+static VERSION: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    format!(
+        "{}; video decoders: {}",
+        env!("CARGO_PKG_VERSION"),
+        esd_recording::video::decoders_built_in()
+    )
+});
+
 #[derive(Parser)]
 #[command(
     name = "esd-replay",
-    version,
+    version = VERSION.as_str(),
     about,
     max_term_width = 100,
     args_override_self = true

@@ -6,6 +6,7 @@ use strum::VariantArray as _;
 
 use esd_recording::assemble::{AssembleOptions, TimeBound};
 use esd_recording::profile::Role;
+use esd_recording::video::DecoderChoice;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct Selection {
@@ -25,6 +26,11 @@ pub struct Selection {
     /// camera_info, annotation, gt_confidence); repeat or separate with commas.
     #[arg(long, value_delimiter = ',', value_parser = parse_topic)]
     pub topics: Vec<(Role, String)>,
+    /// The video decoder: auto (FFmpeg where this build has it, else the embedded openh264),
+    /// openh264 (H.264 only) or ffmpeg (every CompressedVideo format; a build with
+    /// `--features ffmpeg`).
+    #[arg(long, default_value = "auto", value_parser = DecoderChoice::parse)]
+    pub decoder: DecoderChoice,
 }
 
 pub fn parse_topic(s: &str) -> Result<(Role, String), String> {
@@ -44,5 +50,6 @@ impl Selection {
             .with_topics(self.topics.iter().cloned().collect::<BTreeMap<_, _>>())
             .with_range(self.start, self.end)
             .with_every(self.every)
+            .with_decoder(self.decoder)
     }
 }

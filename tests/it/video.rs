@@ -14,6 +14,8 @@ use esd_recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
 use esd_recording::messages::Message;
 use esd_recording::source::problems::{ProblemKind, ProblemLog};
 use esd_recording::stream::Recording;
+#[cfg(feature = "ffmpeg")]
+use esd_recording::video::DecoderChoice;
 use image::RgbImage;
 use serde_json::Value;
 
@@ -430,10 +432,14 @@ fn a_b_frame_replay_encodes_the_view_again_and_says_so_once() {
     assert_eq!(v["decoded"]["frames"], 30);
 }
 
-/// Catches H.265 fed to the H.264 decoder or a panic: every sample is a problem naming the
-/// format, and the replay says so.
+/// Catches H.265 fed to the H.264 decoder, a panic, a refusal that does not say what to install,
+/// or said more than once: without FFmpeg every sample is a problem naming the format and the one
+/// line that says how to build with FFmpeg; `eval` exits 1 saying it once with the frames lost
+/// (10, unsupported video); `--decoder ffmpeg` is refused the same way (a usage error, 2);
+/// `--version` names openh264 alone.
+#[cfg(not(feature = "ffmpeg"))]
 #[test]
-fn h265_is_a_problem_that_names_the_format() {
+fn without_ffmpeg_h265_is_refused_in_one_line_and_the_run_exits_1_with_the_lost_count() {
     let dir = tempfile::tempdir().unwrap();
     let src = jpeg_recording(dir.path(), 10);
     let fx = Fixture::new(&src, "h265", &["--codec", "h265"]);
@@ -442,16 +448,235 @@ fn h265_is_a_problem_that_names_the_format() {
     assert_eq!(problems.count(ProblemKind::UnsupportedVideo), 10);
     let unsupported = details(&problems, ProblemKind::UnsupportedVideo);
     assert!(unsupported[0].contains("\"h265\""), "{unsupported:?}");
+    assert!(
+        unsupported[0].contains("libavcodec-dev")
+            && unsupported[0].contains("cargo build --release --features ffmpeg")
+            && !unsupported[0].contains('\n'),
+        "{unsupported:?}"
+    );
     let out = bin()
-        .arg("replay")
+        .arg("eval")
         .arg(&fx.path)
-        .args(["--backend", "mock", "-o"])
-        .arg(dir.path().join("h265.rrd"))
+        .args(["--backend", "mock"])
         .output()
         .unwrap();
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("h265"), "{stderr}");
+    assert!(stderr.contains("\"h265\" video is not decoded"), "{stderr}");
+    assert!(
+        stderr.contains("10 frames lost (unsupported_video 10)"),
+        "{stderr}"
+    );
+    assert_eq!(
+        stderr.matches("--features ffmpeg").count(),
+        1,
+        "the refusal, once: {stderr}"
+    );
+    let out = bin()
+        .arg("eval")
+        .arg(&fx.path)
+        .args(["--backend", "mock", "--decoder", "ffmpeg"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--features ffmpeg"), "{stderr}");
+    let version = run_ok(bin().arg("--version"));
+    let version = String::from_utf8_lossy(&version.stdout);
+    assert!(
+        version.contains("openh264") && version.contains("no FFmpeg"),
+        "{version}"
+    );
+}
+
+/// Mean and largest absolute difference of two pictures, in levels.
+#[cfg(feature = "ffmpeg")]
+fn level_diff(a: &RgbImage, b: &RgbImage) -> (f64, u8) {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let (mut sum, mut max) = (0u64, 0u8);
+    for (x, y) in a.as_raw().iter().zip(b.as_raw()) {
+        let d = x.abs_diff(*y);
+        sum += u64::from(d);
+        max = max.max(d);
+    }
+    (sum as f64 / a.as_raw().len() as f64, max)
+}
+
+/// Every sample of `fx` decoded through FFmpeg (the library, `--decoder auto`) is one frame, in
+/// presentation order, at the samples' log times in order, carrying PyAV's `pts` at its place;
+/// its pixels are within a few levels of PyAV's picture there (under 2 levels on average, none
+/// more than 8 off: `yuvutils-rs` and PyAV's libswscale round and upsample chroma differently),
+/// and farther from PyAV's
+/// neighbouring pictures than from its own (a frame one off fails). Gives the decoder's name.
+#[cfg(feature = "ffmpeg")]
+fn assert_ffmpeg_decodes_to_pyavs_pictures(fx: &Fixture, label: &str) -> String {
+    let recording = Recording::open(&[&fx.path]).unwrap();
+    let mut assembled = Frames::new(&recording, AssembleOptions::default());
+    let frames: Vec<Frame> = assembled.by_ref().collect();
+    let problems = assembled.problems();
+    assert!(problems.is_empty(), "{label}: {problems:?}");
+    let times: Vec<u64> = frames.iter().map(|f| f.log_time_ns).collect();
+    assert_eq!(times, fx.sample_times(), "{label}: the log times, in order");
+    let shown: Vec<u64> = frames.iter().map(|f| f.image.stamp_ns).collect();
+    assert_eq!(
+        shown,
+        fx.reference_pts(),
+        "{label}: PyAV's presentation order"
+    );
+    assert_eq!(frames.len(), fx.reference.len(), "{label}");
+    for (i, f) in frames.iter().enumerate() {
+        let (mean, max) = level_diff(pixels(f), &fx.reference[i]);
+        assert!(
+            mean < 2.0 && max <= 8,
+            "{label} frame {i}: {mean:.2} levels on average, {max} at most"
+        );
+        for j in [i.wrapping_sub(1), i + 1] {
+            if let Some(neighbour) = fx.reference.get(j) {
+                let (other, _) = level_diff(pixels(f), neighbour);
+                assert!(
+                    other > mean,
+                    "{label} frame {i} is as near PyAV's frame {j} ({other:.2}) as its own \
+                     ({mean:.2})"
+                );
+            }
+        }
+    }
+    assembled.video_decoder().expect("a decoder ran")
+}
+
+/// The codecs FFmpeg decodes in the tests: (fixture name, make_video.py options, the libavcodec
+/// decoder that must run).
+#[cfg(feature = "ffmpeg")]
+const FFMPEG_CODECS: [(&str, &[&str], &str); 5] = [
+    (
+        "h265",
+        &["--codec", "h265", "--bframes", "2"],
+        "ffmpeg hevc",
+    ),
+    ("h265main10", &["--codec", "h265-10"], "ffmpeg hevc"),
+    ("vp9", &["--codec", "vp9"], "ffmpeg vp9"),
+    ("av1", &["--codec", "av1"], "ffmpeg libdav1d"),
+    (
+        "h264b",
+        &["--codec", "h264", "--bframes", "2"],
+        "ffmpeg h264",
+    ),
+];
+
+/// Catches a format FFmpeg cannot open, a 10-bit picture converted wrong, a size not a multiple
+/// of 16 cropped or strided wrong, pictures given to the wrong sample or out of presentation
+/// order, another decoder than FFmpeg's: H.265 Main (B-frames) and Main 10, VP9, AV1 and H.264
+/// with B-frames at 1302x1022 and 1920x1080 decode to PyAV's pictures
+/// ([`assert_ffmpeg_decodes_to_pyavs_pictures`]).
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_decodes_every_compressed_video_format_to_pyavs_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 12);
+    for size in ["1302x1022", "1920x1080"] {
+        for (name, args, decoder) in FFMPEG_CODECS {
+            let mut all = vec!["--gop", "6", "--size", size];
+            all.extend(args);
+            let label = format!("{name} at {size}");
+            let fx = Fixture::new(&src, &format!("{name}-{size}"), &all);
+            assert_eq!(format!("{}x{}", fx.info["width"], fx.info["height"]), size);
+            let ran = assert_ffmpeg_decodes_to_pyavs_pictures(&fx, &label);
+            assert!(ran.starts_with(decoder), "{label}: {ran}");
+        }
+    }
+}
+
+/// Catches damage in an FFmpeg-decoded H.265 stream that panics, is shown concealed, or loses
+/// more than the frames up to the next keyframe: the damaged sample and the 6 after it are lost
+/// (one damaged, 6 after damage), the others are PyAV's pictures; `eval` exits 1 with the count.
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_a_damaged_h265_sample_costs_the_frames_up_to_the_next_keyframe_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 30);
+    let fx = Fixture::new(
+        &src,
+        "h265damaged",
+        &["--codec", "h265", "--gop", "10", "--damage", "13"],
+    );
+    assert!(fx.keyframes()[10] && fx.keyframes()[20]);
+    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
+    assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
+    let stamps = fx.sample_stamps();
+    let kept = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
+    assert_ffmpegs_pictures_in_presentation_order(&fx, &frames, kept, &format!("{problems:?}"));
+    let (code, stderr, report) = eval_report(&fx.path, &dir.path().join("h265damaged.json"));
+    assert_eq!(code, Some(1), "{stderr}");
+    assert_eq!(
+        report["frames_lost"],
+        serde_json::json!({"by_cause": {"damaged_sample": 1, "after_damage": 6},
+                           "before_first_keyframe": 0})
+    );
+}
+
+/// Catches `--decoder` ignored, the report, `inspect` or `--version` not naming the decoders:
+/// H.264 goes to FFmpeg by default and to openh264 with `--decoder openh264` (both give the
+/// same frames within 40 dB); H.265 goes to FFmpeg either way; the report's `video_decoder`,
+/// `inspect`'s and `--version` say so.
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_decoder_option_report_inspect_and_version_name_the_decoders() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 10);
+    let h264 = Fixture::new(&src, "choice264", &["--gop", "5"]);
+    let h265 = Fixture::new(&src, "choice265", &["--codec", "h265", "--gop", "5"]);
+    let decoder_of = |fx: &Fixture, extra: &[&str]| -> String {
+        let json = dir.path().join("choice.json");
+        run_ok(
+            bin()
+                .arg("eval")
+                .arg(&fx.path)
+                .args(["--backend", "mock", "--json"])
+                .arg(&json)
+                .args(extra),
+        );
+        let report: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        assert_eq!(report["frames_total"], 10);
+        report["video_decoder"].as_str().unwrap().to_owned()
+    };
+    assert!(decoder_of(&h264, &[]).starts_with("ffmpeg h264 (libavcodec "));
+    assert_eq!(decoder_of(&h264, &["--decoder", "openh264"]), "openh264");
+    assert!(decoder_of(&h264, &["--decoder", "ffmpeg"]).starts_with("ffmpeg h264"));
+    assert!(decoder_of(&h265, &["--decoder", "openh264"]).starts_with("ffmpeg hevc"));
+    let options = |d| AssembleOptions::default().with_decoder(d);
+    let (ff, _) = frames_of(&h264.path, options(DecoderChoice::Ffmpeg));
+    let (oh, _) = frames_of(&h264.path, options(DecoderChoice::Openh264));
+    assert_eq!(ff.len(), 10);
+    assert_eq!(oh.len(), 10);
+    for (a, b) in ff.iter().zip(&oh) {
+        let db = psnr_db(pixels(a), pixels(b));
+        assert!(db >= 40.0, "frame {}: {db:.1} dB", a.index);
+    }
+    let inspect = run_ok(bin().arg("inspect").arg(&h265.path).arg("--json"));
+    let inspect: Value = serde_json::from_slice(&inspect.stdout).unwrap();
+    assert!(
+        inspect["image"]["video_decoder"]
+            .as_str()
+            .unwrap()
+            .starts_with("ffmpeg hevc"),
+        "{inspect}"
+    );
+    let built_in = inspect["video_decoders"].as_str().unwrap();
+    for name in [
+        "h264: h264",
+        "h265: hevc",
+        "vp9: vp9",
+        "av1: libdav1d",
+        "openh264",
+    ] {
+        assert!(built_in.contains(name), "{name} in {built_in}");
+    }
+    let version = run_ok(bin().arg("--version"));
+    let version = String::from_utf8_lossy(&version.stdout);
+    assert!(
+        version.contains("FFmpeg libavcodec") && version.contains("openh264"),
+        "{version}"
+    );
 }
 
 /// `eval REC --json` with the mock models: the exit code, stderr and the report.

@@ -1,12 +1,14 @@
 """Video fixtures written by an outside encoder: the frames of a JPEG recording encoded by FFmpeg's
-libx264 / libx265 (PyAV), written as `foxglove.CompressedVideo` with mcap-protobuf-support, the
+libx264 / libx265 / libvpx-vp9 / libsvtav1 (PyAV), written as `foxglove.CompressedVideo` with mcap-protobuf-support, the
 recording's other channels copied as they are; and the reference decode of the same samples by
 FFmpeg's decoder.
 
     python tests/python/make_video.py SRC.mcap OUT.mcap --reference REF.rgb [options]
 
-* `--codec h264|h265`, `--gop N` (a keyframe every N frames), `--bframes N` (0: none, and the
-  High profile either way for h264), SPS/PPS (and VPS) repeated on every keyframe;
+* `--codec h264|h265|h265-10|vp9|av1` (`h265-10`: H.265 Main 10, 10-bit 4:2:0), `--gop N` (a
+  keyframe every N frames), `--bframes N` (0: none, and the High profile either way for h264;
+  H.265 only otherwise), SPS/PPS (and VPS) repeated on every keyframe;
+* `--size WxH`: the frames resized (bicubic, PIL) before encoding;
 * `--damage K`: sample K's slice data overwritten with garbage (its NAL header kept);
 * `--start-at K`: the samples before K left out (a recording that starts mid-GOP).
 
@@ -23,6 +25,7 @@ size; per reference frame the log time of its sample and its presentation time (
 import argparse
 import io
 import json
+import os
 import sys
 from fractions import Fraction
 
@@ -34,20 +37,36 @@ from mcap.reader import make_reader
 from mcap_protobuf.writer import Writer
 from PIL import Image
 
+os.environ.setdefault("SVT_LOG", "1")  # libsvtav1: errors only
+
 VIDEO_TOPIC = "/endoscope/video"
 IMAGE_TOPIC = "/endoscope/image/compressed"
+
+
+ENCODERS = {"h264": "libx264", "h265": "libx265", "h265-10": "libx265", "vp9": "libvpx-vp9",
+            "av1": "libsvtav1"}
+DECODERS = {"h264": "h264", "h265": "hevc", "h265-10": "hevc", "vp9": "vp9", "av1": "libdav1d"}
+FORMATS = {"h264": "h264", "h265": "h265", "h265-10": "h265", "vp9": "vp9", "av1": "av1"}
 
 
 def encode(frames, codec, gop, bframes, fps):
     """The frames as (packet bytes, keyframe, index of the frame it shows) in decode order, one
     packet per frame."""
     h, w = frames[0].shape[:2]
-    ctx = av.CodecContext.create("libx264" if codec == "h264" else "libx265", "w")
+    ctx = av.CodecContext.create(ENCODERS[codec], "w")
     ctx.width, ctx.height = w, h
-    ctx.pix_fmt = "yuv420p"
+    ctx.pix_fmt = "yuv420p10le" if codec == "h265-10" else "yuv420p"
     ctx.time_base = Fraction(1, 1000)
     ctx.framerate = Fraction(fps).limit_denominator(1000)
-    if codec == "h264":
+    if codec == "vp9":
+        ctx.gop_size = gop
+        ctx.options = {"crf": "20", "b": "0", "deadline": "realtime", "cpu-used": "8",
+                       "keyint_min": str(gop), "lag-in-frames": "0"}
+    elif codec == "av1":
+        ctx.gop_size = gop
+        ctx.options = {"crf": "30", "preset": "12",
+                       "svtav1-params": f"keyint={gop}:scd=0:lp=1"}
+    elif codec == "h264":
         ctx.profile = "high"
         ctx.options = {
             "x264-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}:min-keyint={gop}"
@@ -62,7 +81,7 @@ def encode(frames, codec, gop, bframes, fps):
         }
     packets = []
     for i, rgb in enumerate(frames):
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format="yuv420p")
+        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format=ctx.pix_fmt)
         frame.pts = int(i * 1000 / fps)
         packets.extend(ctx.encode(frame))
     packets.extend(ctx.encode(None))
@@ -72,8 +91,22 @@ def encode(frames, codec, gop, bframes, fps):
     return [(bytes(p), bool(p.is_keyframe), k) for p, k in zip(packets, shown)]
 
 
-def damage(sample):
-    """Garbage in place of the slice data of every slice NAL (headers and start codes kept)."""
+def is_slice(codec, first_byte):
+    """Whether a NAL unit is a coded slice: H.264 types 1 and 5, H.265 types 0-21."""
+    if codec == "h264":
+        return (first_byte & 0x1F) in (1, 5)
+    return ((first_byte >> 1) & 0x3F) <= 21
+
+
+def damage(sample, codec):
+    """Garbage in place of the slice data of every slice NAL (headers and start codes kept);
+    VP9/AV1: garbage over the sample's second half."""
+    if codec in ("vp9", "av1"):
+        out = bytearray(sample)
+        rng = np.random.default_rng(7)
+        half = len(out) // 2
+        out[half:] = rng.integers(1, 255, len(out) - half, dtype=np.uint8).tobytes()
+        return bytes(out)
     out = bytearray(sample)
     rng = np.random.default_rng(7)
     i = 0
@@ -84,7 +117,7 @@ def damage(sample):
         start = j + 3
         end = out.find(b"\x00\x00\x01", start)
         end = len(out) if end < 0 else end
-        if (out[start] & 0x1F) in (1, 5) and end - start > 8:
+        if is_slice(codec, out[start]) and end - start > 8:
             garbage = rng.integers(1, 255, end - start - 4, dtype=np.uint8).tobytes()
             out[start + 2:end - 2] = garbage
         i = start
@@ -94,7 +127,8 @@ def damage(sample):
 def reference(samples, stamps, codec):
     """FFmpeg's decode of the samples in order, each packet given its presentation time: (frames
     as RGB arrays, index of the sample each came out with, each frame's `pts`)."""
-    ctx = av.CodecContext.create("h264" if codec == "h264" else "hevc", "r")
+    ctx = av.CodecContext.create(DECODERS[codec], "r")
+    ctx.thread_count = 1
     frames, owners, pts = [], [], []
     for i, data in enumerate(samples):
         packet = av.Packet(data)
@@ -120,7 +154,8 @@ def main():
     ap.add_argument("src")
     ap.add_argument("out")
     ap.add_argument("--reference", required=True)
-    ap.add_argument("--codec", choices=["h264", "h265"], default="h264")
+    ap.add_argument("--codec", choices=sorted(ENCODERS), default="h264")
+    ap.add_argument("--size", help="WxH: the frames resized before encoding")
     ap.add_argument("--gop", type=int, default=10)
     ap.add_argument("--bframes", type=int, default=0)
     ap.add_argument("--damage", type=int)
@@ -139,7 +174,11 @@ def main():
     for m in images:
         img = CompressedImage()
         img.ParseFromString(m.data)
-        frames.append(np.asarray(Image.open(io.BytesIO(img.data)).convert("RGB")))
+        picture = Image.open(io.BytesIO(img.data)).convert("RGB")
+        if args.size:
+            w, h = (int(v) for v in args.size.split("x"))
+            picture = picture.resize((w, h), Image.BICUBIC)
+        frames.append(np.asarray(picture))
         stamps.append(m.log_time)
         frame_id = img.frame_id
     fps = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
@@ -148,7 +187,7 @@ def main():
     keyframes = [k for _, k, _ in packets]
     shown_ns = [stamps[s] for _, _, s in packets]
     if args.damage is not None:
-        samples[args.damage] = damage(samples[args.damage])
+        samples[args.damage] = damage(samples[args.damage], args.codec)
     kept = range(args.start_at, len(samples))
 
     ref_frames, owners, ref_pts = reference(
@@ -165,7 +204,7 @@ def main():
     records.sort(key=lambda r: (r[0], r[1] != "copy"))
     for log_time, what, k in records:
         if what == "video":
-            msg = CompressedVideo(frame_id=frame_id, data=samples[k], format=args.codec)
+            msg = CompressedVideo(frame_id=frame_id, data=samples[k], format=FORMATS[args.codec])
             msg.timestamp.FromNanoseconds(shown_ns[k])
             writer.write_message(VIDEO_TOPIC, msg, log_time=log_time, publish_time=log_time)
             continue

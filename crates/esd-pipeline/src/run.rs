@@ -94,6 +94,8 @@ pub struct RunTotals {
     pub problems: ProblemLog,
     /// Frames of the selection the recordings' damage cost (a failure as a failed frame is).
     pub lost: FramesLost,
+    /// The decoder that decoded the video (`openh264`, `ffmpeg hevc (libavcodec …)`).
+    pub video_decoder: Option<String>,
     pub interrupted: bool,
     /// The first frame's size, `[width, height]` pixels.
     pub frame_px: Option<[u32; 2]>,
@@ -320,9 +322,18 @@ impl Prepared {
                         | ProblemKind::BeforeKeyframe
                 )
             });
+            let lost = frames.frames_lost();
+            let lost = if lost.failures() > 0 {
+                format!(": {} frames lost ({})", lost.failures(), lost.causes())
+            } else {
+                String::new()
+            };
             return Err(Error::from(frames.no_frames(&match why {
-                Some(p) => format!("the selection holds no usable image frame ({})", p.detail),
-                None => "the selection holds no image frame".to_owned(),
+                Some(p) => format!(
+                    "the selection holds no usable image frame ({}){lost}",
+                    p.detail
+                ),
+                None => format!("the selection holds no image frame{lost}"),
             }))
             .into());
         }
@@ -332,6 +343,7 @@ impl Prepared {
             process_cpu_ns: process_cpu_ns().saturating_sub(cpu_started_ns),
             problems: frames.problems(),
             lost: frames.frames_lost().clone(),
+            video_decoder: frames.video_decoder(),
         })
     }
 }
@@ -345,6 +357,8 @@ pub struct RunOutcome {
     pub problems: ProblemLog,
     /// Frames of the selection the recordings' damage cost, by cause.
     pub lost: FramesLost,
+    /// The decoder that decoded the video, when there was video.
+    pub video_decoder: Option<String>,
 }
 
 impl RunTotals {
@@ -371,5 +385,6 @@ impl RunTotals {
         self.process_cpu_ns = outcome.process_cpu_ns;
         self.problems = outcome.problems;
         self.lost = outcome.lost;
+        self.video_decoder = outcome.video_decoder;
     }
 }

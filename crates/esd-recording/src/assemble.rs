@@ -19,7 +19,7 @@ use crate::profile::Role;
 use crate::source::problems::{FramesLost, Location, LossCause, ProblemKind, ProblemLog};
 use crate::source::{ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles};
 use crate::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
-use crate::video::{self, Outcome, StreamDecoder};
+use crate::video::{self, DecoderChoice, Outcome, StreamDecoder};
 use esd_core::annotation::{AnnotationProblem, DissectionAnnotation, validate};
 use esd_core::image::resize_bilinear;
 
@@ -72,6 +72,8 @@ pub struct AssembleOptions {
     /// The size the trajectory model takes its frames at: decoded video context frames are kept
     /// at this size (not the full frame) while they wait to be context.
     pub context_size_px: Option<(u32, u32)>,
+    /// Which decoder video streams get (`--decoder`).
+    pub decoder: DecoderChoice,
 }
 
 impl Default for AssembleOptions {
@@ -84,6 +86,7 @@ impl Default for AssembleOptions {
             context_offsets_s: vec![2.0, 1.0],
             all_channels: false,
             context_size_px: None,
+            decoder: DecoderChoice::Auto,
         }
     }
 }
@@ -100,6 +103,10 @@ impl AssembleOptions {
     }
     pub fn with_every(mut self, every: u32) -> Self {
         self.every = every.max(1);
+        self
+    }
+    pub fn with_decoder(mut self, decoder: DecoderChoice) -> Self {
+        self.decoder = decoder;
         self
     }
     pub fn with_all_channels(mut self, all: bool) -> Self {
@@ -361,6 +368,7 @@ impl<'a> Frames<'a> {
             }
             _ => None,
         };
+        let decoder = options.decoder;
         Frames {
             expected_frames,
             stream: recording.stream(&read),
@@ -382,7 +390,7 @@ impl<'a> Frames<'a> {
             recent: VecDeque::new(),
             gt_maps: BTreeMap::new(),
             history: VecDeque::new(),
-            video: StreamDecoder::default(),
+            video: StreamDecoder::new(decoder),
             pending: None,
             previous_image_ns: None,
             ready: VecDeque::new(),
@@ -465,6 +473,12 @@ impl<'a> Frames<'a> {
                 .map(|r| r.name().to_owned())
                 .collect(),
         }
+    }
+
+    /// The decoder that decoded the image channel's video (`openh264`, `ffmpeg hevc (libavcodec
+    /// 59.37.100)`), once its first sample chose it; `None` for images.
+    pub fn video_decoder(&self) -> Option<String> {
+        self.video.decoder_name()
     }
 
     /// Annotations in the recording (whether or not their frames are selected).

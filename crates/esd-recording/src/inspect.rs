@@ -34,6 +34,10 @@ pub struct ImageReport {
     pub formats: BTreeSet<String>,
     /// Frames with the kinematics of both arms and the camera model.
     pub frames_with_kinematics: u64,
+    /// The decoder that decoded the video (`openh264`, `ffmpeg hevc (libavcodec 59.37.100)`);
+    /// none for images.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub video_decoder: Option<String>,
 }
 
 /// The expert annotations.
@@ -73,6 +77,8 @@ pub struct InspectReport {
     pub problem_counts: BTreeMap<ProblemKind, u64>,
     /// The first problems of each kind per topic (up to `EXAMPLES_PER_KIND`), with their location.
     pub problems: Vec<Problem>,
+    /// The video decoders this build has ([`crate::video::decoders_built_in`]).
+    pub video_decoders: String,
 }
 
 /// Reads the whole recording once, as the replay will, and reports on it.
@@ -117,6 +123,9 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport> {
             r.max_trajectories = r.max_trajectories.max(a.trajectories.len());
             r.max_margins = r.max_margins.max(a.safety_margins.len());
         }
+    }
+    if let Some(i) = image.as_mut() {
+        i.video_decoder = frames.video_decoder();
     }
     let problems = frames.problems();
     let mut channels: Vec<ChannelReport> = frames
@@ -163,6 +172,7 @@ pub fn inspect(recording: &Recording) -> Result<InspectReport> {
         annotations,
         problem_counts: problems.counts,
         problems: problems.first,
+        video_decoders: crate::video::decoders_built_in(),
     })
 }
 
@@ -234,7 +244,11 @@ pub fn render_text(r: &InspectReport) -> String {
             i.topic,
             i.frames_with_kinematics
         );
+        if let Some(decoder) = &i.video_decoder {
+            let _ = writeln!(out, "video:     decoded by {decoder}");
+        }
     }
+    let _ = writeln!(out, "decoders:  {}", r.video_decoders);
     match &r.annotations {
         Some(a) => {
             let _ = writeln!(

@@ -156,6 +156,10 @@ pub struct Report {
     /// (B-frames: encoded again).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub video_note: Option<String>,
+    /// The decoder that decoded the recorded video (`openh264`, `ffmpeg hevc (libavcodec
+    /// 59.37.100)`); none for image recordings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub video_decoder: Option<String>,
     pub elapsed_s: f64,
     pub frames_per_s: f64,
     /// CPU time of the thread that ran each stage, per frame (worker stages summed over workers;
@@ -212,6 +216,7 @@ impl Report {
             logged_frames,
             log_every,
             video_note: None,
+            video_decoder: totals.video_decoder.clone(),
             elapsed_s: totals.elapsed.as_secs_f64(),
             frames_per_s: totals.frames_per_s(),
             stage_ms_per_frame: StageMs::of(totals),

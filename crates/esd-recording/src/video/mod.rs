@@ -1,38 +1,52 @@
 //! Video in: a recorded video stream decoded sample by sample, in order (a sample needs the ones
-//! before it), on the reader's thread ahead of the workers. H.264 (Annex B, B-frames included)
-//! through openh264, pictures in presentation order; decoding starts at a keyframe, a damaged
-//! sample costs the frames up to the next keyframe, and what cannot be decoded (another format)
-//! is a problem naming the cause.
+//! before it), on the reader's thread ahead of the workers. Every `CompressedVideo` format
+//! (H.264, H.265, VP9, AV1) through FFmpeg's libavcodec in a build with the `ffmpeg` feature;
+//! H.264 (B-frames included) through the embedded openh264 in every build
+//! (docs/design.md#video-decoders). Pictures come out in presentation order; decoding starts at
+//! a keyframe, a damaged sample costs the frames up to the next keyframe, and what cannot be
+//! decoded (a format without a decoder in this build) is a problem naming the cause.
 
 mod encode;
+#[cfg(feature = "ffmpeg")]
+pub mod ffmpeg;
+mod format;
 pub mod h264;
+mod openh264;
 
 pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
-
-use std::collections::VecDeque;
+pub use format::VideoFormat;
 
 use image::RgbImage;
-use openh264::decoder::{DecodeOptions, DecoderConfig, Flush};
 
 use crate::messages::{ImagePayload, Message};
 use crate::source::problems::{LossCause, ProblemKind};
 use crate::source::{McapFile, ReadOptions, SchemaRegistry, Source};
 
+/// What a build without FFmpeg says of a format only FFmpeg decodes: what to install, how to build.
+pub const FFMPEG_BUILD_HINT: &str = "build with FFmpeg for H.265, VP9 and AV1: apt-get install \
+     libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libclang-dev pkg-config, then \
+     cargo build --release --features ffmpeg";
+
 /// Why a video sample gave no frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VideoError {
     #[error(
-        "{format:?} video is not decoded: the only video decoder built in is H.264 (openh264); \
-         re-encode the stream as H.264"
+        "{format:?} video is not decoded by this build (its only video decoder is openh264, for \
+         H.264): {FFMPEG_BUILD_HINT}"
     )]
     UnsupportedFormat { format: String },
+    #[error(
+        "{format:?} is not a CompressedVideo format (h264, h265, vp9, av1): the stream is not \
+         decoded"
+    )]
+    UnknownFormat { format: String },
     #[error("a sample before the stream's first keyframe (it cannot be decoded on its own)")]
     BeforeKeyframe,
     #[error("a sample after a damaged one: decoding resumes at the next keyframe")]
     AwaitingKeyframe,
-    #[error("a damaged H.264 sample ({message}); decoding resumes at the next keyframe")]
+    #[error("a damaged video sample ({message}); decoding resumes at the next keyframe")]
     Damaged { message: String },
-    #[error("the H.264 decoder could not be started: {message}")]
+    #[error("the video decoder could not be started: {message}")]
     Decoder { message: String },
 }
 
@@ -40,7 +54,9 @@ impl VideoError {
     /// The recording problem this is.
     pub fn problem_kind(&self) -> ProblemKind {
         match self {
-            VideoError::UnsupportedFormat { .. } => ProblemKind::UnsupportedVideo,
+            VideoError::UnsupportedFormat { .. } | VideoError::UnknownFormat { .. } => {
+                ProblemKind::UnsupportedVideo
+            }
             VideoError::BeforeKeyframe => ProblemKind::BeforeKeyframe,
             VideoError::AwaitingKeyframe
             | VideoError::Damaged { .. }
@@ -51,7 +67,9 @@ impl VideoError {
     /// Why the sample's frame is lost.
     pub fn loss_cause(&self) -> LossCause {
         match self {
-            VideoError::UnsupportedFormat { .. } => LossCause::UnsupportedVideo,
+            VideoError::UnsupportedFormat { .. } | VideoError::UnknownFormat { .. } => {
+                LossCause::UnsupportedVideo
+            }
             VideoError::BeforeKeyframe => LossCause::BeforeFirstKeyframe,
             VideoError::AwaitingKeyframe => LossCause::AfterDamage,
             VideoError::Damaged { .. } => LossCause::DamagedSample,
@@ -62,7 +80,208 @@ impl VideoError {
 
 /// Whether `format` (a `CompressedVideo.format`) names H.264.
 pub fn is_h264(format: &str) -> bool {
-    format.eq_ignore_ascii_case("h264")
+    VideoFormat::parse(format) == Some(VideoFormat::H264)
+}
+
+/// Which decoder a stream gets (`--decoder`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::EnumString,
+    strum::Display,
+    strum::IntoStaticStr,
+    strum::VariantArray,
+)]
+#[strum(serialize_all = "lowercase")]
+pub enum DecoderChoice {
+    /// FFmpeg where this build has it (every format), else openh264 (H.264 only).
+    #[default]
+    Auto,
+    /// The embedded openh264 for H.264 (other formats still go to FFmpeg where built in).
+    Openh264,
+    /// FFmpeg's libavcodec (a build with the `ffmpeg` feature).
+    Ffmpeg,
+}
+
+impl DecoderChoice {
+    /// The choice `name` names, refused in one line where this build cannot honour it.
+    pub fn parse(name: &str) -> Result<DecoderChoice, String> {
+        let choice: DecoderChoice = name
+            .parse()
+            .map_err(|_| format!("unknown decoder {name:?}: auto, openh264 or ffmpeg"))?;
+        if choice == DecoderChoice::Ffmpeg && !cfg!(feature = "ffmpeg") {
+            return Err(format!(
+                "this build has no FFmpeg decoder (only openh264): {FFMPEG_BUILD_HINT}"
+            ));
+        }
+        Ok(choice)
+    }
+}
+
+/// The video decoders this build has, for `--version` and `inspect`: `openh264 (H.264)` and,
+/// with FFmpeg, `FFmpeg libavcodec 59.37.100 (h264, hevc, vp9, libdav1d)`.
+pub fn decoders_built_in() -> String {
+    #[cfg(feature = "ffmpeg")]
+    {
+        let names: Vec<String> = ffmpeg::available()
+            .iter()
+            .map(|(f, n)| format!("{}: {n}", f.name()))
+            .collect();
+        format!(
+            "FFmpeg libavcodec {} ({}; every format, H.264 by default), openh264 (H.264, \
+             --decoder openh264)",
+            ffmpeg::libavcodec_version(),
+            names.join(", ")
+        )
+    }
+    #[cfg(not(feature = "ffmpeg"))]
+    {
+        "openh264 (H.264 only; no FFmpeg in this build: H.265, VP9 and AV1 are refused)".to_owned()
+    }
+}
+
+/// The decoder of one stream, chosen at its first sample.
+enum Backend<T> {
+    Undecided,
+    OpenH264(openh264::OpenH264Stream<T>),
+    #[cfg(feature = "ffmpeg")]
+    Ffmpeg(ffmpeg::FfmpegStream<T>),
+    /// A format this build does not decode: every sample is lost for `why`.
+    Refused(VideoError),
+}
+
+/// One stream's decoder: FFmpeg or openh264 (by format and [`DecoderChoice`]), pictures in
+/// presentation order, each given to the sample of its presentation time, at the samples' log
+/// times taken in order.
+pub struct StreamDecoder<T> {
+    choice: DecoderChoice,
+    backend: Backend<T>,
+}
+
+impl<T> Default for StreamDecoder<T> {
+    fn default() -> Self {
+        StreamDecoder::new(DecoderChoice::Auto)
+    }
+}
+
+impl<T> std::fmt::Debug for StreamDecoder<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamDecoder")
+            .field("choice", &self.choice)
+            .field("decoder", &self.decoder_name())
+            .finish()
+    }
+}
+
+impl<T> StreamDecoder<T> {
+    pub fn new(choice: DecoderChoice) -> StreamDecoder<T> {
+        StreamDecoder {
+            choice,
+            backend: Backend::Undecided,
+        }
+    }
+
+    /// Which decoder ran, once the stream's first sample chose it: `openh264`, `ffmpeg hevc`.
+    pub fn decoder_name(&self) -> Option<String> {
+        match &self.backend {
+            Backend::Undecided | Backend::Refused(_) => None,
+            Backend::OpenH264(_) => Some("openh264".to_owned()),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => Some(format!(
+                "ffmpeg {} (libavcodec {})",
+                d.name(),
+                ffmpeg::libavcodec_version()
+            )),
+        }
+    }
+
+    /// Whether the stream has shown B-frames (which Rerun's `VideoStream` cannot show).
+    pub fn has_b_frames(&self) -> bool {
+        match &self.backend {
+            Backend::OpenH264(d) => d.has_b_frames(),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => d.reorders(),
+            _ => false,
+        }
+    }
+
+    /// Whether pictures may come out later than their samples (the frame's log time earlier
+    /// than the sample that completes it).
+    pub fn reorders(&self) -> bool {
+        match &self.backend {
+            Backend::OpenH264(d) => d.reorders(),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => d.reorders(),
+            _ => false,
+        }
+    }
+
+    fn choose(&self, format: &str) -> Backend<T> {
+        let Some(parsed) = VideoFormat::parse(format) else {
+            return Backend::Refused(VideoError::UnknownFormat {
+                format: format.to_owned(),
+            });
+        };
+        #[cfg(feature = "ffmpeg")]
+        if !(parsed == VideoFormat::H264 && self.choice == DecoderChoice::Openh264) {
+            return Backend::Ffmpeg(ffmpeg::FfmpegStream::new(parsed));
+        }
+        if parsed == VideoFormat::H264 {
+            Backend::OpenH264(openh264::OpenH264Stream::default())
+        } else {
+            Backend::Refused(VideoError::UnsupportedFormat {
+                format: format.to_owned(),
+            })
+        }
+    }
+
+    /// Decodes the stream's next sample (`stamp_ns`: its presentation time, `log_time_ns` its
+    /// log time); gives what became of it and of the samples before it whose pictures it
+    /// completed, in presentation order. The stream's format is its first sample's.
+    pub fn push(
+        &mut self,
+        tag: T,
+        log_time_ns: u64,
+        stamp_ns: u64,
+        format: &str,
+        sample: &[u8],
+    ) -> Vec<Outcome<T>> {
+        if matches!(self.backend, Backend::Undecided) {
+            self.backend = self.choose(format);
+        }
+        match &mut self.backend {
+            Backend::OpenH264(d) => d.push(tag, log_time_ns, stamp_ns, sample),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => d.push(tag, log_time_ns, stamp_ns, sample),
+            Backend::Refused(why) => vec![Outcome {
+                tag,
+                log_time_ns,
+                picture: Err(why.clone()),
+            }],
+            Backend::Undecided => vec![Outcome {
+                tag,
+                log_time_ns,
+                picture: Err(VideoError::Decoder {
+                    message: "no decoder was chosen for the stream".into(),
+                }),
+            }],
+        }
+    }
+
+    /// The pictures still in the decoder at the end of the stream, in presentation order;
+    /// samples left without one are lost.
+    pub fn drain(&mut self) -> Vec<Outcome<T>> {
+        match &mut self.backend {
+            Backend::OpenH264(d) => d.drain(),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => d.drain(),
+            _ => Vec::new(),
+        }
+    }
 }
 
 /// A sample given to the decoder, waiting for its picture.
@@ -83,252 +302,6 @@ pub struct Outcome<T> {
     /// sample's own log time.
     pub log_time_ns: u64,
     pub picture: Result<RgbImage, VideoError>,
-}
-
-/// One stream's decoder state. Pictures come out in presentation order: a stream whose SPS
-/// allows reordering (B-frames) is decoded with openh264's reorder buffer, each picture given to
-/// the waiting sample of the earliest presentation time once the stream has shown B slices (in
-/// coding order before), and the waiting samples' log times in order.
-pub struct StreamDecoder<T> {
-    /// Running since the last keyframe; `None` before the first one and after a damaged sample.
-    decoder: Option<openh264::decoder::Decoder>,
-    /// The SPS and PPS seen last (given to a keyframe that comes without them).
-    parameter_sets: Vec<u8>,
-    /// The last SPS allows reordering: pictures wait in openh264's reorder buffer.
-    reordering: bool,
-    /// B slices were seen: pictures are matched to samples by presentation time.
-    b_frames: bool,
-    /// Whether a keyframe was decoded (later gaps wait for a keyframe after damage).
-    started: bool,
-    /// Samples decoded whose pictures have not come out, in coding order.
-    waiting: Vec<Waiting<T>>,
-    /// Their log times, in order.
-    log_times_ns: VecDeque<u64>,
-}
-
-impl<T> Default for StreamDecoder<T> {
-    fn default() -> Self {
-        StreamDecoder {
-            decoder: None,
-            parameter_sets: Vec::new(),
-            reordering: false,
-            b_frames: false,
-            started: false,
-            waiting: Vec::new(),
-            log_times_ns: VecDeque::new(),
-        }
-    }
-}
-
-impl<T> std::fmt::Debug for StreamDecoder<T> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StreamDecoder")
-            .field("running", &self.decoder.is_some())
-            .field("reordering", &self.reordering)
-            .field("b_frames", &self.b_frames)
-            .field("started", &self.started)
-            .field("waiting", &self.waiting.len())
-            .finish()
-    }
-}
-
-impl<T> StreamDecoder<T> {
-    /// Whether the stream has shown B-frames (which Rerun's `VideoStream` cannot show).
-    pub fn has_b_frames(&self) -> bool {
-        self.b_frames
-    }
-
-    /// Whether pictures may come out later than their samples (the frame's log time earlier
-    /// than the sample that completes it).
-    pub fn reorders(&self) -> bool {
-        self.reordering
-    }
-
-    /// Decodes the stream's next sample (`stamp_ns`: its presentation time, `log_time_ns` its
-    /// log time); gives what became of it and of the samples before it whose pictures it
-    /// completed, in presentation order.
-    pub fn push(
-        &mut self,
-        tag: T,
-        log_time_ns: u64,
-        stamp_ns: u64,
-        format: &str,
-        sample: &[u8],
-    ) -> Vec<Outcome<T>> {
-        let lost = |tag, why| {
-            vec![Outcome {
-                tag,
-                log_time_ns,
-                picture: Err(why),
-            }]
-        };
-        if !is_h264(format) {
-            return lost(
-                tag,
-                VideoError::UnsupportedFormat {
-                    format: format.to_owned(),
-                },
-            );
-        }
-        let info = h264::inspect(sample);
-        if info.parameter_sets {
-            self.parameter_sets = h264::parameter_sets(sample);
-            self.reordering = info.reordering;
-        }
-        self.b_frames |= info.b_slices;
-        let mut out = Vec::new();
-        if info.keyframe && self.decoder.is_none() {
-            match new_decoder() {
-                Ok(mut decoder) => {
-                    if !info.parameter_sets && !self.parameter_sets.is_empty() {
-                        // Parameter sets alone give no picture; an error shows in the keyframe's
-                        // decode.
-                        let _ = decoder.decode(&self.parameter_sets);
-                    }
-                    self.decoder = Some(decoder);
-                }
-                Err(why) => return lost(tag, why),
-            }
-        }
-        let Some(decoder) = self.decoder.as_mut() else {
-            let why = if self.started {
-                VideoError::AwaitingKeyframe
-            } else {
-                VideoError::BeforeKeyframe
-            };
-            return lost(tag, why);
-        };
-        let flush = if self.reordering {
-            Flush::NoFlush
-        } else {
-            Flush::Flush
-        };
-        let decoded = match decoder
-            .decode_with_options(sample, DecodeOptions::new().flush_after_decode(flush))
-        {
-            Ok(Some(yuv)) => to_rgb(&yuv),
-            Ok(None) => Ok(None),
-            Err(e) => Err(e.to_string()),
-        };
-        match decoded {
-            Ok(picture) => {
-                self.waiting.push(Waiting { stamp_ns, tag });
-                self.log_times_ns.push_back(log_time_ns);
-                if let Some(rgb) = picture {
-                    out.extend(self.picture_out(rgb));
-                }
-                if !self.reordering && !self.waiting.is_empty() {
-                    // A stream shown as coded gives each sample its picture at once.
-                    self.decoder = None;
-                    out.extend(self.lose_waiting(|| VideoError::Damaged {
-                        message: "it gave no picture".into(),
-                    }));
-                }
-            }
-            Err(message) => {
-                out.extend(self.drain());
-                out.extend(lost(tag, VideoError::Damaged { message }));
-            }
-        }
-        out
-    }
-
-    /// The pictures still in the decoder at the end of the stream (or before it starts again
-    /// after damage), in presentation order; samples left without one are lost.
-    pub fn drain(&mut self) -> Vec<Outcome<T>> {
-        let mut out = Vec::new();
-        if let Some(mut decoder) = self.decoder.take() {
-            let pictures: Vec<Result<Option<RgbImage>, String>> = match decoder.flush_remaining() {
-                Ok(yuvs) => yuvs.iter().map(to_rgb).collect(),
-                Err(_) => Vec::new(),
-            };
-            for picture in pictures.into_iter().filter_map(|p| p.ok().flatten()) {
-                out.extend(self.picture_out(picture));
-            }
-        }
-        out.extend(self.lose_waiting(|| VideoError::AwaitingKeyframe));
-        out
-    }
-
-    /// The picture that came out, given to its sample: the earliest presentation time once
-    /// B-frames were seen, else the first waiting.
-    fn picture_out(&mut self, rgb: RgbImage) -> Option<Outcome<T>> {
-        let index = if self.b_frames {
-            (0..self.waiting.len()).min_by_key(|i| self.waiting[*i].stamp_ns)?
-        } else if self.waiting.is_empty() {
-            return None;
-        } else {
-            0
-        };
-        let sample = self.waiting.remove(index);
-        let log_time_ns = self.log_times_ns.pop_front()?;
-        self.started = true;
-        Some(Outcome {
-            tag: sample.tag,
-            log_time_ns,
-            picture: if rgb.width() > 0 && rgb.height() > 0 {
-                Ok(rgb)
-            } else {
-                Err(VideoError::Damaged {
-                    message: "it gave an empty picture".into(),
-                })
-            },
-        })
-    }
-
-    /// Every waiting sample, lost for `why`.
-    fn lose_waiting(&mut self, why: impl Fn() -> VideoError) -> Vec<Outcome<T>> {
-        self.waiting
-            .drain(..)
-            .zip(self.log_times_ns.drain(..))
-            .map(|(w, log_time_ns)| Outcome {
-                tag: w.tag,
-                log_time_ns,
-                picture: Err(why()),
-            })
-            .collect()
-    }
-}
-
-/// openh264's decoder, its reorder buffer flushed only when asked.
-fn new_decoder() -> Result<openh264::decoder::Decoder, VideoError> {
-    openh264::decoder::Decoder::with_api_config(
-        openh264::OpenH264API::from_source(),
-        DecoderConfig::new().flush_after_decode(Flush::NoFlush),
-    )
-    .map_err(|e| VideoError::Decoder {
-        message: e.to_string(),
-    })
-}
-
-/// A decoded picture as RGB (limited-range BT.601, as openh264's own conversion and FFmpeg's
-/// default for a stream that does not say), by `yuvutils-rs`'s SIMD conversion: openh264's
-/// `write_rgb8` takes a per-pixel float path when the width is not a multiple of 8 (23 ms a
-/// 1300x1024 frame here, four times the decode itself).
-fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> Result<Option<RgbImage>, String> {
-    use openh264::formats::YUVSource as _;
-    let (w, h) = yuv.dimensions();
-    let (y_stride, u_stride, v_stride) = yuv.strides();
-    let planar = yuvutils_rs::YuvPlanarImage {
-        y_plane: yuv.y(),
-        y_stride: y_stride as u32,
-        u_plane: yuv.u(),
-        u_stride: u_stride as u32,
-        v_plane: yuv.v(),
-        v_stride: v_stride as u32,
-        width: w as u32,
-        height: h as u32,
-    };
-    let mut rgb = vec![0u8; w * h * 3];
-    yuvutils_rs::yuv420_to_rgb(
-        &planar,
-        &mut rgb,
-        (w * 3) as u32,
-        yuvutils_rs::YuvRange::Limited,
-        yuvutils_rs::YuvStandardMatrix::Bt601,
-    )
-    .map_err(|e| format!("the decoded picture did not convert to RGB: {e}"))?;
-    Ok(RgbImage::from_raw(w as u32, h as u32, rgb))
 }
 
 /// The log time of the last keyframe at or before `t_ns` on the video `topic` of `files`, looking
@@ -358,8 +331,7 @@ pub fn keyframe_at_or_before(
                 };
                 if let Ok(Message::Image(img)) = decoder.decode(&raw.data)
                     && let ImagePayload::Video { format, data } = &img.payload
-                    && is_h264(format)
-                    && h264::inspect(data).keyframe
+                    && VideoFormat::parse(format).is_some_and(|f| f.is_keyframe(data))
                 {
                     last = last.max(Some(raw.log_time_ns));
                 }
