@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 
 use esd_report::report::{Report, markdown_summary, terminal_tables};
-use esd_rerun::{Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOutput};
+use esd_rerun::{Destination, RerunOptions, RerunSink, Split, VideoMode, VideoOutput, Viewer};
 
 use super::UsageError;
 use super::review_args::ReviewArgs;
@@ -103,6 +103,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .or(args.connect.clone());
     #[cfg(not(feature = "web"))]
     let connect = args.connect.clone();
+    #[cfg(feature = "web")]
+    let web_viewer = web.is_some();
+    #[cfg(not(feature = "web"))]
+    let web_viewer = false;
     let destination = match (&args.output, args.spawn, &connect) {
         (Some(p), _, _) => Destination::File(p.clone()),
         (None, true, _) => Destination::Spawn,
@@ -148,6 +152,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             passthrough_allowed: args.run.select.every == 1
                 && args.corrupt.is_none()
                 && args.log_scale == 1.0,
+            viewer: if web_viewer {
+                Viewer::Web
+            } else {
+                Viewer::Native
+            },
         });
     // Encoding H.264 from images: the workers keep the decoded frame (not decoded twice).
     cfg.frame.keep_rgb = rr.needs_rgb() || args.corrupt.is_some() || args.video == VideoMode::H264;

@@ -1,5 +1,6 @@
 //! The selection options shared by every command that reads recordings.
 
+use clap::builder::TypedValueParser as _;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use strum::VariantArray as _;
@@ -26,10 +27,12 @@ pub struct Selection {
     /// camera_info, annotation, gt_confidence); repeat or separate with commas.
     #[arg(long, value_delimiter = ',', value_parser = parse_topic)]
     pub topics: Vec<(Role, String)>,
-    /// The video decoder: auto (FFmpeg where this build has it, else the embedded openh264),
-    /// openh264 (H.264 only) or ffmpeg (every CompressedVideo format; a build with
-    /// `--features ffmpeg`).
-    #[arg(long, default_value = "auto", value_parser = DecoderChoice::parse)]
+    /// The video decoder (`--version` lists those this build has).
+    #[arg(
+        long,
+        default_value_t = DecoderChoice::Auto,
+        value_parser = super::choice::choice::<DecoderChoice>().try_map(DecoderChoice::available)
+    )]
     pub decoder: DecoderChoice,
 }
 

@@ -679,6 +679,43 @@ fn ffmpeg_decoder_option_report_inspect_and_version_name_the_decoders() {
     );
 }
 
+/// Catches recorded H.265, VP9 or AV1 encoded again (or logged as images) for the native viewer,
+/// which plays them, or logged under another codec: the replay to a file passes each one's
+/// samples through as a `VideoStream` of its codec (rerun-sdk reads the recorded bytes, at the
+/// frames' times, keyframes flagged) that FFmpeg decodes from the .rrd, and says nothing of it.
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_h265_vp9_and_av1_pass_through_to_the_native_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 12);
+    for (name, codec, rerun_codec) in [
+        ("pass265", "h265", "H265"),
+        ("passvp9", "vp9", "VP9"),
+        ("passav1", "av1", "AV1"),
+    ] {
+        let fx = Fixture::new(&src, name, &["--codec", codec, "--gop", "6"]);
+        let rrd = dir.path().join(format!("{name}.rrd"));
+        let report = replay(&fx.path, &rrd, &["--backend", "mock"]);
+        assert!(
+            report["video_note"].is_null(),
+            "{name}: {}",
+            report["video_note"]
+        );
+        let v = rrd_video(&rrd, None);
+        assert_eq!(v["codec"], rerun_codec, "{name}");
+        let rows = v["samples"].as_array().unwrap();
+        let recorded = video_samples(&fx.path);
+        assert_eq!(rows.len(), recorded.len(), "{name}");
+        let (times, keyframes) = (fx.sample_times(), fx.keyframes());
+        for (i, row) in rows.iter().enumerate() {
+            assert_eq!(row["capture_time_ns"], times[i], "{name} sample {i}");
+            assert_eq!(row["keyframe"], keyframes[i], "{name} sample {i}");
+            assert_eq!(row["sha256"], sha256_hex(&recorded[i]), "{name} sample {i}");
+        }
+        assert_eq!(v["decoded"]["frames"], 12, "{name}");
+    }
+}
+
 /// `eval REC --json` with the mock models: the exit code, stderr and the report.
 fn eval_report(rec: &Path, json: &Path) -> (Option<i32>, String, Value) {
     let out = bin()

@@ -88,7 +88,8 @@ def main():
             })
     rows.sort(key=lambda r: r["frame"])
 
-    ctx = av.CodecContext.create("h264", "r")
+    decoders = {"H264": "h264", "H265": "hevc", "AV1": "libdav1d", "VP9": "vp9"}
+    ctx = av.CodecContext.create(decoders.get(codec, "h264"), "r")
     decoded = []
     for r in rows:
         for f in ctx.decode(av.Packet(r.pop("_data"))):

@@ -24,7 +24,7 @@ pub use error::{Error, Result};
 pub use destination::{Destination, VIEWER_TIMEOUT};
 pub use robustness::RobustnessRecording;
 pub use sink::{RerunOptions, RerunSink, Split};
-pub use video::{VideoMode, VideoOutput};
+pub use video::{VideoMode, VideoOutput, Viewer};
 
 fn rerun_err(e: impl std::fmt::Display) -> Error {
     Error::Rerun(e.to_string())

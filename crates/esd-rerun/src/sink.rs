@@ -12,7 +12,7 @@ use crate::sdk::RecordingStream;
 use super::destination::{Destination, Stream};
 use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, GRASPER_RGB, KNIFE_RGB};
-use super::video::{REENCODED_REORDERING, SegmentVideo, VideoOutput};
+use super::video::{SegmentVideo, VideoOutput};
 use super::worst::WorstViews;
 use super::{blueprint, properties, rerun_err};
 use crate::error::{Error, Result};
@@ -375,8 +375,8 @@ impl RerunSink {
         let image = if views || self.current.video.wants_every_frame() {
             let Segment { stream, video, .. } = &mut self.current;
             let image = video.frame_image(&self.opts.video, r, &stream.rec, self.opts.log_scale)?;
-            if video.reencoded_reordering() {
-                self.video_note = Some(REENCODED_REORDERING);
+            if let Some(why) = video.reencoded() {
+                self.video_note = Some(why);
             }
             image
         } else {

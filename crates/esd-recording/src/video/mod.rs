@@ -95,6 +95,8 @@ pub fn is_h264(format: &str) -> bool {
     strum::Display,
     strum::IntoStaticStr,
     strum::VariantArray,
+    strum::EnumMessage,
+    strum::EnumProperty,
 )]
 #[strum(serialize_all = "lowercase")]
 pub enum DecoderChoice {
@@ -103,22 +105,20 @@ pub enum DecoderChoice {
     Auto,
     /// The embedded openh264 for H.264 (other formats still go to FFmpeg where built in).
     Openh264,
-    /// FFmpeg's libavcodec (a build with the `ffmpeg` feature).
+    /// FFmpeg's libavcodec for every format (a build with `--features ffmpeg`).
     Ffmpeg,
 }
 
 impl DecoderChoice {
-    /// The choice `name` names, refused in one line where this build cannot honour it.
-    pub fn parse(name: &str) -> Result<DecoderChoice, String> {
-        let choice: DecoderChoice = name
-            .parse()
-            .map_err(|_| format!("unknown decoder {name:?}: auto, openh264 or ffmpeg"))?;
-        if choice == DecoderChoice::Ffmpeg && !cfg!(feature = "ffmpeg") {
+    /// The choice, refused in one line where this build cannot honour it (`ffmpeg` without
+    /// FFmpeg).
+    pub fn available(self) -> Result<DecoderChoice, String> {
+        if self == DecoderChoice::Ffmpeg && !cfg!(feature = "ffmpeg") {
             return Err(format!(
                 "this build has no FFmpeg decoder (only openh264): {FFMPEG_BUILD_HINT}"
             ));
         }
-        Ok(choice)
+        Ok(self)
     }
 }
 

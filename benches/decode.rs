@@ -1,0 +1,164 @@
+//! Video decode CPU per frame (issue 27): the same 1920x1080 samples (H.264 and H.265 written by
+//! FFmpeg's libx264 / libx265 through PyAV, `tests/python/make_video.py`) decoded to RGB by the
+//! FFmpeg path (`--decoder ffmpeg`, Debian's libavcodec), the embedded openh264 (H.264) and PyAV's
+//! own decoder (FFmpeg 8 in its wheel, `benches/decode_pyav.py`), each on one thread, interleaved
+//! round by round in one run; printed as ms of CPU a frame and as ratios to PyAV.
+//!
+//! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`; the recordings are
+//! made once in `target/bench-data/`). Needs `.venv` (`bash tests/python/setup.sh`) for PyAV.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[path = "common/mod.rs"]
+mod common;
+
+use esd_recording::messages::{ImagePayload, Message};
+use esd_recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
+use esd_recording::video::{DecoderChoice, StreamDecoder};
+
+fn run(cmd: &mut Command) -> String {
+    let out = cmd.output().expect("runs");
+    assert!(
+        out.status.success(),
+        "{cmd:?}:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn python(root: &Path) -> PathBuf {
+    std::env::var("ESD_REPLAY_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| root.join(".venv/bin/python"))
+}
+
+/// `frames` frames at 1920x1080, 30 fps, as `codec` (a keyframe a second), made once.
+fn recording(root: &Path, codec: &str, frames: u32) -> PathBuf {
+    let dir = common::data_dir(root);
+    let src = dir.join(format!("decode_src_{frames}.mcap"));
+    if !src.exists() {
+        run(Command::new(common::binary())
+            .arg("synth")
+            .arg("-o")
+            .arg(&src)
+            .args(["--frames", &frames.to_string(), "--fps", "30"])
+            .args(["--size", "1920x1080", "--seed", "12"]));
+    }
+    let out = dir.join(format!("decode_{codec}_{frames}.mcap"));
+    if !out.exists() {
+        run(Command::new(python(root))
+            .arg(root.join("tests/python/make_video.py"))
+            .arg(&src)
+            .arg(&out)
+            .args(["--reference", "/dev/null", "--codec", codec, "--gop", "30"]));
+    }
+    out
+}
+
+/// The samples of the video channel: (log time, presentation time, format, bytes).
+fn samples(path: &Path) -> Vec<(u64, u64, String, Vec<u8>)> {
+    let file = McapFile::open(path).unwrap();
+    let mut registry = SchemaRegistry::default();
+    let mut out = Vec::new();
+    for raw in Source::new(&file, ReadOptions::default()) {
+        let Ok(decoder) = registry.decoder(&raw.channel) else {
+            continue;
+        };
+        if let Ok(Message::Image(img)) = decoder.decode(&raw.data)
+            && let ImagePayload::Video { format, data } = img.payload
+        {
+            out.push((raw.log_time_ns, img.stamp_ns, format, data));
+        }
+    }
+    out
+}
+
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec to fill.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// CPU seconds per frame of decoding every sample with `choice`, and the frames it gave.
+fn ours(samples: &[(u64, u64, String, Vec<u8>)], choice: DecoderChoice) -> (f64, usize) {
+    let started = thread_cpu_s();
+    let mut decoder = StreamDecoder::<()>::new(choice);
+    let mut frames = 0;
+    for (log, stamp, format, data) in samples {
+        frames += decoder
+            .push((), *log, *stamp, format, data)
+            .iter()
+            .filter(|o| o.picture.is_ok())
+            .count();
+    }
+    frames += decoder.drain().iter().filter(|o| o.picture.is_ok()).count();
+    ((thread_cpu_s() - started) / frames.max(1) as f64, frames)
+}
+
+fn pyav(root: &Path, rec: &Path) -> (f64, usize) {
+    let out = run(Command::new(python(root))
+        .arg(root.join("benches/decode_pyav.py"))
+        .arg(rec));
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let frames = v["frames"].as_u64().unwrap() as usize;
+    (v["cpu_s"].as_f64().unwrap() / frames.max(1) as f64, frames)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let args: Vec<String> = std::env::args().collect();
+    let flag = |name: &str, default: u32| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map_or(default, |v| v.parse().unwrap())
+    };
+    let (frames, rounds) = (flag("--frames", 90), flag("--rounds", 3));
+    println!(
+        "decode CPU per frame, 1920x1080, {frames} frames, {rounds} rounds interleaved (one thread each)"
+    );
+    for codec in ["h264", "h265"] {
+        let rec = recording(&root, codec, frames);
+        let samples = samples(&rec);
+        let mut runs: Vec<(&str, Vec<f64>)> = vec![("ffmpeg", vec![]), ("pyav", vec![])];
+        if codec == "h264" {
+            runs.insert(1, ("openh264", vec![]));
+        }
+        for _ in 0..rounds {
+            for (name, times) in runs.iter_mut() {
+                let (s, n) = match *name {
+                    "ffmpeg" => ours(&samples, DecoderChoice::Ffmpeg),
+                    "openh264" => ours(&samples, DecoderChoice::Openh264),
+                    _ => pyav(&root, &rec),
+                };
+                assert_eq!(n, samples.len(), "{codec} {name}: every sample a frame");
+                times.push(s * 1e3);
+            }
+        }
+        let bytes: usize = samples.iter().map(|s| s.3.len()).sum();
+        let pyav_ms = median(&mut runs.last_mut().unwrap().1.clone());
+        println!(
+            "{codec} ({:.0} KB a frame):",
+            bytes as f64 / samples.len() as f64 / 1e3
+        );
+        for (name, times) in &runs {
+            let all: Vec<String> = times.iter().map(|t| format!("{t:.2}")).collect();
+            let ms = median(&mut times.clone());
+            println!(
+                "  {name:<9} {ms:6.2} ms/frame (runs {})  {:.2}x PyAV",
+                all.join(", "),
+                ms / pyav_ms
+            );
+        }
+    }
+}
