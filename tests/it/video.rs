@@ -716,6 +716,49 @@ fn ffmpeg_h265_vp9_and_av1_pass_through_to_the_native_viewer() {
     }
 }
 
+/// Catches H.265 passed through to the web viewer (which Linux browsers cannot play), the
+/// switch unsaid, said per frame or unrecorded: `replay --serve-web` of an H.265 recording says
+/// once that it encodes the view again as H.264 for the web viewer, and the report keeps it.
+#[cfg(all(feature = "ffmpeg", feature = "web"))]
+#[test]
+fn ffmpeg_h265_is_encoded_again_as_h264_for_the_web_viewer_and_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 12);
+    let fx = Fixture::new(&src, "web265", &["--codec", "h265", "--gop", "6"]);
+    let report_path = dir.path().join("web265.json");
+    let server = common::serve_until(
+        bin()
+            .arg("replay")
+            .arg(&fx.path)
+            .args(["--backend", "mock", "--serve-web"])
+            .args(["--port", &common::free_port().to_string()])
+            .args(["--grpc-port", &common::free_port().to_string()])
+            .arg("--report")
+            .arg(&report_path),
+        "serving until Ctrl-C",
+    );
+    assert_eq!(
+        server
+            .stderr
+            .matches("note: the recorded H.265 is not played by the web viewer")
+            .count(),
+        1,
+        "{}",
+        server.stderr
+    );
+    let report: Value = serde_json::from_slice(&std::fs::read(&report_path).unwrap()).unwrap();
+    assert_eq!(report["frames_total"], 12);
+    assert!(
+        report["video_note"]
+            .as_str()
+            .unwrap()
+            .contains("encoded again as H.264"),
+        "{}",
+        report["video_note"]
+    );
+    drop(server);
+}
+
 /// `eval REC --json` with the mock models: the exit code, stderr and the report.
 fn eval_report(rec: &Path, json: &Path) -> (Option<i32>, String, Value) {
     let out = bin()
