@@ -586,6 +586,24 @@ fn ffmpeg_decodes_every_compressed_video_format_to_pyavs_pictures() {
     }
 }
 
+/// Catches 4K pictures cropped, strided or converted wrong, or given to the wrong sample: H.264
+/// with B-frames and H.265 at 3840x2160 decode to PyAV's pictures
+/// ([`assert_ffmpeg_decodes_to_pyavs_pictures`]).
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_decodes_h264_and_h265_at_3840x2160_to_pyavs_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 6);
+    for (name, args, decoder) in [FFMPEG_CODECS[0], FFMPEG_CODECS[4]] {
+        let mut all = vec!["--gop", "3", "--size", "3840x2160"];
+        all.extend(args);
+        let label = format!("{name} at 3840x2160");
+        let fx = Fixture::new(&src, &format!("{name}-4k"), &all);
+        let ran = assert_ffmpeg_decodes_to_pyavs_pictures(&fx, &label);
+        assert!(ran.starts_with(decoder), "{label}: {ran}");
+    }
+}
+
 /// Catches damage in an FFmpeg-decoded H.265 stream that panics, is shown concealed, or loses
 /// more than the frames up to the next keyframe: the damaged sample and the 6 after it are lost
 /// (one damaged, 6 after damage), the others are PyAV's pictures; `eval` exits 1 with the count.
