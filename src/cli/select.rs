@@ -1,11 +1,13 @@
 //! The selection options shared by every command that reads recordings.
 
+use clap::builder::TypedValueParser as _;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use strum::VariantArray as _;
 
 use esd_recording::assemble::{AssembleOptions, TimeBound};
 use esd_recording::profile::Role;
+use esd_recording::video::DecoderChoice;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct Selection {
@@ -25,6 +27,13 @@ pub struct Selection {
     /// camera_info, annotation, gt_confidence); repeat or separate with commas.
     #[arg(long, value_delimiter = ',', value_parser = parse_topic)]
     pub topics: Vec<(Role, String)>,
+    /// The video decoder (`--version` lists those this build has).
+    #[arg(
+        long,
+        default_value_t = DecoderChoice::Auto,
+        value_parser = super::choice::choice::<DecoderChoice>().try_map(DecoderChoice::available)
+    )]
+    pub decoder: DecoderChoice,
 }
 
 pub fn parse_topic(s: &str) -> Result<(Role, String), String> {
@@ -44,5 +53,6 @@ impl Selection {
             .with_topics(self.topics.iter().cloned().collect::<BTreeMap<_, _>>())
             .with_range(self.start, self.end)
             .with_every(self.every)
+            .with_decoder(self.decoder)
     }
 }
