@@ -8,7 +8,8 @@ use std::sync::OnceLock;
 use serde_json::Value;
 
 use crate::common::{
-    Server, bin, demo, free_port, python_script, rerun_program, run_ok, serve_until, synth,
+    Server, bin, demo, free_port, python_script, read_json, rerun_program, run_ok, serve_until,
+    synth,
 };
 
 /// `serve --catalog DIR` (and `extra`), read until it serves (its links made and written).
@@ -87,10 +88,6 @@ fn results() -> &'static Results {
             merged_md,
         }
     })
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
 /// Catches: properties the catalog cannot see or sort (the segment table showed only Rerun's

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
 
-use common::{bin, run_ok, synth};
+use common::{bin, read_json, run_ok, synth};
 use serde_json::Value;
 
 /// Three `eval --json` reports: `a` (12 frames at 2 fps), `b` (20 frames, another scene) and `a2` (the
@@ -43,10 +43,6 @@ fn reports() -> &'static Reports {
         let a2 = eval("a2", &["--fps", "2"]);
         Reports { dir, a, b, a2 }
     })
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
 /// `merge REPORTS --json OUT` (and any `extra`); the dataset and the process's output.

@@ -11,15 +11,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{bin, metrics_of, python, repo_root, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
+use common::{
+    bin, metrics_of, python, read_json, repo_root, rrd_contents, rrd_contents_on, rrd_rows, run_ok,
+};
 use serde_json::Value;
 
 fn demo() -> PathBuf {
     repo_root().join("recordings/demo.mcap")
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
 /// `check_rrd.py` on a recording and its report: its findings (the test fails on any failure).

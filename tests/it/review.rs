@@ -6,7 +6,7 @@ use crate::common;
 
 use std::path::{Path, PathBuf};
 
-use common::{bin, metrics_of, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
+use common::{bin, metrics_of, read_json, rrd_contents, rrd_contents_on, rrd_rows, run_ok};
 use esd_recording::codec::{Unsupported, encode};
 use esd_recording::messages::{ImageMsg, ImagePayload, Message};
 use esd_recording::profile::WireEncoding;
@@ -87,10 +87,6 @@ fn recording_with_dark_frames(dir: &Path, dark: &[u64]) -> PathBuf {
     w.finish().unwrap();
     assert_eq!(frame, FRAMES);
     out
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
 fn episodes_of(report: &Value, kind: &str) -> Vec<(u64, u64, u64)> {
