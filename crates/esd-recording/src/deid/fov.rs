@@ -319,14 +319,7 @@ fn largest_region(on: &[bool], w: u32, h: u32) -> Vec<bool> {
         let mut size = 0;
         while let Some(i) = queue.pop_front() {
             size += 1;
-            let (x, y) = (i % w, i / w);
-            let neighbours = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then(|| i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then(|| i + w),
-            ];
-            for j in neighbours.into_iter().flatten() {
+            for j in neighbours(i, w, h) {
                 if on[j] && label[j] == 0 {
                     label[j] = next;
                     queue.push_back(j);
@@ -338,6 +331,19 @@ fn largest_region(on: &[bool], w: u32, h: u32) -> Vec<bool> {
         }
     }
     label.iter().map(|l| best != 0 && *l == best).collect()
+}
+
+/// The 4-connected neighbours of pixel `i` of a `w` x `h` frame (row-major).
+fn neighbours(i: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (i % w, i / w);
+    [
+        (x > 0).then(|| i - 1),
+        (x + 1 < w).then(|| i + 1),
+        (y > 0).then(|| i - w),
+        (y + 1 < h).then(|| i + w),
+    ]
+    .into_iter()
+    .flatten()
 }
 
 /// `region` with its holes filled: every pixel not reachable from the frame's border through
@@ -355,14 +361,7 @@ fn filled(region: &[bool], w: u32, h: u32) -> Vec<bool> {
         outside[i] = true;
     }
     while let Some(i) = queue.pop_front() {
-        let (x, y) = (i % w, i / w);
-        let neighbours = [
-            (x > 0).then(|| i - 1),
-            (x + 1 < w).then(|| i + 1),
-            (y > 0).then(|| i - w),
-            (y + 1 < h).then(|| i + w),
-        ];
-        for j in neighbours.into_iter().flatten() {
+        for j in neighbours(i, w, h) {
             if !region[j] && !outside[j] {
                 outside[j] = true;
                 queue.push_back(j);
