@@ -12,7 +12,7 @@ use ff::ffi;
 use ffmpeg_next as ff;
 use image::RgbImage;
 
-use super::{Outcome, VideoError, VideoFormat, Waiting};
+use super::{Outcome, VideoError, VideoFormat, Waiting, lose_all};
 
 /// libavcodec's decoder for `format`, by name: the native ones, and dav1d for AV1 (FFmpeg 5.1's
 /// native `av1` decoder needs a hardware accelerator), libaom's after it.
@@ -336,15 +336,7 @@ impl<T> FfmpegStream<T> {
 
     /// Every waiting sample, lost for `why`.
     fn lose_waiting(&mut self, why: impl Fn() -> VideoError) -> Vec<Outcome<T>> {
-        self.waiting
-            .drain(..)
-            .zip(self.log_times_ns.drain(..))
-            .map(|(w, log_time_ns)| Outcome {
-                tag: w.tag,
-                log_time_ns,
-                picture: Err(why()),
-            })
-            .collect()
+        lose_all(&mut self.waiting, &mut self.log_times_ns, why)
     }
 
     /// The decoded picture as 8-bit RGB: planar 4:2:0, 4:2:2 and 4:4:4 of 8 bits and 4:2:0 and 4:2:2 of 10 bits by

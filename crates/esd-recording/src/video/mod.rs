@@ -16,6 +16,8 @@ mod openh264;
 pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
 pub use format::VideoFormat;
 
+use std::collections::VecDeque;
+
 use image::RgbImage;
 
 use crate::messages::{ImagePayload, Message};
@@ -290,6 +292,24 @@ struct Waiting<T> {
     /// picture shown out of coding order belongs to.
     stamp_ns: u64,
     tag: T,
+}
+
+/// Every waiting sample (with the log times, in order, that the next pictures take), lost for
+/// `why`: what both decoders do when damage or the end of a stream leaves samples without a picture.
+fn lose_all<T>(
+    waiting: &mut Vec<Waiting<T>>,
+    log_times_ns: &mut VecDeque<u64>,
+    why: impl Fn() -> VideoError,
+) -> Vec<Outcome<T>> {
+    waiting
+        .drain(..)
+        .zip(log_times_ns.drain(..))
+        .map(|(w, log_time_ns)| Outcome {
+            tag: w.tag,
+            log_time_ns,
+            picture: Err(why()),
+        })
+        .collect()
 }
 
 /// What became of one sample: its picture (or why it has none), at a log time.

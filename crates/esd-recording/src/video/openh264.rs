@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use image::RgbImage;
 use openh264::decoder::{DecodeOptions, DecoderConfig, Flush};
 
-use super::{Outcome, VideoError, Waiting, h264};
+use super::{Outcome, VideoError, Waiting, h264, lose_all};
 
 /// One stream's decoder state. Pictures come out in presentation order: a stream whose SPS
 /// allows reordering (B-frames) is decoded with openh264's reorder buffer, each picture given to
@@ -193,15 +193,7 @@ impl<T> OpenH264Stream<T> {
 
     /// Every waiting sample, lost for `why`.
     fn lose_waiting(&mut self, why: impl Fn() -> VideoError) -> Vec<Outcome<T>> {
-        self.waiting
-            .drain(..)
-            .zip(self.log_times_ns.drain(..))
-            .map(|(w, log_time_ns)| Outcome {
-                tag: w.tag,
-                log_time_ns,
-                picture: Err(why()),
-            })
-            .collect()
+        lose_all(&mut self.waiting, &mut self.log_times_ns, why)
     }
 }
 
