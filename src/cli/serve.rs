@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::UsageError;
 use esd_report::{Export, OutputOptions};
-use esd_rerun::catalog::CatalogServer;
+use esd_rerun::catalog::{CatalogServer, rrd_files};
 use esd_rerun::links::{self, CatalogWorst, EntryId};
 use esd_rerun::serve::{
     ServeOptions, WebViewer, check_rrd, file_bytes, host_page, page_url, parse_memory_limit,
@@ -157,12 +157,7 @@ fn worst_links(
     page: &str,
     per_metric: usize,
 ) -> anyhow::Result<CatalogWorst> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(folder)?
-        .filter_map(|e| Some(e.ok()?.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
-        .collect();
-    files.sort();
-    let recordings = files
+    let recordings = rrd_files(folder)?
         .iter()
         .map(|f| links::read_recording(f))
         .collect::<Result<Vec<_>, _>>()?;

@@ -43,6 +43,22 @@ fn missing(why: String) -> Error {
     ))
 }
 
+/// The `.rrd` files of a results folder, in name order (what the server serves as segments).
+pub fn rrd_files(folder: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(folder).map_err(|e| {
+        Error::invalid(format!(
+            "--catalog {}: not a folder ({e})",
+            folder.display()
+        ))
+    })?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| Some(e.ok()?.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
 impl CatalogServer {
     /// Starts the server on `bind_ip:port` with `folder`'s recordings as the dataset `dataset`,
     /// and waits until it listens (a busy port, a missing or other `rerun` is an error here).
@@ -58,17 +74,7 @@ impl CatalogServer {
         if folder.as_os_str().is_empty() {
             return Err(Error::invalid("--catalog is empty: name a results folder"));
         }
-        let entries = std::fs::read_dir(folder).map_err(|e| {
-            Error::invalid(format!(
-                "--catalog {}: not a folder ({e})",
-                folder.display()
-            ))
-        })?;
-        let recordings = entries
-            .filter_map(|e| e.ok())
-            .filter(|e| e.path().extension().is_some_and(|x| x == "rrd"))
-            .count();
-        if recordings == 0 {
+        if rrd_files(folder)?.is_empty() {
             return Err(Error::invalid(format!(
                 "--catalog {}: holds no .rrd recording (`replay -o` writes them)",
                 folder.display()
