@@ -315,18 +315,24 @@ fn b_frames_decode_in_presentation_order_to_ffmpegs_pictures() {
 #[test]
 fn a_damaged_b_frame_stream_loses_only_the_frames_up_to_the_next_keyframe() {
     let dir = tempfile::tempdir().unwrap();
-    let src = jpeg_recording(dir.path(), 30);
-    let fx = Fixture::new(
-        &src,
-        "bdamaged",
-        &["--gop", "10", "--bframes", "2", "--damage", "13"],
-    );
+    damage_costs_the_frames_to_the_next_keyframe(dir.path(), "bdamaged", &["--bframes", "2"]);
+}
+
+/// A 30-frame stream of GOPs of 10 (encoded with `args`) whose sample 13 is damaged: checks
+/// that the damaged sample and the 6 after it are lost as bad images and every other sample is
+/// a frame with FFmpeg's picture at its presentation time; the fixture.
+fn damage_costs_the_frames_to_the_next_keyframe(dir: &Path, name: &str, args: &[&str]) -> Fixture {
+    let src = jpeg_recording(dir, 30);
+    let mut all = vec!["--gop", "10", "--damage", "13"];
+    all.extend(args);
+    let fx = Fixture::new(&src, name, &all);
     assert!(fx.keyframes()[10] && fx.keyframes()[20]);
     let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
     assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
     let stamps = fx.sample_stamps();
     let kept = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
     assert_ffmpegs_pictures_in_presentation_order(&fx, &frames, kept, &format!("{problems:?}"));
+    fx
 }
 
 /// Catches a B-frame stream cut mid-GOP that is fed to the decoder before its first keyframe:
@@ -611,18 +617,11 @@ fn ffmpeg_decodes_h264_and_h265_at_3840x2160_to_pyavs_pictures() {
 #[test]
 fn ffmpeg_a_damaged_h265_sample_costs_the_frames_up_to_the_next_keyframe_only() {
     let dir = tempfile::tempdir().unwrap();
-    let src = jpeg_recording(dir.path(), 30);
-    let fx = Fixture::new(
-        &src,
+    let fx = damage_costs_the_frames_to_the_next_keyframe(
+        dir.path(),
         "h265damaged",
-        &["--codec", "h265", "--gop", "10", "--damage", "13"],
+        &["--codec", "h265"],
     );
-    assert!(fx.keyframes()[10] && fx.keyframes()[20]);
-    let (frames, problems) = frames_of(&fx.path, AssembleOptions::default());
-    assert_eq!(problems.count(ProblemKind::BadImage), 7, "{problems:?}");
-    let stamps = fx.sample_stamps();
-    let kept = stamps[..13].iter().chain(&stamps[20..]).copied().collect();
-    assert_ffmpegs_pictures_in_presentation_order(&fx, &frames, kept, &format!("{problems:?}"));
     let (code, stderr, report) = eval_report(&fx.path, &dir.path().join("h265damaged.json"));
     assert_eq!(code, Some(1), "{stderr}");
     assert_eq!(
