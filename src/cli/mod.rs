@@ -2,6 +2,7 @@
 
 mod choice;
 mod clip;
+mod deid_args;
 mod eval;
 mod exit;
 mod export;

@@ -22,6 +22,8 @@ pub struct Args {
     run: RunArgs,
     #[command(flatten)]
     review: ReviewArgs,
+    #[command(flatten)]
+    deid: super::deid_args::DeidArgs,
     /// The Rerun recording to write (default: beside the first recording, `REC.rrd`).
     #[arg(short, long, value_name = "OUT.rrd", conflicts_with_all = ["spawn", "connect", "serve_web"])]
     output: Option<PathBuf>,
@@ -93,7 +95,7 @@ fn default_output(first: &Path) -> PathBuf {
     first.with_extension("rrd")
 }
 
-pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+pub fn run(mut args: Args) -> anyhow::Result<ExitCode> {
     #[cfg(feature = "web")]
     let web = serve_web(&args)?;
     #[cfg(feature = "web")]
@@ -124,14 +126,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .into());
     }
+    // (before any work: the folder the de-identified copies go to is the output's)
+    let recorded = args.run.select.recordings.clone();
+    let deidentified = args.deid.replace_recordings(
+        &mut args.run.select,
+        match &destination {
+            Destination::File(path) => Some(path.parent().unwrap_or(Path::new("."))),
+            _ => None,
+        }
+        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }),
+    )?;
     let mut cfg = config(&args.run)?;
     args.review.apply(&mut cfg);
     cfg.realtime = args.realtime;
     cfg.frame.keep_inputs = args.log_inputs;
     cfg.frame.corrupt = args.corrupt.map(|(c, s)| (c, s, args.seed));
-    let stem = args.run.select.recordings[0]
-        .file_stem()
-        .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned());
+    let stem = match &deidentified {
+        Some(_) => "deidentified".to_owned(),
+        None => recorded[0]
+            .file_stem()
+            .map_or_else(|| "esd-replay".into(), |s| s.to_string_lossy().into_owned()),
+    };
     let recording_name = match args.corrupt {
         Some((c, s)) => format!("{stem} ({} {})", c.name(), s.get()),
         None => stem,
@@ -144,6 +159,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_split(args.split)
         .with_episode_gap_s(args.review.episode_gap)
         .with_compare(cfg.compare.is_some())
+        .with_dated(deidentified.is_none())
         .with_video(VideoOutput {
             mode: args.video,
             encode: args.encode.options(),
@@ -165,10 +181,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.log_inputs {
         rr = rr.with_log_inputs(prepared.trajectory_card.frames);
     }
-    let run_setup = setup(&prepared)?;
+    let mut run_setup = setup(&prepared)?;
+    if let Some(d) = &deidentified {
+        run_setup.recordings = d.names();
+    }
     // A file's id is the run's (a catalog's links outlive a re-run); a live viewer's stays the
     // SDK's random one, so that a run streamed again is not added to the last one.
-    let id = matches!(destination, Destination::File(_)).then(|| recording_id(&run_setup));
+    let id = matches!(destination, Destination::File(_))
+        .then(|| recording_id(&run_setup, &recorded));
     if let Some(id) = &id {
         rr = rr.with_recording_id(id.clone());
     }
@@ -185,6 +205,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Report::new(run_setup, &totals, frames, args.log_every, Some(logged)),
     );
     report.recording_id = id;
+    if let Some(d) = &deidentified {
+        let rrd = match &destination {
+            Destination::File(path) => Some(path.as_path()),
+            _ => None,
+        };
+        let record = d.write_record(rrd)?;
+        report.deidentified = Some(d.note(record.as_deref()));
+    }
     if let Some(note) = sink.video_note() {
         eprintln!("note: {note}");
         report.video_note = Some(note.to_owned());

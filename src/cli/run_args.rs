@@ -240,12 +240,13 @@ pub fn setup(prepared: &Prepared) -> anyhow::Result<RunSetup> {
 /// recordings' and models' SHA-256 and of the command line without its output options (`-o`,
 /// `--json`/`--report`, `--csv`, `--markdown`), the options that change how fast it runs, not
 /// what it writes (`--workers`, `--intra-threads`, `--ort-lib`: the same run on another machine
-/// or with another worker count writes the same frames), and the paths of the recordings and the
-/// models (`--models`, `--trajectory-model`, `--confidence-model`), whose contents count instead
-/// (a relative or an absolute path, a copy elsewhere: the same procedure). So the same replay run
+/// or with another worker count writes the same frames), and the paths of the recordings as given
+/// (`recordings`) and of the models (`--models`, `--trajectory-model`, `--confidence-model`) and
+/// the `--mask`, whose contents count instead (a relative or an absolute path, a copy elsewhere:
+/// the same procedure; a de-identified replay's recordings are the copies it replays, `setup`'s). So the same replay run
 /// again writes the same id and a catalog's link to it stays good.
-pub fn recording_id(setup: &RunSetup) -> String {
-    const NOT_IDENTITY: [&str; 12] = [
+pub fn recording_id(setup: &RunSetup, recordings: &[PathBuf]) -> String {
+    const NOT_IDENTITY: [&str; 13] = [
         "-o",
         "--output",
         "--json",
@@ -258,12 +259,12 @@ pub fn recording_id(setup: &RunSetup) -> String {
         "--models",
         "--trajectory-model",
         "--confidence-model",
+        "--mask",
     ];
     let canonical = |p: &str| std::fs::canonicalize(p).ok();
-    let recordings: Vec<_> = setup
-        .recordings
+    let recordings: Vec<_> = recordings
         .iter()
-        .filter_map(|r| canonical(r))
+        .filter_map(|r| std::fs::canonicalize(r).ok())
         .collect();
     let mut args = Vec::new();
     let mut skip_value = false;

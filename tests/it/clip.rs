@@ -278,7 +278,7 @@ fn private_records(path: &Path) -> Value {
 /// copies (the private topic, its schema's name, the metadata records' names and values, the
 /// attachment, the notes' text, the image channel's device serial, the payloads' frame id, the
 /// annotations' clip id), and the header's library (which no clip copies).
-fn private_strings() -> (Vec<String>, Vec<String>) {
+pub(crate) fn private_strings() -> (Vec<String>, Vec<String>) {
     let v: Value =
         serde_json::from_str(&python_script("private_records.py", &["private".as_ref()])).unwrap();
     let list = |k: &str| -> Vec<String> {

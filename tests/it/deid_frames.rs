@@ -12,7 +12,7 @@ use crate::common;
 use std::path::Path;
 
 use common::{bin, demo, metrics_of, python_script, run_ok};
-use esd_recording::deid::fov::{FieldOfView, FovMask};
+use esd_recording::deid::{self, fov::{FieldOfView, FovMask}};
 use serde_json::Value;
 
 /// Pixels outside the drawn edge that belong to the edge itself (its anti-aliased pixel, and the
@@ -441,5 +441,117 @@ fn a_mask_of_another_size_or_without_deidentify_is_refused() {
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert_eq!(run.status.code(), Some(2), "{extra:?}: {stderr}");
         assert!(stderr.contains("--deidentify"), "{stderr}");
+    }
+}
+
+/// Every time and string of a replay's `.rrd`, read with the official rerun-sdk
+/// (`rrd_deid_check.py`).
+fn rrd_times_and_strings(rrd: &Path) -> Value {
+    serde_json::from_str(&python_script("rrd_deid_check.py", &[rrd.as_os_str()])).unwrap()
+}
+
+fn replay(rec: &Path, rrd: &Path, json: &Path, extra: &[&str]) -> String {
+    let out = run_ok(
+        bin()
+            .arg("replay")
+            .arg(rec)
+            .args(["--backend", "tract", "--workers", "2", "-o"])
+            .arg(rrd)
+            .arg("--json")
+            .arg(json)
+            .args(extra),
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Bugs caught (`replay --deidentify`, issue #29): a replay's `.rrd` that keeps a date (the
+/// `capture_time` timeline at the recorded log times, the recording's start time), the recorded
+/// file's name (which names the patient and the day: the recording's name, the `recordings`
+/// property, the summary), a private string of the recording (its metadata, frame ids, the notes
+/// channel, a device serial, the recorder's name) or the burned-in text outside the field of view
+/// (JPEG images logged as recorded, H.264 samples passed through); a replay that is not of the
+/// de-identified recording (its per-frame metrics differ from `eval` of `clip --deidentify` of
+/// the whole recording); no `OUT.deid.json`. The same checks on the replay without
+/// `--deidentify` find the dates, the name and the text (so they can fail).
+#[test]
+fn replay_deidentify_leaves_no_date_name_private_string_or_burned_in_text() {
+    let dir = tempfile::tempdir().unwrap();
+    let (copied, header) = crate::clip::private_strings();
+    for video in ["jpeg", "h264"] {
+        let synth = dir.path().join(format!("synth-{video}.mcap"));
+        let summary = synth_monitor(&synth, "circle", video, &["--encoding", "ros2"]);
+        let fov_json = dir.path().join(format!("{video}-fov.json"));
+        std::fs::write(&fov_json, summary["field_of_view"].to_string()).unwrap();
+        // (an archive's name for it: the patient and the day)
+        let stem = format!("Doe-Jane_2025-12-06_{video}");
+        let rec = dir.path().join(format!("{stem}.mcap"));
+        python_script(
+            "private_records.py",
+            &["add".as_ref(), synth.as_os_str(), rec.as_os_str()],
+        );
+        let path = |suffix: &str| dir.path().join(format!("{video}-{suffix}"));
+        replay(&rec, &path("plain.rrd"), &path("plain.json"), &[]);
+        let printed = replay(&rec, &path("deid.rrd"), &path("deid.json"), &["--deidentify"]);
+        assert!(printed.contains("field of view: found from"), "{printed}");
+
+        let (plain, deid) = (
+            rrd_times_and_strings(&path("plain.rrd")),
+            rrd_times_and_strings(&path("deid.rrd")),
+        );
+        // without --deidentify: the recorded dates, the run's start time, the file's name
+        let capture = &plain["times"]["capture_time"];
+        let (first_ns, last_ns) = (capture[0].as_u64().unwrap(), capture[1].as_u64().unwrap());
+        assert!(first_ns > 1_700_000_000_000_000_000, "{video}: {plain}");
+        assert!(
+            plain["times"].get("RecordingInfo:start_time").is_some(),
+            "{video}: {}",
+            plain["times"]
+        );
+        let has = |v: &Value, needle: &str| {
+            v["strings"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|s| s.as_str().unwrap().contains(needle))
+        };
+        assert!(has(&plain, &stem), "{video}: the name in {plain}");
+        // with it: every time within the epoch plus the recording's length, no start time
+        let window = deid::EPOCH_NS..=deid::EPOCH_NS + (last_ns - first_ns);
+        let times = deid["times"].as_object().unwrap();
+        assert!(times.contains_key("capture_time"), "{video}: {times:?}");
+        for (column, range) in times {
+            let (lo, hi) = (range[0].as_u64().unwrap(), range[1].as_u64().unwrap());
+            assert!(
+                window.contains(&lo) && window.contains(&hi),
+                "{video}: {column} spans {lo}..={hi} ns, not within {window:?}"
+            );
+        }
+        for needle in ["Doe", "Jane", "2025", "2026", &stem]
+            .into_iter()
+            .chain(copied.iter().map(String::as_str))
+            .chain(header.iter().map(String::as_str))
+        {
+            assert!(!has(&deid, needle), "{video}: {needle:?} in the de-identified .rrd");
+        }
+        // the frames the viewer shows: black outside the field of view
+        let (plain_px, deid_px) = (
+            fov_check(&path("plain.rrd"), &fov_json),
+            fov_check(&path("deid.rrd"), &fov_json),
+        );
+        assert_black_outside(video, &plain_px, &deid_px, video == "h264");
+        // the record beside the .rrd, and the report
+        let record: Value =
+            serde_json::from_slice(&std::fs::read(path("deid.deid.json")).unwrap()).unwrap();
+        assert_eq!(record["recordings"][0]["mask"]["source"], "found", "{record}");
+        assert_eq!(record["recordings"][0]["times_shifted"], true, "{record}");
+        let report: Value = serde_json::from_slice(&std::fs::read(path("deid.json")).unwrap()).unwrap();
+        assert_eq!(report["recordings"], serde_json::json!(["deidentified.mcap"]));
+        assert!(report["deidentified"].is_string(), "{}", report["deidentified"]);
+        // the replay of the de-identified recording: the metrics of `eval` of its clip
+        let clip_path = path("clip.mcap");
+        clip(&rec, &clip_path, "0", "1000", &["--deidentify".as_ref()]);
+        let of_clip = eval(&clip_path, &path("clip.json"));
+        assert!(of_clip.iter().filter(|m| m[3].is_object()).count() >= 10, "{video}");
+        assert_eq!(metrics_of(&report), of_clip, "{video}");
     }
 }

@@ -1,7 +1,9 @@
 """The frames of an MCAP file outside and inside a field of view, decoded with PIL (JPEG, PNG) and
-PyAV (H.264), read with the official mcap readers and decoders.
+PyAV (H.264), read with the official mcap readers and decoders; or those of an .rrd's endoscope
+view (`endoscope/image`: its EncodedImage rows or VideoStream samples on the `frame` timeline),
+read with the official rerun-sdk.
 
-    python tests/python/fov_check.py F.mcap FOV.json EDGE_PX BAND_PX
+    python tests/python/fov_check.py F.mcap|F.rrd FOV.json EDGE_PX BAND_PX
 
 FOV.json: the field of view as `synth --json` gives it (`field_of_view`: a circle `cx_px`,
 `cy_px`, `radius_px` or a rounded rectangle `left_px`, `top_px`, `right_px`, `bottom_px`,
@@ -55,12 +57,10 @@ def payload_of(schema, message):
     return message.format, bytes(message.data)
 
 
-def main():
-    path, fov_path = sys.argv[1], sys.argv[2]
-    edge, band = float(sys.argv[3]), float(sys.argv[4])
-    fov = json.load(open(fov_path))
-    fov = fov.get("field_of_view", fov)
-    frames, log_times = [], {}
+def mcap_frames(path, log_times):
+    """(log time s, is video, format, bytes) of the image and video messages of an MCAP file, in
+    file order; every message's log time is added to `log_times` (topic -> [s]) too."""
+    frames = []
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[ProtobufDecoderFactory(), Ros2DecoderFactory()])
         for schema, channel, message in reader.iter_messages():
@@ -80,6 +80,45 @@ def main():
                 )(message.data)
             fmt, data = payload_of(schema.name, decoded)
             frames.append((message.log_time / 1e9, "Video" in schema.name, fmt, data))
+    return frames
+
+
+def rrd_frames(path):
+    """(time s, is video, format, bytes) of the endoscope view's rows of an .rrd on the `frame`
+    timeline (the `worst` timeline's copies have no frame), in frame order; `capture_time` as the
+    time."""
+    import pyarrow as pa
+    from rerun.experimental import RrdReader
+
+    rows = []
+    for c in RrdReader(path).stream():
+        if c.entity_path.lstrip("/") != "endoscope/image" or c.is_static:
+            continue
+        batch = c.to_record_batch()
+        names = batch.schema.names
+        if "frame" not in names:
+            continue
+        blob_column = next((n for n in ("EncodedImage:blob", "VideoStream:sample") if n in names), None)
+        if blob_column is None:
+            continue
+        times = batch.column("capture_time").cast(pa.int64()).to_pylist()
+        for frame, t, cell in zip(batch.column("frame").to_pylist(), times, batch.column(blob_column)):
+            values = cell.values
+            if frame is None or values is None or len(values) == 0:
+                continue
+            data = values[0].values.to_numpy(zero_copy_only=False).tobytes()
+            rows.append((frame, t / 1e9, blob_column.startswith("VideoStream"), "", data))
+    rows.sort(key=lambda r: r[0])
+    return [r[1:] for r in rows]
+
+
+def main():
+    path, fov_path = sys.argv[1], sys.argv[2]
+    edge, band = float(sys.argv[3]), float(sys.argv[4])
+    fov = json.load(open(fov_path))
+    fov = fov.get("field_of_view", fov)
+    log_times = {}
+    frames = rrd_frames(path) if path.endswith(".rrd") else mcap_frames(path, log_times)
     pictures, quantization = [], None
     codec = None
     for t, video, fmt, data in frames:

@@ -48,6 +48,11 @@ pub struct ClipOptions {
     /// `--blank`: ranges of seconds from the clip's start (inclusive) whose frames `deidentify`
     /// replaces by black ones, their joint states and tip poses left out.
     pub blank_s: Vec<(f64, f64)>,
+    /// With `deidentify`: the recorded log time that becomes [`crate::deid::EPOCH_NS`] (and that
+    /// `--blank` counts from), when not the clip's own start — the earliest start of recordings
+    /// de-identified to be replayed together, so that they keep their alignment. Clamped to the
+    /// clip's start.
+    pub time_origin_ns: Option<u64>,
 }
 
 impl ClipOptions {
@@ -60,6 +65,7 @@ impl ClipOptions {
             deidentify: false,
             mask: None,
             blank_s: Vec::new(),
+            time_origin_ns: None,
         }
     }
     pub fn with_context_s(mut self, context_s: f64) -> Self {
@@ -80,6 +86,10 @@ impl ClipOptions {
     }
     pub fn with_blank_s(mut self, ranges: Vec<(f64, f64)>) -> Self {
         self.blank_s = ranges;
+        self
+    }
+    pub fn with_time_origin_ns(mut self, origin_ns: Option<u64>) -> Self {
+        self.time_origin_ns = origin_ns;
         self
     }
 }
@@ -268,7 +278,9 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
             .map(|(a, b)| ((a * 1e9).round() as u64, (b * 1e9).round() as u64))
             .collect();
         Some(Deidentifier::new(
-            clip_start_ns,
+            options
+                .time_origin_ns
+                .map_or(clip_start_ns, |o| o.min(clip_start_ns)),
             input,
             Frames::new(mask, blank_ns, found.video),
         ))
@@ -391,6 +403,45 @@ pub fn write_clip(input: &Path, output: &Path, options: &ClipOptions) -> Result<
     let sink = writer.finish()?;
     atomic.commit(sink)?;
     Ok(summary)
+}
+
+/// `replay --deidentify`: each of `inputs` de-identified whole (every message from its first to
+/// its last, as `clip --deidentify` writes a window) to `outputs`, every time shifted by the one
+/// offset that puts the earliest of their first log times at [`crate::deid::EPOCH_NS`], so
+/// recordings of one procedure replayed together keep their alignment (`--start` and `--blank`
+/// then count seconds from that earliest start, as the replay of the recorded files does).
+pub fn write_deidentified(
+    inputs: &[PathBuf],
+    outputs: &[PathBuf],
+    options: &ClipOptions,
+) -> Result<Vec<ClipSummary>> {
+    debug_assert_eq!(inputs.len(), outputs.len());
+    let mut firsts_ns = Vec::with_capacity(inputs.len());
+    for input in inputs {
+        let file = McapFile::open(input)?;
+        let (_, span) = survey(&file);
+        let (first_ns, _) = span.ok_or_else(|| {
+            Error::invalid(format!("{}: holds no message to replay", input.display()))
+        })?;
+        firsts_ns.push(first_ns);
+    }
+    let origin_ns = firsts_ns.iter().copied().min();
+    inputs
+        .iter()
+        .zip(outputs)
+        .zip(&firsts_ns)
+        .map(|((input, output), first_ns)| {
+            let whole = ClipOptions {
+                start: TimeBound::AbsoluteNs(*first_ns),
+                end: TimeBound::AbsoluteNs(u64::MAX),
+                context_s: 0.0,
+                deidentify: true,
+                time_origin_ns: origin_ns,
+                ..options.clone()
+            };
+            write_clip(input, output, &whole)
+        })
+        .collect()
 }
 
 /// Counts the metadata and attachment records of `file` and copies them to `out` if given (a

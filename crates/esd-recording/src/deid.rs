@@ -38,8 +38,9 @@ const CLIP_ID_PREFIX: &str = "clip-";
 
 /// De-identifies the messages of one clip, in the order they are written.
 pub(crate) struct Deidentifier {
-    /// The recorded log time the clip starts at (written as [`EPOCH_NS`]).
-    clip_start_ns: u64,
+    /// The recorded log time written as [`EPOCH_NS`]: the clip's start, or the earliest start of
+    /// recordings de-identified together (`ClipOptions::time_origin_ns`).
+    origin_ns: u64,
     registry: SchemaRegistry,
     /// Recorded clip id → its replacement.
     clip_ids: HashMap<String, String>,
@@ -55,9 +56,9 @@ pub(crate) struct Deidentifier {
 }
 
 impl Deidentifier {
-    pub(crate) fn new(clip_start_ns: u64, file: &Path, frames: Frames) -> Self {
+    pub(crate) fn new(origin_ns: u64, file: &Path, frames: Frames) -> Self {
         Deidentifier {
-            clip_start_ns,
+            origin_ns,
             registry: SchemaRegistry::default(),
             clip_ids: HashMap::new(),
             undecodable: 0,
@@ -72,7 +73,7 @@ impl Deidentifier {
     /// nanosecond); a time before the clip's start (a message carried to it, a payload stamped
     /// before it was logged) becomes the start.
     pub(crate) fn time_ns(&self, recorded_ns: u64) -> u64 {
-        EPOCH_NS.saturating_add(recorded_ns.saturating_sub(self.clip_start_ns))
+        EPOCH_NS.saturating_add(recorded_ns.saturating_sub(self.origin_ns))
     }
 
     /// How `channel` is declared in the clip: the profile's schema for its form, the metadata
@@ -117,7 +118,7 @@ impl Deidentifier {
             }
         };
         // (from the clip's start: what --blank and the record's times count in)
-        let t_ns = log_time_ns.saturating_sub(self.clip_start_ns);
+        let t_ns = log_time_ns.saturating_sub(self.origin_ns);
         if matches!(message, Message::JointState(_) | Message::TipPose(_))
             && self.frames.blanked(t_ns)
         {
@@ -144,7 +145,7 @@ impl Deidentifier {
         for (t_ns, frame) in frames {
             match frame {
                 Ok(img) => out.push((EPOCH_NS + t_ns, encode(channel, &Message::Image(img))?)),
-                Err(why) => self.left_out(channel, self.clip_start_ns + t_ns, file_offset, &why),
+                Err(why) => self.left_out(channel, self.origin_ns + t_ns, file_offset, &why),
             }
         }
         Ok(out)

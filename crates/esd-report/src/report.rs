@@ -154,6 +154,10 @@ pub struct Report {
     /// (B-frames: encoded again).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub video_note: Option<String>,
+    /// `replay --deidentify`: what the recordings replayed were made of (de-identified whole
+    /// first; docs/design.md#de-identified-clips).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deidentified: Option<String>,
     /// The decoder that decoded the recorded video (`openh264`, `ffmpeg hevc (libavcodec
     /// 59.37.100)`); none for image recordings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -214,6 +218,7 @@ impl Report {
             logged_frames,
             log_every,
             video_note: None,
+            deidentified: None,
             video_decoder: totals.video_decoder.clone(),
             elapsed_s: totals.elapsed.as_secs_f64(),
             frames_per_s: totals.frames_per_s(),
@@ -682,6 +687,9 @@ pub fn markdown_summary(report: &Report) -> String {
     ]);
     if let Some(note) = &report.video_note {
         setup.push(["video", note.as_str()]);
+    }
+    if let Some(note) = &report.deidentified {
+        setup.push(["de-identified", note.as_str()]);
     }
     let _ = writeln!(md, "{}\n", setup.markdown());
     let _ = writeln!(

@@ -40,7 +40,9 @@ impl Layout {
             .store_info()
             .map_or_else(|| "esd-replay".into(), |i| i.application_id().clone());
         // The blueprint's own messages, as the SDK writes them, caught in memory.
+        // (no recording info of its own: its start time would be a date in the blueprint)
         let (scratch, storage) = RecordingStreamBuilder::new(app.clone())
+            .send_properties(false)
             .memory()
             .map_err(rerun_err)?;
         let activation = BlueprintActivation {
@@ -84,6 +86,7 @@ impl Layout {
         use crate::sdk::datatypes::{Range1D, Range2D};
         let (props, storage) = RecordingStreamBuilder::new(app)
             .blueprint()
+            .send_properties(false)
             .memory()
             .map_err(rerun_err)?;
         props.set_time_sequence("blueprint", 0);

@@ -49,17 +49,19 @@ pub(super) struct Stream {
 }
 
 impl Stream {
-    /// Opens the stream; its `layout` is sent now, or, when it frames views to the frame, at
+    /// Opens the stream named `name`, with the time it was written when `dated`; its `layout` is
+    /// sent now, or, when it frames views to the frame, at
     /// the first [`Stream::frame_size`] (or at the end, unframed, if no frame came).
     pub fn open(
         application_id: &'static str,
         name: &str,
         recording_id: Option<String>,
+        dated: bool,
         layout: Layout,
         destination: &Destination,
     ) -> Result<Stream> {
-        let mut builder =
-            RecordingStreamBuilder::new(application_id).recording_name(name.to_owned());
+        // (the recording's info is sent below: the SDK sends none for a stream given an id)
+        let mut builder = RecordingStreamBuilder::new(application_id).send_properties(false);
         if let Some(id) = recording_id {
             builder = builder.recording_id(id);
         }
@@ -81,6 +83,13 @@ impl Stream {
                 )
             }
         };
+        // Its name, and when it was written (not the procedure's time) unless `dated` is false: a
+        // de-identified replay holds no date.
+        rec.send_recording_name(name).map_err(rerun_err)?;
+        if dated {
+            rec.send_recording_start_time(crate::sdk::components::Timestamp::now())
+                .map_err(rerun_err)?;
+        }
         let viewer = match destination {
             Destination::Connect(url) => Some(url.clone()),
             _ => None,

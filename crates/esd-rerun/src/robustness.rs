@@ -33,6 +33,7 @@ impl RobustnessRecording {
             "esd-replay",
             "robustness",
             None,
+            true,
             blueprint::robustness(corruptions, severities),
             &Destination::File(path.to_path_buf()),
         )?;

@@ -75,6 +75,8 @@ pub struct RerunOptions {
     pub compare: bool,
     /// How the endoscope view is logged (video stream or images).
     pub video: VideoOutput,
+    /// Whether the recording says when it was written (its start time): not when de-identified.
+    pub dated: bool,
 }
 
 impl RerunOptions {
@@ -92,7 +94,14 @@ impl RerunOptions {
             episode_gap_s: DEFAULT_EPISODE_GAP_S,
             compare: false,
             video: VideoOutput::default(),
+            dated: true,
         }
+    }
+
+    /// A recording with no date: no start time (`replay --deidentify`).
+    pub fn with_dated(mut self, dated: bool) -> Self {
+        self.dated = dated;
+        self
     }
 
     pub fn with_compare(mut self, compare: bool) -> Self {
@@ -161,6 +170,7 @@ impl RerunOptions {
             self.application_id,
             name,
             id,
+            self.dated,
             blueprint::replay(self.log_inputs, self.compare),
             destination,
         )?;
