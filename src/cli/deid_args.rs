@@ -215,7 +215,7 @@ pub fn print_record(record: &DeidRecord, dropped_channels: &[String], path: Opti
 }
 
 /// `START-END`, seconds (a `--blank` range).
-fn parse_range_s(s: &str) -> Result<(f64, f64), String> {
+pub(super) fn parse_range_s(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s
         .split_once('-')
         .ok_or_else(|| format!("{s:?}: a range is START-END, in seconds"))?;

@@ -134,7 +134,13 @@ pub fn run(mut args: Args) -> anyhow::Result<ExitCode> {
             Destination::File(path) => Some(path.parent().unwrap_or(Path::new("."))),
             _ => None,
         }
-        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p }),
+        .map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        }),
     )?;
     let mut cfg = config(&args.run)?;
     args.review.apply(&mut cfg);
@@ -187,8 +193,8 @@ pub fn run(mut args: Args) -> anyhow::Result<ExitCode> {
     }
     // A file's id is the run's (a catalog's links outlive a re-run); a live viewer's stays the
     // SDK's random one, so that a run streamed again is not added to the last one.
-    let id = matches!(destination, Destination::File(_))
-        .then(|| recording_id(&run_setup, &recorded));
+    let id =
+        matches!(destination, Destination::File(_)).then(|| recording_id(&run_setup, &recorded));
     if let Some(id) = &id {
         rr = rr.with_recording_id(id.clone());
     }

@@ -50,7 +50,7 @@ pub struct Args {
     monitor: Option<MonitorArg>,
     /// Frames from outside the body (a grey room with skin-coloured blobs instead of tissue):
     /// START-END ranges of seconds from the recording's start, e.g. 0-1,7.5-8.
-    #[arg(long, value_name = "S-E[,S-E...]", value_delimiter = ',', value_parser = super::clip::parse_range_s)]
+    #[arg(long, value_name = "S-E[,S-E...]", value_delimiter = ',', value_parser = super::deid_args::parse_range_s)]
     out_of_body: Vec<(f64, f64)>,
     /// Print the summary as JSON.
     #[arg(long)]

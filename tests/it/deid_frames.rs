@@ -12,7 +12,10 @@ use crate::common;
 use std::path::Path;
 
 use common::{bin, demo, metrics_of, python_script, run_ok};
-use esd_recording::deid::{self, fov::{FieldOfView, FovMask}};
+use esd_recording::deid::{
+    self,
+    fov::{FieldOfView, FovMask},
+};
 use serde_json::Value;
 
 /// Pixels outside the drawn edge that belong to the edge itself (its anti-aliased pixel, and the
@@ -491,7 +494,12 @@ fn replay_deidentify_leaves_no_date_name_private_string_or_burned_in_text() {
         );
         let path = |suffix: &str| dir.path().join(format!("{video}-{suffix}"));
         replay(&rec, &path("plain.rrd"), &path("plain.json"), &[]);
-        let printed = replay(&rec, &path("deid.rrd"), &path("deid.json"), &["--deidentify"]);
+        let printed = replay(
+            &rec,
+            &path("deid.rrd"),
+            &path("deid.json"),
+            &["--deidentify"],
+        );
         assert!(printed.contains("field of view: found from"), "{printed}");
 
         let (plain, deid) = (
@@ -531,7 +539,10 @@ fn replay_deidentify_leaves_no_date_name_private_string_or_burned_in_text() {
             .chain(copied.iter().map(String::as_str))
             .chain(header.iter().map(String::as_str))
         {
-            assert!(!has(&deid, needle), "{video}: {needle:?} in the de-identified .rrd");
+            assert!(
+                !has(&deid, needle),
+                "{video}: {needle:?} in the de-identified .rrd"
+            );
         }
         // the frames the viewer shows: black outside the field of view
         let (plain_px, deid_px) = (
@@ -542,16 +553,30 @@ fn replay_deidentify_leaves_no_date_name_private_string_or_burned_in_text() {
         // the record beside the .rrd, and the report
         let record: Value =
             serde_json::from_slice(&std::fs::read(path("deid.deid.json")).unwrap()).unwrap();
-        assert_eq!(record["recordings"][0]["mask"]["source"], "found", "{record}");
+        assert_eq!(
+            record["recordings"][0]["mask"]["source"], "found",
+            "{record}"
+        );
         assert_eq!(record["recordings"][0]["times_shifted"], true, "{record}");
-        let report: Value = serde_json::from_slice(&std::fs::read(path("deid.json")).unwrap()).unwrap();
-        assert_eq!(report["recordings"], serde_json::json!(["deidentified.mcap"]));
-        assert!(report["deidentified"].is_string(), "{}", report["deidentified"]);
+        let report: Value =
+            serde_json::from_slice(&std::fs::read(path("deid.json")).unwrap()).unwrap();
+        assert_eq!(
+            report["recordings"],
+            serde_json::json!(["deidentified.mcap"])
+        );
+        assert!(
+            report["deidentified"].is_string(),
+            "{}",
+            report["deidentified"]
+        );
         // the replay of the de-identified recording: the metrics of `eval` of its clip
         let clip_path = path("clip.mcap");
         clip(&rec, &clip_path, "0", "1000", &["--deidentify".as_ref()]);
         let of_clip = eval(&clip_path, &path("clip.json"));
-        assert!(of_clip.iter().filter(|m| m[3].is_object()).count() >= 10, "{video}");
+        assert!(
+            of_clip.iter().filter(|m| m[3].is_object()).count() >= 10,
+            "{video}"
+        );
         assert_eq!(metrics_of(&report), of_clip, "{video}");
     }
 }

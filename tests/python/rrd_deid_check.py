@@ -7,8 +7,9 @@ Reads every chunk of every store of OUT (the recording's and the blueprint's) an
 
     {"stores": n, "chunks": n,
      "times": {column: [min_ns, max_ns, count]},  # every timestamp: the index columns of
-                                                  # timestamp type (`capture_time`) and every
-                                                  # component of one (`RecordingInfo:start_time`)
+                                                  # timestamp type (`capture_time`, the SDK's
+                                                  # `log_time`) and every `Timestamp` component
+                                                  # (`RecordingInfo:start_time`)
      "strings": [every distinct string: of every string column at any depth of lists and
                  structs, the entity paths, the stores' ids]}
 
@@ -38,15 +39,18 @@ def strings_of(array, out):
             strings_of(array.field(i), out)
 
 
-def timestamps_of(array):
-    """The timestamp values (ns) of an Arrow array, at any depth of lists and structs."""
+def timestamps_of(array, component_type=b""):
+    """The timestamp values (ns) of an Arrow array, at any depth of lists and structs: those of
+    timestamp type and those of Rerun's `Timestamp` component (int64 ns since the epoch)."""
     t = array.type
+    if component_type == b"rerun.components.Timestamp" and pa.types.is_integer(t):
+        return [v for v in array.to_pylist() if v is not None]
     if pa.types.is_timestamp(t):
         return [v for v in array.cast(pa.timestamp("ns")).cast(pa.int64()).to_pylist() if v is not None]
     if pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
-        return timestamps_of(array.flatten())
+        return timestamps_of(array.flatten(), component_type)
     if pa.types.is_struct(t):
-        return [v for i in range(t.num_fields) for v in timestamps_of(array.field(i))]
+        return [v for i in range(t.num_fields) for v in timestamps_of(array.field(i), component_type)]
     return []
 
 
@@ -67,9 +71,10 @@ def main():
             chunks += 1
             strings.add(c.entity_path)
             batch = c.to_record_batch()
-            for name, column in zip(batch.schema.names, batch.columns):
+            for field, column in zip(batch.schema, batch.columns):
+                name = field.name
                 strings_of(column, strings)
-                values = timestamps_of(column)
+                values = timestamps_of(column, (field.metadata or {}).get(b"rerun:component_type", b""))
                 if values:
                     lo, hi, n = times.get(name, [min(values), max(values), 0])
                     times[name] = [min(lo, min(values)), max(hi, max(values)), n + len(values)]

@@ -34,8 +34,14 @@ impl Layout {
     }
 
     /// Sends the layout to `rec` (active and the application's default), its image views
-    /// showing `[0, width] x [0, height]` when `frame_px` is given.
-    pub fn send(&self, rec: &RecordingStream, frame_px: Option<[u32; 2]>) -> Result<()> {
+    /// showing `[0, width] x [0, height]` when `frame_px` is given; with no date when not `dated`
+    /// (the SDK's blueprint stream puts the time it was made on every row, as `log_time`).
+    pub fn send(
+        &self,
+        rec: &RecordingStream,
+        frame_px: Option<[u32; 2]>,
+        dated: bool,
+    ) -> Result<()> {
         let app: ApplicationId = rec
             .store_info()
             .map_or_else(|| "esd-replay".into(), |i| i.application_id().clone());
@@ -69,6 +75,9 @@ impl Layout {
             .collect();
         if let Some([width, height]) = frame_px {
             blueprint.extend(self.bounds_msgs(app, &command, width, height)?);
+        }
+        if !dated {
+            blueprint = blueprint.into_iter().map(undated).collect::<Result<_>>()?;
         }
         rec.send_blueprint(blueprint, command);
         Ok(())
@@ -271,5 +280,22 @@ pub fn robustness(corruptions: &[Corruption], severities: &[Severity]) -> Layout
     Layout {
         blueprint: Blueprint::new(Tabs::new(tabs)).with_auto_views(false),
         framed: framed.0,
+    }
+}
+
+/// A blueprint message with only its `blueprint` timeline (the one the viewer orders a blueprint's
+/// rows by): the SDK's `log_time`, when it was made, left out.
+fn undated(msg: LogMsg) -> Result<LogMsg> {
+    use crate::sdk::log::Chunk;
+    match msg {
+        LogMsg::ArrowMsg(store_id, arrow) => {
+            let chunk = Chunk::from_arrow_msg(&arrow).map_err(rerun_err)?;
+            let kept = chunk.timeline_sliced(crate::sdk::time::TimelineName::from("blueprint"));
+            Ok(LogMsg::ArrowMsg(
+                store_id,
+                kept.to_arrow_msg().map_err(rerun_err)?,
+            ))
+        }
+        other => Ok(other),
     }
 }

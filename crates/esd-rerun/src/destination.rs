@@ -46,6 +46,8 @@ pub(super) struct Stream {
     viewer: Option<String>,
     /// The layout, until the first frame says the size its image views are framed to.
     layout: Option<Layout>,
+    /// Whether it says when it was written (`Stream::open`).
+    dated: bool,
 }
 
 impl Stream {
@@ -83,12 +85,15 @@ impl Stream {
                 )
             }
         };
-        // Its name, and when it was written (not the procedure's time) unless `dated` is false: a
-        // de-identified replay holds no date.
+        // Its name, and when it was written (not the procedure's time: its start time, and the
+        // SDK's `log_time` timeline on every row) unless `dated` is false: a de-identified replay
+        // holds no date.
         rec.send_recording_name(name).map_err(rerun_err)?;
         if dated {
             rec.send_recording_start_time(crate::sdk::components::Timestamp::now())
                 .map_err(rerun_err)?;
+        } else {
+            rec.set_log_time_enabled(false);
         }
         let viewer = match destination {
             Destination::Connect(url) => Some(url.clone()),
@@ -99,6 +104,7 @@ impl Stream {
             file,
             viewer,
             layout: Some(layout),
+            dated,
         };
         if !stream.layout.as_ref().is_some_and(Layout::has_framed_views) {
             stream.send_layout(None)?;
@@ -117,7 +123,7 @@ impl Stream {
 
     fn send_layout(&mut self, frame_px: Option<[u32; 2]>) -> Result<()> {
         match self.layout.take() {
-            Some(layout) => layout.send(&self.rec, frame_px),
+            Some(layout) => layout.send(&self.rec, frame_px, self.dated),
             None => Ok(()),
         }
     }
