@@ -264,8 +264,6 @@ fn merge_names_the_recording_id_and_frame_of_every_worst_frame() {
 /// server from the browser.
 #[test]
 fn a_worst_frame_link_opens_the_recording_at_the_frame() {
-    let chromium = Path::new("/usr/bin/chromium");
-    let required = std::env::var("ESD_REPLAY_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
     let r = results();
     let dir = tempfile::tempdir().unwrap();
     let links = dir.path().join("links.json");
@@ -328,12 +326,7 @@ fn a_worst_frame_link_opens_the_recording_at_the_frame() {
             "{inner}"
         );
     }
-    if !chromium.exists() {
-        assert!(
-            !required,
-            "ESD_REPLAY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing"
-        );
-        eprintln!("browser half skipped: no /usr/bin/chromium");
+    if !crate::common::chromium_available("the browser half") {
         return;
     }
     // The worst frame by MAE, away from the recording's first frame (where a cursor starts).

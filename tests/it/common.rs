@@ -81,6 +81,20 @@ pub fn serve_until(cmd: &mut Command, marker: &str) -> Server {
     }
 }
 
+/// Whether Debian's Chromium is there for a browser test (`/usr/bin/chromium`); without it the
+/// test says it skips `what`, and fails where `ESD_REPLAY_REQUIRE_BROWSER=1` (.ci/run).
+pub fn chromium_available(what: &str) -> bool {
+    if Path::new("/usr/bin/chromium").exists() {
+        return true;
+    }
+    assert!(
+        !std::env::var("ESD_REPLAY_REQUIRE_BROWSER").is_ok_and(|v| v == "1"),
+        "ESD_REPLAY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing (apt-get install chromium)"
+    );
+    eprintln!("{what} skipped: no /usr/bin/chromium (apt-get install chromium to run it)");
+    false
+}
+
 /// The `rerun` program of the test environment's rerun-sdk (what `serve --catalog` runs).
 pub fn rerun_program() -> PathBuf {
     python().with_file_name("rerun")

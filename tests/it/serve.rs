@@ -335,15 +335,7 @@ fn serve_refuses_recordings_a_browser_cannot_hold() {
 /// seconds, and two equal screenshots may only mean it has not drawn since.
 #[test]
 fn chromium_shows_the_endoscope_view_with_its_overlays() {
-    let chromium = Path::new("/usr/bin/chromium");
-    let required = std::env::var("ESD_REPLAY_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
-    if !chromium.exists() {
-        assert!(
-            !required,
-            "ESD_REPLAY_REQUIRE_BROWSER=1 but /usr/bin/chromium is missing (apt-get install \
-             chromium)"
-        );
-        eprintln!("skipped: no /usr/bin/chromium (apt-get install chromium to run it)");
+    if !common::chromium_available("the web viewer's browser test") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
