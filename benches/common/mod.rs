@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use esd_core::image::resize_bilinear;
+use esd_image::resize_bilinear;
 use esd_model::card::ModelCard;
 use esd_model::preprocess::normalize_into;
 use esd_model::{Engine, Model};

@@ -12,7 +12,7 @@ use crate::common;
 
 use std::path::{Path, PathBuf};
 
-use esd_core::image::resize_bilinear;
+use esd_image::resize_bilinear;
 use esd_model::card::ModelCard;
 use esd_model::preprocess::normalize_into;
 use esd_model::{BackendKind, Engine, EngineOptions, InferenceError, Model};

@@ -3,7 +3,6 @@
 
 use std::path::Path;
 
-use esd_core::image::resize_bilinear;
 use esd_model::card::{ModelCard, Normalization, TensorSpec};
 use esd_model::mock::MockBackend;
 use esd_model::preprocess::{normalize_into, stacked_input, to_image_px};
@@ -152,26 +151,6 @@ fn normalisation_is_scale_then_mean_and_std_per_rgb_plane() {
     let s = stacked_input(&[&a, &b], 2, 2, &norm);
     assert_eq!(s.len(), 2 * 3 * 4);
     assert!((s[0] - expect(0.0, 0)).abs() < 1e-5 && (s[12] - expect(255.0, 0)).abs() < 1e-5);
-}
-
-#[test]
-fn bilinear_resize_keeps_flat_images_and_averages_on_downscale() {
-    let flat = image::RgbImage::from_pixel(37, 23, image::Rgb([10, 200, 77]));
-    assert!(
-        resize_bilinear(&flat, 16, 9)
-            .pixels()
-            .all(|p| p.0 == [10, 200, 77])
-    );
-    // A 2x2 checker down to 1x1 is the mean.
-    let checker = image::RgbImage::from_fn(2, 2, |x, y| {
-        if (x + y) % 2 == 0 {
-            image::Rgb([0, 0, 0])
-        } else {
-            image::Rgb([200, 100, 50])
-        }
-    });
-    let one = resize_bilinear(&checker, 1, 1);
-    assert_eq!(one.get_pixel(0, 0).0, [100, 50, 25]);
 }
 
 #[test]

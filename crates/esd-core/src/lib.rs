@@ -12,7 +12,6 @@ pub mod digest;
 pub mod error;
 pub mod file_name;
 pub mod ground_truth;
-pub mod image;
 pub mod metrics;
 pub mod pool;
 pub mod stats;

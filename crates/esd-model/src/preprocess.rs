@@ -1,8 +1,8 @@
 //! Model inputs and outputs: normalisation, frame stacking (frames resized by
-//! `esd_core::image::resize_bilinear`),
+//! `esd_image::resize_bilinear`),
 //! and the mapping of predictions back to image pixels.
 
-use esd_core::image::resize_bilinear;
+use esd_image::resize_bilinear;
 use image::RgbImage;
 
 use super::card::Normalization;

@@ -21,7 +21,7 @@ use crate::source::{ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, 
 use crate::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
 use crate::video::{self, DecoderChoice, Outcome, StreamDecoder};
 use esd_core::annotation::{AnnotationProblem, DissectionAnnotation, validate};
-use esd_core::image::resize_bilinear;
+use esd_image::resize_bilinear;
 
 /// A time given on the command line: seconds from the recording's start, or absolute nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -3,7 +3,7 @@
 //! frame views the replay and the robustness recording share.
 
 use crate::sdk;
-use esd_core::image::Jpeg;
+use esd_image::Jpeg;
 use std::collections::{BTreeMap, HashMap};
 
 use crate::sdk::{EntityPath, RecordingStream, TextLogLevel};

@@ -14,6 +14,9 @@ pub enum Error {
     Recording(Box<esd_recording::Error>),
     #[error(transparent)]
     Pipeline(Box<esd_pipeline::Error>),
+    /// A frame the JPEG encoder refused (a bug: it takes any RGB frame).
+    #[error(transparent)]
+    Image(Box<esd_image::Error>),
     /// The Rerun SDK failed: a sink, a viewer, a server that cannot start (a busy port).
     #[error("Rerun: {0}")]
     Rerun(String),
@@ -47,6 +50,7 @@ impl Error {
             Error::Core(e) => e.exit_class(),
             Error::Recording(e) => e.exit_class(),
             Error::Pipeline(e) => e.exit_class(),
+            Error::Image(_) => ExitClass::Internal,
             Error::Rerun(_) | Error::Listen(_) | Error::Viewer(_) | Error::Program(_) => {
                 ExitClass::Environment
             }
@@ -64,6 +68,7 @@ impl From<image::ImageError> for Error {
 esd_core::boxed_from!(Error {
     Recording: esd_recording::Error,
     Pipeline: esd_pipeline::Error,
+    Image: esd_image::Error,
 });
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

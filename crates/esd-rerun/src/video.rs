@@ -295,7 +295,7 @@ fn scale_even(rgb: &RgbImage, scale: f32) -> RgbImage {
     if (w, h) == rgb.dimensions() {
         rgb.clone()
     } else {
-        esd_core::image::resize_bilinear(rgb, w, h)
+        esd_image::resize_bilinear(rgb, w, h)
     }
 }
 

@@ -1,10 +1,10 @@
-//! Image utilities shared by every stage: the bilinear resize the models and the logged frames
-//! use (`fast_image_resize`), and a frame re-encoded as JPEG.
+//! esd-image: the image utilities shared by every stage — the bilinear resize the models and the
+//! logged frames use (`fast_image_resize`), and a frame re-encoded as JPEG. A crate of its own
+//! because `fast_image_resize`'s SIMD kernels, instantiated here, were 85% of esd-core's build
+//! (docs/design.md#crates).
 
 use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer, images::Image};
 use image::RgbImage;
-
-use crate::error::{Error, Result};
 
 /// `image` resized to `width` x `height` with a bilinear (triangle) convolution, as PIL's
 /// `Image.resize(..., BILINEAR)` does.
@@ -20,6 +20,14 @@ pub fn resize_bilinear(image: &RgbImage, width: u32, height: u32) -> RgbImage {
     RgbImage::from_raw(width, height, dst.into_vec()).expect("the buffer has width x height pixels")
 }
 
+/// Why a frame could not be encoded: a bug (the encoder takes any RGB frame up to 65535 pixels a
+/// side), which the crates above classify as internal.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("encoding logged frame: {0}")]
+    Jpeg(String),
+}
+
 /// A JPEG of a frame at `size_px` (scaled, or corrupted), drawn at the frame's size.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jpeg {
@@ -29,7 +37,7 @@ pub struct Jpeg {
 
 impl Jpeg {
     /// `rgb` scaled by `scale` and encoded as JPEG (quality 90).
-    pub fn encode(rgb: &RgbImage, scale: f32) -> Result<Jpeg> {
+    pub fn encode(rgb: &RgbImage, scale: f32) -> Result<Jpeg, Error> {
         let w = ((rgb.width() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
         let h = ((rgb.height() as f32) * scale).round().clamp(1.0, 65535.0) as u32;
         let scaled;
@@ -47,10 +55,7 @@ impl Jpeg {
                 h as u16,
                 jpeg_encoder::ColorType::Rgb,
             )
-            .map_err(|err| Error::Encode {
-                what: "logged frame".into(),
-                message: err.to_string(),
-            })?;
+            .map_err(|err| Error::Jpeg(err.to_string()))?;
         Ok(Jpeg {
             bytes,
             size_px: [w, h],
