@@ -61,7 +61,7 @@ pub struct Args {
     /// Apply one corruption of the robustness protocol to every frame, NAME:SEVERITY (e.g.
     /// fog:3), to review the models' behaviour under it.
     #[arg(long, value_name = "NAME:SEVERITY", value_parser = parse_corruption)]
-    corrupt: Option<(esd_core::corrupt::Corruption, esd_core::corrupt::Severity)>,
+    corrupt: Option<(esd_corrupt::Corruption, esd_corrupt::Severity)>,
     /// Seed of the corruption's randomness.
     #[arg(long, default_value_t = 0)]
     seed: u64,

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use esd_core::corrupt::{parse_list, parse_severities};
+use esd_corrupt::{parse_list, parse_severities};
 use esd_pipeline::robustness::RobustnessOptions;
 use esd_report::Export as _;
 use esd_rerun::RobustnessRecording;

@@ -7,9 +7,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
-use esd_core::corrupt::{Corruption, Severity};
 use esd_core::ground_truth::GtOptions;
 use esd_core::pool::default_workers;
+use esd_corrupt::{Corruption, Severity};
 use esd_model::{BackendKind, Device, EngineOptions, ModelPaths};
 use esd_pipeline::{FrameOptions, Prepared, RunConfig, RunTotals};
 use esd_recording::source::problems::FramesLost;
@@ -106,7 +106,7 @@ pub fn parse_corruption(s: &str) -> Result<(Corruption, Severity), String> {
     let (name, level) = s
         .split_once(':')
         .ok_or_else(|| format!("expected NAME:SEVERITY (e.g. fog:3), got {s:?}"))?;
-    let list = esd_core::corrupt::parse_list(name).map_err(|e| e.to_string())?;
+    let list = esd_corrupt::parse_list(name).map_err(|e| e.to_string())?;
     let [c] = list.as_slice() else {
         return Err(format!("one corruption at a time, got {name:?}"));
     };

@@ -44,8 +44,6 @@ pub enum Error {
     Encode { what: String, message: String },
     #[error("image: {0}")]
     Image(#[from] image::ImageError),
-    #[error(transparent)]
-    Corrupt(#[from] crate::corrupt::CorruptError),
     /// A broken invariant of the code itself (a bug), never of the input.
     #[error("internal error: {0}")]
     Internal(String),
@@ -66,7 +64,7 @@ impl Error {
     pub fn exit_class(&self) -> ExitClass {
         match self {
             Error::Io { .. } => ExitClass::Environment,
-            Error::InvalidArgument(_) | Error::Corrupt(_) => ExitClass::Usage,
+            Error::InvalidArgument(_) => ExitClass::Usage,
             Error::Image(_) => ExitClass::Data,
             Error::Encode { .. } | Error::Internal(_) => ExitClass::Internal,
         }

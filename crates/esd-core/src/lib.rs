@@ -1,12 +1,10 @@
 //! esd-core: what every other crate of esd-replay builds on, with no heavy dependency — the
-//! expert annotations, the ground-truth algorithm, the metrics, the robustness corruptions,
-//! image utilities, the worker pool, the CPU clock and atomic output files
-//! (docs/design.md#crates).
+//! expert annotations, the ground-truth algorithm, the metrics, the A/B statistics, the worker
+//! pool, the CPU clock and atomic output files (docs/design.md#crates).
 
 pub mod annotation;
 pub mod atomic;
 pub mod colormap;
-pub mod corrupt;
 pub mod cpu_clock;
 pub mod digest;
 pub mod error;

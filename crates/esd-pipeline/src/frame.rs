@@ -9,12 +9,12 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use esd_core::annotation::{DissectionAnnotation, PointPx};
-use esd_core::corrupt::{Corruption, Severity, corrupt};
 use esd_core::cpu_clock::ThreadCpu;
 use esd_core::ground_truth::{ConfidenceMap, GtOptions, GtSource, RenderOn, frame_ground_truth};
 use esd_core::metrics::{
     ConfidenceErrors, FrameRecord, TrajectoryMetrics, confidence_errors, trajectory_metrics,
 };
+use esd_corrupt::{Corruption, Severity, corrupt};
 use esd_image::resize_bilinear;
 use esd_model::card::{ConfidenceCard, TrajectoryCard};
 use esd_model::preprocess::{planes_of, to_image_px};

@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Error;
 use crate::{FrameResult, Prepared, RunConfig, RunOutcome};
-use esd_core::corrupt::{Corruption, Group, Severity};
 use esd_core::metrics::{FrameRecord, Metric, Summary, paper_metrics, summarize_metrics};
+use esd_corrupt::{Corruption, Group, Severity};
 use esd_image::Jpeg;
 
 /// One condition a frame is run under: `None` for the clean frame.

@@ -16,11 +16,11 @@ use crate::report::{
 };
 use crate::table::{TableModel, fmt};
 use crate::{Error, Result};
-use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::{
     ClipSummary, FrameRecord, Metric, Summary, in_table_order, paper_metrics, summarize,
     summarize_metrics, worst_k,
 };
+use esd_corrupt::{Corruption, Severity};
 use esd_pipeline::compare::{AbFrame, Comparison, Thresholds, compare};
 use esd_pipeline::robustness::{ConditionRecords, RobustnessOptions, RobustnessTable};
 use esd_pipeline::{Episode, EventKind};

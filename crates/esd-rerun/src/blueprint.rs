@@ -15,8 +15,8 @@ use crate::sdk::{ApplicationId, EntityPath, RecordingStream, RecordingStreamBuil
 use super::layout::{self, Curve, JointGroup};
 use super::rerun_err;
 use crate::error::Result;
-use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::ab_metrics;
+use esd_corrupt::{Corruption, Severity};
 
 /// A layout and its image views, whose bounds are set to the frame once its size is known (the
 /// Rust blueprint API has no visual-bounds setter: [`Layout::send`] logs each view's

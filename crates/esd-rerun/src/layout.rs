@@ -4,8 +4,8 @@
 
 use crate::sdk::{EntityPath, EntityPathPart};
 
-use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::Metric;
+use esd_corrupt::{Corruption, Severity};
 
 pub const ENDOSCOPE: &str = "endoscope";
 pub const IMAGE: &str = "endoscope/image";

@@ -10,8 +10,8 @@ use super::entities::{self, FrameImage, FramePaths, Shown};
 use super::layout::{self, ConditionViews};
 use super::{blueprint, rerun_err};
 use crate::error::Result;
-use esd_core::corrupt::{Corruption, Severity};
 use esd_core::metrics::Metric;
+use esd_corrupt::{Corruption, Severity};
 use esd_pipeline::robustness::{ConditionFrame, RobustnessTable};
 
 /// Opacity of the predicted maps over the corrupted frames.

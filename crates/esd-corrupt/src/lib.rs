@@ -1,5 +1,7 @@
-//! The robustness protocol's 13 common corruptions at severities 1..=5 (ImageNet-C, the
-//! size-independent `imagecorruptions` variant): names, grouping, parsing, and `corrupt`.
+//! esd-corrupt: the robustness protocol's 13 common corruptions at severities 1..=5 (ImageNet-C,
+//! the size-independent `imagecorruptions` variant): names, grouping, parsing, and `corrupt`.
+//! A crate of its own beside esd-core (neither uses the other), so that an edit to a metric does
+//! not compile the corruptions again (docs/design.md#crates).
 //!
 //! Every corruption reads a uint8 RGB image, works in [0, 1] and writes uint8 by truncation
 //! (`np.uint8(np.clip(x, 0, 1) * 255)`). Random draws come from ChaCha8 seeded with the caller's
@@ -29,9 +31,10 @@ pub use weather::plasma_fractal;
 
 use buf::Buf;
 
-/// Why a corruption or severity specification was rejected.
+/// Why a corruption or severity specification was rejected: a usage error (the binary turns it
+/// into one of bad arguments, exit 2).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum CorruptError {
+pub enum Error {
     #[error("unknown corruption `{name}`; valid: all, {valid}")]
     UnknownCorruption { name: String, valid: String },
     #[error(
@@ -144,7 +147,7 @@ fn valid_names() -> String {
 }
 
 impl FromStr for Corruption {
-    type Err = CorruptError;
+    type Err = Error;
 
     /// Accepts the snake_case names (surrounding whitespace and case ignored).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -153,7 +156,7 @@ impl FromStr for Corruption {
             .iter()
             .copied()
             .find(|c| c.name() == key)
-            .ok_or_else(|| CorruptError::UnknownCorruption {
+            .ok_or_else(|| Error::UnknownCorruption {
                 name: s.trim().to_string(),
                 valid: valid_names(),
             })
@@ -179,11 +182,11 @@ impl Severity {
     ];
 
     /// `Ok` for 1..=5.
-    pub fn new(level: u8) -> Result<Self, CorruptError> {
+    pub fn new(level: u8) -> Result<Self, Error> {
         if (Self::MIN..=Self::MAX).contains(&level) {
             Ok(Severity(level))
         } else {
-            Err(CorruptError::InvalidSeverity {
+            Err(Error::InvalidSeverity {
                 given: level.to_string(),
             })
         }
@@ -201,7 +204,7 @@ impl Severity {
 }
 
 impl TryFrom<u8> for Severity {
-    type Error = CorruptError;
+    type Error = Error;
     fn try_from(level: u8) -> Result<Self, Self::Error> {
         Severity::new(level)
     }
@@ -220,13 +223,13 @@ impl fmt::Display for Severity {
 }
 
 impl FromStr for Severity {
-    type Err = CorruptError;
+    type Err = Error;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let t = s.trim();
         t.parse::<u8>()
             .ok()
             .and_then(|v| Severity::new(v).ok())
-            .ok_or_else(|| CorruptError::InvalidSeverity {
+            .ok_or_else(|| Error::InvalidSeverity {
                 given: t.to_string(),
             })
     }
@@ -234,7 +237,7 @@ impl FromStr for Severity {
 
 /// `"all"` or a comma-separated list of names (whitespace and case ignored; `all` may also
 /// appear as an item). Duplicates are dropped, first occurrence kept.
-pub fn parse_list(s: &str) -> Result<Vec<Corruption>, CorruptError> {
+pub fn parse_list(s: &str) -> Result<Vec<Corruption>, Error> {
     let mut out: Vec<Corruption> = Vec::new();
     for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
         let found: Vec<Corruption> = if item.eq_ignore_ascii_case("all") {
@@ -249,16 +252,16 @@ pub fn parse_list(s: &str) -> Result<Vec<Corruption>, CorruptError> {
         }
     }
     if out.is_empty() {
-        return Err(CorruptError::EmptyList { what: "corruption" });
+        return Err(Error::EmptyList { what: "corruption" });
     }
     Ok(out)
 }
 
 /// `"3"`, `"1-5"`, `"1,3,5"` or mixes such as `"1-2,5"`; returned ascending, without duplicates.
-pub fn parse_severities(s: &str) -> Result<Vec<Severity>, CorruptError> {
+pub fn parse_severities(s: &str) -> Result<Vec<Severity>, Error> {
     let mut levels: Vec<Severity> = Vec::new();
     for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
-        let bad = || CorruptError::InvalidSeverity {
+        let bad = || Error::InvalidSeverity {
             given: item.to_string(),
         };
         match item.split_once('-') {
@@ -274,7 +277,7 @@ pub fn parse_severities(s: &str) -> Result<Vec<Severity>, CorruptError> {
         }
     }
     if levels.is_empty() {
-        return Err(CorruptError::EmptyList { what: "severity" });
+        return Err(Error::EmptyList { what: "severity" });
     }
     levels.sort();
     levels.dedup();

@@ -1,10 +1,10 @@
-//! Tests of `esd_core::corrupt`: formulas, kernels, statistics, severity order, determinism and
+//! Tests of esd-corrupt: formulas, kernels, statistics, severity order, determinism and
 //! robustness to degenerate image sizes.
 
-use esd_core::corrupt::{
-    CorruptError, Corruption, ElasticParams, Group, Severity, corrupt, disk_kernel,
-    elastic_with_params, jpeg_with_quality, motion_kernel, numpy_arange, parse_list,
-    parse_severities, plasma_fractal, zoom_factors,
+use esd_corrupt::{
+    Corruption, ElasticParams, Error, Group, Severity, corrupt, disk_kernel, elastic_with_params,
+    jpeg_with_quality, motion_kernel, numpy_arange, parse_list, parse_severities, plasma_fractal,
+    zoom_factors,
 };
 use image::{Rgb, RgbImage};
 use rand::SeedableRng;
@@ -113,14 +113,14 @@ fn parse_list_accepts_all_and_names() {
     );
     assert_eq!(
         parse_list("").unwrap_err(),
-        CorruptError::EmptyList { what: "corruption" }
+        Error::EmptyList { what: "corruption" }
     );
 }
 
 #[test]
 fn parse_list_error_names_the_unknown_one_and_lists_valid_ones() {
     let err = parse_list("fog,smoke").unwrap_err();
-    assert!(matches!(&err, CorruptError::UnknownCorruption { name, .. } if name == "smoke"));
+    assert!(matches!(&err, Error::UnknownCorruption { name, .. } if name == "smoke"));
     let msg = err.to_string();
     assert!(msg.contains("`smoke`"), "{msg}");
     for &c in Corruption::VARIANTS {
