@@ -57,7 +57,9 @@ step "cargo test --release (run)" cargo test --release
 # esd-core's tests alone, once (features resolved for that crate alone may build a few shared
 # crates again), then one metric function touched: until they run again.
 step "cargo test --release -p esd-core" cargo test --release -p esd-core
-sed -i 's|    pub fn higher_is_worse(self) -> bool {|    pub fn higher_is_worse(self) -> bool {\n        let _touched = ();|' crates/esd-core/src/metrics/aggregate.rs
+# (Found by name: a sed on a file that no longer holds it would time a build with no edit.)
+metric_file=$(grep -rl 'pub fn higher_is_worse(self) -> bool {' crates/esd-core/src)
+sed -i 's|    pub fn higher_is_worse(self) -> bool {|    pub fn higher_is_worse(self) -> bool {\n        let _touched = ();|' "$metric_file"
 step "edit metrics: test -p esd-core" cargo test --release -p esd-core
 # The CLI touched: until the whole suite starts (every test binary built).
 sed -i 's|pub fn main() -> ExitCode {|pub fn main() -> ExitCode {\n    let _touched = ();|' src/cli/mod.rs
