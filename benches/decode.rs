@@ -2,20 +2,30 @@
 //! FFmpeg's libx264 / libx265 through PyAV, `tests/python/make_video.py`) decoded to RGB by the
 //! FFmpeg path (`--decoder ffmpeg`, Debian's libavcodec), the embedded openh264 (H.264) and PyAV's
 //! own decoder (FFmpeg 8 in its wheel, `benches/decode_pyav.py`), each on one thread, interleaved
-//! round by round in one run; printed as ms of CPU a frame and as ratios to PyAV.
+//! round by round in one run; printed as ms of CPU a frame and as ratios to PyAV. Then the
+//! decoding threads (issue 27 item 2): frames/s of the assembler (`Frames`, context images at
+//! 128x128) decoding the H.264 stream group by group on 1 and 2 threads, both decoders, side by
+//! side round by round, and the ratio; and the peak RSS of `eval --backend mock --workers 2` of
+//! the same 1920x1080 content with a keyframe a second and with one keyframe only (the caps on
+//! compressed and decoded frames ahead of the reader).
 //!
 //! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`; the recordings are
 //! made once in `target/bench-data/`). Needs `.venv` (`bash tests/python/setup.sh`) for PyAV.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::time::Instant;
 
 #[path = "common/mod.rs"]
 mod common;
 
+use esd_recording::assemble::{AssembleOptions, Frames};
 use esd_recording::messages::{ImagePayload, Message};
 use esd_recording::source::{McapFile, ReadOptions, SchemaRegistry, Source};
-use esd_recording::video::{DecoderChoice, StreamDecoder};
+use esd_recording::stream::Recording;
+use esd_recording::video::{
+    COMPRESSED_AHEAD_BYTES, DECODED_AHEAD_BYTES_PER_WORKER, DecoderChoice, StreamDecoder,
+};
 
 fn run(cmd: &mut Command) -> String {
     let out = cmd.output().expect("runs");
@@ -35,6 +45,11 @@ fn python(root: &Path) -> PathBuf {
 
 /// `frames` frames at 1920x1080, 30 fps, as `codec` (a keyframe a second), made once.
 fn recording(root: &Path, codec: &str, frames: u32) -> PathBuf {
+    recording_gop(root, codec, frames, 30)
+}
+
+/// `frames` frames at 1920x1080, 30 fps, as `codec`, a keyframe every `gop`, made once.
+fn recording_gop(root: &Path, codec: &str, frames: u32, gop: u32) -> PathBuf {
     let dir = common::data_dir(root);
     let src = dir.join(format!("decode_src_{frames}.mcap"));
     if !src.exists() {
@@ -45,15 +60,47 @@ fn recording(root: &Path, codec: &str, frames: u32) -> PathBuf {
             .args(["--frames", &frames.to_string(), "--fps", "30"])
             .args(["--size", "1920x1080", "--seed", "12"]));
     }
-    let out = dir.join(format!("decode_{codec}_{frames}.mcap"));
+    let name = match gop {
+        30 => format!("decode_{codec}_{frames}.mcap"),
+        _ => format!("decode_{codec}_{frames}_gop{gop}.mcap"),
+    };
+    let out = dir.join(name);
     if !out.exists() {
         run(Command::new(python(root))
             .arg(root.join("tests/python/make_video.py"))
             .arg(&src)
             .arg(&out)
-            .args(["--reference", "/dev/null", "--codec", codec, "--gop", "30"]));
+            .args(["--reference", "/dev/null", "--codec", codec])
+            .args(["--gop", &gop.to_string()]));
     }
     out
+}
+
+/// Frames/s (wall clock) of assembling every frame of `rec` with `threads` decoding threads.
+fn assembled_per_s(rec: &Path, choice: DecoderChoice, threads: usize) -> f64 {
+    let recording = Recording::open(&[rec]).unwrap();
+    let options = AssembleOptions::default()
+        .with_decoder(choice)
+        .with_context_size_px(Some((128, 128)))
+        .with_decode_workers(threads);
+    let started = Instant::now();
+    let frames = Frames::new(&recording, options).count();
+    frames as f64 / started.elapsed().as_secs_f64()
+}
+
+/// The peak RSS (MiB, from the report) of `eval --backend mock --workers 2` of `rec`.
+fn eval_peak_rss_mib(rec: &Path) -> f64 {
+    let json = std::env::temp_dir().join(format!("decode-bench-{}.json", std::process::id()));
+    run(Command::new(common::binary())
+        .arg("eval")
+        .arg(rec)
+        .args(["--backend", "mock", "--workers", "2", "--json"])
+        .arg(&json));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let _ = std::fs::remove_file(&json);
+    v["peak_rss_mib"]
+        .as_f64()
+        .expect("the report has peak_rss_mib")
 }
 
 /// The samples of the video channel: (log time, presentation time, format, bytes).
@@ -161,4 +208,48 @@ fn main() {
             );
         }
     }
+    threads(&root, frames.max(300), rounds);
+}
+
+/// The decoding threads: throughput on 1 and 2 threads, and the memory with rare keyframes.
+fn threads(root: &Path, frames: u32, rounds: u32) {
+    let rec = recording(root, "h264", frames);
+    println!(
+        "decoding threads, 1920x1080 H.264, {frames} frames, keyframe a second, {rounds} rounds \
+         interleaved (frames/s of the assembler, wall clock)"
+    );
+    for (name, choice) in [
+        ("ffmpeg", DecoderChoice::Ffmpeg),
+        ("openh264", DecoderChoice::Openh264),
+    ] {
+        let (mut one, mut two) = (Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            one.push(assembled_per_s(&rec, choice, 1));
+            two.push(assembled_per_s(&rec, choice, 2));
+        }
+        let ratios: Vec<String> = one
+            .iter()
+            .zip(&two)
+            .map(|(a, b)| format!("{:.2}", b / a))
+            .collect();
+        let show = |v: &[f64]| v.iter().map(|x| format!("{x:.1}")).collect::<Vec<_>>();
+        let (m1, m2) = (median(&mut one.clone()), median(&mut two.clone()));
+        println!(
+            "  {name:<9} 1 thread {m1:6.1} frames/s (runs {}), 2 threads {m2:6.1} (runs {}): \
+             {:.2}x (per round {})",
+            show(&one).join(", "),
+            show(&two).join(", "),
+            m2 / m1,
+            ratios.join(", ")
+        );
+    }
+    let rare = recording_gop(root, "h264", frames, frames);
+    println!(
+        "peak RSS, eval --backend mock --workers 2, {frames} frames: keyframe a second {:.0} MiB, \
+         one keyframe {:.0} MiB (caps: {} MiB compressed, {} MiB decoded a thread ahead)",
+        eval_peak_rss_mib(&rec),
+        eval_peak_rss_mib(&rare),
+        COMPRESSED_AHEAD_BYTES >> 20,
+        DECODED_AHEAD_BYTES_PER_WORKER >> 20
+    );
 }

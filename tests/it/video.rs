@@ -999,6 +999,131 @@ fn metrics_are_the_same_through_passthrough_or_video_jpeg_and_with_1_or_4_worker
     }
 }
 
+/// Each frame as one line of checksums: its place, log and presentation times, its pixels, each
+/// context frame's time and pixels, and the kinematics, camera model and annotation it carries.
+fn frame_checksums(frames: &[Frame]) -> Vec<String> {
+    frames
+        .iter()
+        .map(|f| {
+            let context: Vec<String> = f
+                .context
+                .iter()
+                .map(|c| {
+                    let px = c.pixels.as_ref().expect("a video context frame has pixels");
+                    format!("{}:{}", c.log_time_ns, &sha256_hex(px.as_raw())[..12])
+                })
+                .collect();
+            let attached = format!(
+                "{:?}{:?}{:?}{:?}{:?}{:?}",
+                f.joints_left, f.joints_right, f.tip_left, f.tip_right, f.camera, f.annotation
+            );
+            format!(
+                "#{} t={} pts={} px={} context=[{}] state={}",
+                f.index,
+                f.log_time_ns,
+                f.image.stamp_ns,
+                &sha256_hex(pixels(f).as_raw())[..12],
+                context.join(" "),
+                &sha256_hex(attached.as_bytes())[..12]
+            )
+        })
+        .collect()
+}
+
+/// Catches the group-of-pictures decoding of the workers giving other frames than one decoder
+/// in stream order: a frame shifted by one (pixels or times of a neighbour), a context frame
+/// from another time or made of another picture, kinematics or annotations of another time, a
+/// group's last pictures left in its decoder, frames lost to damage or a mid-GOP start counted
+/// otherwise (a damaged keyframe starting a group is after damage, not before the first
+/// keyframe). 60 frames with keyframes every 10 (six groups), without and with B-frames,
+/// cut mid-GOP, damaged at a keyframe and inside a group: with 1, 2 and 4 decoding threads the
+/// frames, their checksums, the problems and the frames lost are the serial decoder's.
+#[test]
+fn group_decoding_on_1_2_and_4_threads_gives_the_serial_decoders_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 60);
+    let fixtures: [(&str, &[&str]); 4] = [
+        ("gops", &["--gop", "10"]),
+        (
+            "gops_b",
+            &["--gop", "10", "--bframes", "2", "--start-at", "5"],
+        ),
+        ("gops_key_damaged", &["--gop", "10", "--damage", "20"]),
+        (
+            "gops_b_damaged",
+            &["--gop", "10", "--bframes", "2", "--damage", "33"],
+        ),
+    ];
+    for (name, args) in fixtures {
+        let fx = Fixture::new(&src, name, args);
+        assert!(fx.keyframes().iter().filter(|k| **k).count() >= 5, "{name}");
+        let options = AssembleOptions::default().with_context_size_px(Some((40, 32)));
+        let assemble = |workers: usize| {
+            let recording = Recording::open(&[&fx.path]).unwrap();
+            let mut frames = Frames::new(&recording, options.clone().with_decode_workers(workers));
+            let out: Vec<Frame> = frames.by_ref().collect();
+            let lost = format!("{:?}", frames.frames_lost());
+            (
+                frame_checksums(&out),
+                format!("{:?}", frames.problems()),
+                lost,
+            )
+        };
+        let serial = assemble(0);
+        assert!(serial.0.len() >= 45, "{name}: {} frames", serial.0.len());
+        for workers in [1, 2, 4] {
+            let parallel = assemble(workers);
+            for (i, (a, b)) in serial.0.iter().zip(&parallel.0).enumerate() {
+                assert_eq!(a, b, "{name}, {workers} threads: frame {i}");
+            }
+            assert_eq!(serial, parallel, "{name}, {workers} threads");
+        }
+    }
+}
+
+/// Catches the models fed other frames or context frames depending on `--workers` now that
+/// the workers decode the video: `eval --dump-inputs` of a B-frame H.264 stream writes the same
+/// input tensors (checksums of every file) and the same per-frame metrics with 1, 2 and 4
+/// workers.
+#[test]
+fn eval_inputs_and_metrics_of_a_video_do_not_depend_on_the_workers() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 40);
+    let fx = Fixture::new(&src, "eval_gops", &["--gop", "8", "--bframes", "2"]);
+    let run = |workers: &str| {
+        let dump = dir.path().join(format!("inputs{workers}"));
+        let json = dir.path().join(format!("eval{workers}.json"));
+        run_ok(
+            bin()
+                .arg("eval")
+                .arg(&fx.path)
+                .args(["--backend", "tract", "--workers", workers, "--json"])
+                .arg(&json)
+                .arg("--dump-inputs")
+                .arg(&dump),
+        );
+        let mut files: Vec<(String, String)> = Vec::new();
+        for task in ["confidence", "trajectory"] {
+            for e in std::fs::read_dir(dump.join(task)).unwrap() {
+                let e = e.unwrap();
+                let name = format!("{task}/{}", e.file_name().to_string_lossy());
+                files.push((name, sha256_hex(&std::fs::read(e.path()).unwrap())));
+            }
+        }
+        files.sort();
+        let report: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        (files, metrics_of(&report))
+    };
+    let one = run("1");
+    assert_eq!(one.1.len(), 40);
+    assert!(one.0.len() >= 80, "two tensors a frame: {}", one.0.len());
+    for workers in ["2", "4"] {
+        let other = run(workers);
+        assert_eq!(one.0, other.0, "input checksums, 1 vs {workers} workers");
+        assert_eq!(one.1, other.1, "metrics, 1 vs {workers} workers");
+    }
+}
+
 /// Catches `--log-every` thinning the video (the viewer could not decode a stream with samples
 /// missing): every frame's sample is logged, the overlays every 5th frame.
 #[test]

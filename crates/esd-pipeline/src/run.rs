@@ -275,7 +275,8 @@ impl Prepared {
             cfg.assemble
                 .clone()
                 .with_context_offsets_s(offsets)
-                .with_context_size_px(context_size_px),
+                .with_context_size_px(context_size_px)
+                .with_decode_workers(cfg.workers.max(1)),
         );
         frames.check_selection().map_err(Error::from)?;
         on_start(frames.expected_frames());
@@ -344,6 +345,7 @@ impl Prepared {
             problems: frames.problems(),
             lost: frames.frames_lost().clone(),
             video_decoder: frames.video_decoder(),
+            video_decode_ns: frames.decode_threads_cpu_ns(),
         })
     }
 }
@@ -359,6 +361,8 @@ pub struct RunOutcome {
     pub lost: FramesLost,
     /// The decoder that decoded the video, when there was video.
     pub video_decoder: Option<String>,
+    /// CPU time of the video's decoding threads, ns (the `decode` stage's share of video).
+    pub video_decode_ns: u64,
 }
 
 impl RunTotals {
@@ -386,5 +390,6 @@ impl RunTotals {
         self.problems = outcome.problems;
         self.lost = outcome.lost;
         self.video_decoder = outcome.video_decoder;
+        self.stages.decode_ns += outcome.video_decode_ns;
     }
 }

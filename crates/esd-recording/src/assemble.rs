@@ -1,7 +1,9 @@
 //! Frame assembly: each endoscope image with the latest kinematics and camera model at or before it,
 //! its expert annotation, an imported GT map, and the context frames the trajectory model needs.
-//! Video samples are decoded here, in stream order (see [`crate::video`]): a frame of
-//! video carries its pixels, its context frames their pixels at the trajectory model's size.
+//! Video samples are decoded on this thread in stream order, or group of pictures by group on
+//! decoding threads whose outcomes this thread takes back in stream order (see [`crate::video`]):
+//! a frame of video carries its pixels, its context frames their pixels at the trajectory
+//! model's size.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::io::Cursor;
@@ -19,9 +21,8 @@ use crate::profile::Role;
 use crate::source::problems::{FramesLost, Location, LossCause, ProblemKind, ProblemLog};
 use crate::source::{ChannelInfo, ReadMode, ReadOptions, SchemaRegistry, Source, resolve_roles};
 use crate::stream::{ChannelCount, DecodedMessage, MessageStream, Recording};
-use crate::video::{self, DecoderChoice, Outcome, StreamDecoder};
+use crate::video::{self, Decoded, DecoderChoice, GroupDecoder, Picture, StreamDecoder};
 use esd_core::annotation::{AnnotationProblem, DissectionAnnotation, validate};
-use esd_core::image::resize_bilinear;
 
 /// A time given on the command line: seconds from the recording's start, or absolute nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +75,9 @@ pub struct AssembleOptions {
     pub context_size_px: Option<(u32, u32)>,
     /// Which decoder video streams get (`--decoder`).
     pub decoder: DecoderChoice,
+    /// Decoding threads for video, each decoding whole groups of pictures with its own decoder;
+    /// 0: one decoder on the reader's thread (the serial reference).
+    pub decode_workers: usize,
 }
 
 impl Default for AssembleOptions {
@@ -87,6 +91,7 @@ impl Default for AssembleOptions {
             all_channels: false,
             context_size_px: None,
             decoder: DecoderChoice::Auto,
+            decode_workers: 0,
         }
     }
 }
@@ -107,6 +112,10 @@ impl AssembleOptions {
     }
     pub fn with_decoder(mut self, decoder: DecoderChoice) -> Self {
         self.decoder = decoder;
+        self
+    }
+    pub fn with_decode_workers(mut self, workers: usize) -> Self {
+        self.decode_workers = workers;
         self
     }
     pub fn with_all_channels(mut self, all: bool) -> Self {
@@ -175,6 +184,58 @@ struct VideoSample {
     file: usize,
     image: Arc<ImageMsg>,
     location: Location,
+}
+
+/// Messages read ahead of the video sample whose outcomes the decoding threads have not given
+/// yet, at most (with the compressed and decoded bytes [`GroupDecoder`] caps).
+const MESSAGES_AHEAD: usize = 1 << 16;
+
+/// What was read ahead of the outcomes taken back from the decoding threads, in stream order.
+enum Ahead {
+    Message(DecodedMessage),
+    /// A video sample given to its group's thread, at its log time.
+    Sample(u64),
+}
+
+/// The image channel's video decoder.
+enum VideoDecode {
+    /// One decoder on the reader's thread.
+    Reader(StreamDecoder<VideoSample>),
+    /// Groups of pictures on decoding threads.
+    Workers(GroupDecoder<VideoSample>),
+}
+
+impl VideoDecode {
+    fn decoder_name(&self) -> Option<String> {
+        match self {
+            VideoDecode::Reader(d) => d.decoder_name(),
+            VideoDecode::Workers(d) => d.decoder_name(),
+        }
+    }
+
+    /// Whether pictures may come out later than their samples: a reordering stream's, and
+    /// always from the decoding threads.
+    fn reorders(&self) -> bool {
+        match self {
+            VideoDecode::Reader(d) => d.reorders(),
+            VideoDecode::Workers(_) => true,
+        }
+    }
+}
+
+/// One decoder's outcomes with their pictures' context images at `context_px`.
+fn with_context(
+    outcomes: Vec<video::Outcome<VideoSample>>,
+    context_px: Option<(u32, u32)>,
+) -> Vec<Decoded<VideoSample>> {
+    outcomes
+        .into_iter()
+        .map(|o| Decoded {
+            tag: o.tag,
+            log_time_ns: o.log_time_ns,
+            picture: o.picture.map(|rgb| Picture::new(rgb, context_px)),
+        })
+        .collect()
 }
 
 /// The kinematics and camera model a frame takes: the latest at or before it.
@@ -282,7 +343,11 @@ pub struct Frames<'a> {
     gt_maps: BTreeMap<u64, Arc<ImageMsg>>,
     history: VecDeque<ContextFrame>,
     /// The image channel's video decoder (when it carries video).
-    video: StreamDecoder<VideoSample>,
+    video: VideoDecode,
+    /// Read ahead of the decoding threads' outcomes.
+    ahead: VecDeque<Ahead>,
+    /// The message stream has ended (what was read ahead may still wait).
+    stream_ended: bool,
     /// The newest image, held until the next one shows whether an annotation is nearer to it.
     pending: Option<Frame>,
     previous_image_ns: Option<u64>,
@@ -368,7 +433,14 @@ impl<'a> Frames<'a> {
             }
             _ => None,
         };
-        let decoder = options.decoder;
+        let video = match options.decode_workers {
+            0 => VideoDecode::Reader(StreamDecoder::new(options.decoder)),
+            n => VideoDecode::Workers(GroupDecoder::new(
+                n,
+                options.decoder,
+                options.context_size_px,
+            )),
+        };
         Frames {
             expected_frames,
             stream: recording.stream(&read),
@@ -390,7 +462,9 @@ impl<'a> Frames<'a> {
             recent: VecDeque::new(),
             gt_maps: BTreeMap::new(),
             history: VecDeque::new(),
-            video: StreamDecoder::new(decoder),
+            video,
+            ahead: VecDeque::new(),
+            stream_ended: false,
             pending: None,
             previous_image_ns: None,
             ready: VecDeque::new(),
@@ -479,6 +553,15 @@ impl<'a> Frames<'a> {
     /// 59.37.100)`), once its first sample chose it; `None` for images.
     pub fn video_decoder(&self) -> Option<String> {
         self.video.decoder_name()
+    }
+
+    /// The CPU time the decoding threads spent on the video so far, ns (0 when it is decoded on
+    /// this thread, where it is the reader's time).
+    pub fn decode_threads_cpu_ns(&self) -> u64 {
+        match &self.video {
+            VideoDecode::Reader(_) => 0,
+            VideoDecode::Workers(d) => d.cpu_ns(),
+        }
     }
 
     /// Annotations in the recording (whether or not their frames are selected).
@@ -582,12 +665,17 @@ impl<'a> Frames<'a> {
                         image: Arc::clone(&img),
                         location,
                     };
-                    let outcomes =
-                        self.video
-                            .push(sample, m.log_time_ns, img.stamp_ns, format, data);
-                    self.remember_state(m.log_time_ns);
-                    for outcome in outcomes {
-                        self.on_video_outcome(outcome);
+                    let t = m.log_time_ns;
+                    match &mut self.video {
+                        VideoDecode::Reader(d) => {
+                            let outcomes = d.push(sample, t, img.stamp_ns, format, data);
+                            let decoded = with_context(outcomes, self.options.context_size_px);
+                            self.on_decoded(t, decoded);
+                        }
+                        VideoDecode::Workers(d) => {
+                            d.push(sample, t, Arc::clone(&img));
+                            self.ahead.push_back(Ahead::Sample(t));
+                        }
                     }
                     return;
                 }
@@ -629,9 +717,70 @@ impl<'a> Frames<'a> {
         }
     }
 
+    /// What a video sample at `t_ns` and the samples before it whose pictures it completed
+    /// became, in the order one decoder gives them.
+    fn on_decoded(&mut self, t_ns: u64, decoded: Vec<Decoded<VideoSample>>) {
+        self.remember_state(t_ns);
+        for d in decoded {
+            self.on_video_outcome(d);
+        }
+    }
+
+    /// A message read while outcomes of the decoding threads are awaited waits behind them; a
+    /// video sample is given to its group's thread at once.
+    fn read(&mut self, m: DecodedMessage) {
+        let video_sample = matches!(self.video, VideoDecode::Workers(_))
+            && self.role_of_topic.get(&m.channel.topic) == Some(&Role::Image)
+            && matches!(
+                &m.message,
+                Message::Image(ImageMsg {
+                    payload: ImagePayload::Video { .. },
+                    ..
+                })
+            );
+        if self.ahead.is_empty() || video_sample {
+            self.on_message(m);
+        } else {
+            self.ahead.push_back(Ahead::Message(m));
+        }
+    }
+
+    /// Handles what was read ahead, in order, as far as the decoding threads have given the
+    /// outcomes; waits for them when the stream ended or no more may be read ahead. False when
+    /// nothing was handled.
+    fn take_ahead(&mut self) -> bool {
+        let sample_t = match self.ahead.front() {
+            None => return false,
+            Some(Ahead::Sample(t)) => *t,
+            Some(Ahead::Message(_)) => {
+                if let Some(Ahead::Message(m)) = self.ahead.pop_front() {
+                    self.on_message(m);
+                }
+                return true;
+            }
+        };
+        let VideoDecode::Workers(d) = &mut self.video else {
+            self.ahead.pop_front();
+            return true;
+        };
+        let block = self.stream_ended || !d.may_read_ahead() || self.ahead.len() >= MESSAGES_AHEAD;
+        match d.take(block) {
+            Some(decoded) => {
+                self.ahead.pop_front();
+                self.on_decoded(sample_t, decoded);
+                true
+            }
+            None if block => {
+                self.ahead.pop_front();
+                true
+            }
+            None => false,
+        }
+    }
+
     /// A video sample's picture (at the log time the decoder gives it), or why it has none.
-    fn on_video_outcome(&mut self, outcome: Outcome<VideoSample>) {
-        let Outcome {
+    fn on_video_outcome(&mut self, outcome: Decoded<VideoSample>) {
+        let Decoded {
             tag,
             log_time_ns,
             picture,
@@ -649,9 +798,9 @@ impl<'a> Frames<'a> {
                     "a second image at the same log time; dropped",
                 );
             }
-            Ok(rgb) => {
-                let size = rgb.dimensions();
-                self.on_image(tag.file, log_time_ns, tag.image, Some(Arc::new(rgb)), size);
+            Ok(picture) => {
+                let size = picture.rgb.dimensions();
+                self.on_image(tag.file, log_time_ns, tag.image, Some(picture), size);
             }
         }
     }
@@ -688,16 +837,16 @@ impl<'a> Frames<'a> {
         file: usize,
         t: u64,
         image: Arc<ImageMsg>,
-        pixels: Option<Arc<RgbImage>>,
+        picture: Option<Picture>,
         (width, height): (u32, u32),
     ) {
         let previous = self.previous_image_ns.replace(t);
         if let Some(p) = self.pending.take() {
             self.release(p, previous.map(|_| t));
         }
-        let context_pixels = match (&pixels, self.options.context_size_px) {
-            (Some(p), Some((w, h))) => Some(Arc::new(resize_bilinear(p, w, h))),
-            (p, _) => p.clone(),
+        let (pixels, context_pixels) = match picture {
+            Some(p) => (Some(p.rgb), Some(p.context)),
+            None => (None, None),
         };
         self.history.push_back(ContextFrame {
             log_time_ns: t,
@@ -837,7 +986,11 @@ impl<'a> Frames<'a> {
     }
 
     fn finish(&mut self) {
-        for outcome in self.video.drain() {
+        let drained = match &mut self.video {
+            VideoDecode::Reader(d) => with_context(d.drain(), self.options.context_size_px),
+            VideoDecode::Workers(d) => d.finish(),
+        };
+        for outcome in drained {
             self.on_video_outcome(outcome);
         }
         if let Some(p) = self.pending.take() {
@@ -881,9 +1034,16 @@ impl Iterator for Frames<'_> {
             if self.finished {
                 return None;
             }
+            if self.take_ahead() {
+                continue;
+            }
+            if self.stream_ended {
+                self.finish();
+                continue;
+            }
             match self.stream.next() {
-                Some(m) => self.on_message(m),
-                None => self.finish(),
+                Some(m) => self.read(m),
+                None => self.stream_ended = true,
             }
         }
     }

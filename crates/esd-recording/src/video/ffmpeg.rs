@@ -118,6 +118,11 @@ impl<T> FfmpegStream<T> {
         self.reordering
     }
 
+    /// Whether a picture came out.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     fn open(&mut self) -> Result<(), VideoError> {
         let failed = |message: String| VideoError::Decoder { message };
         let (name, codec) = decoder_names(self.format)

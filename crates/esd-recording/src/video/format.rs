@@ -48,6 +48,29 @@ impl VideoFormat {
         }
     }
 
+    /// Whether a decoder started afresh at `sample` decodes it and every later sample as one that
+    /// decoded the stream from its start does, so that the stream may be cut there into groups
+    /// decoded apart: a keyframe that carries its parameter sets and that no later picture
+    /// refers behind. An H.264 IDR with its SPS and PPS; an H.265 IDR or BLA picture with its
+    /// VPS, SPS and PPS (not a CRA: its leading pictures refer to the pictures before it); a VP9
+    /// key frame; an AV1 key frame with its sequence header.
+    pub fn starts_group(self, sample: &[u8]) -> bool {
+        match self {
+            VideoFormat::H264 => {
+                let info = h264::inspect(sample);
+                info.keyframe && info.parameter_sets
+            }
+            VideoFormat::H265 => {
+                let types: Vec<u8> = h265_nals(sample).map(h265_type).collect();
+                types.iter().any(|t| (16..=20).contains(t))
+                    && [H265_VPS, H265_SPS, H265_PPS]
+                        .iter()
+                        .all(|p| types.contains(p))
+            }
+            VideoFormat::Vp9 | VideoFormat::Av1 => self.is_keyframe(sample),
+        }
+    }
+
     /// Whether the sequence whose parameter sets `sample` holds may show pictures in another
     /// order than it codes them; `None` when the sample holds none (VP9 and AV1 never do:
     /// their hidden frames are shown in coding order).
@@ -66,8 +89,10 @@ impl VideoFormat {
     }
 }
 
-/// H.265 NAL unit type of a sequence parameter set (ITU-T H.265 Table 7-1).
+/// H.265 NAL unit types of the video, sequence and picture parameter sets (ITU-T H.265 Table 7-1).
+const H265_VPS: u8 = 32;
 const H265_SPS: u8 = 33;
+const H265_PPS: u8 = 34;
 
 fn h265_nals(sample: &[u8]) -> impl Iterator<Item = &[u8]> {
     h264::nal_units(sample).filter(|nal| nal.len() >= 2)
@@ -204,6 +229,34 @@ fn av1_keyframe(sample: &[u8]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Catches a place to cut the stream into groups decoded apart that a fresh decoder cannot
+    /// start from as the stream's decoder would: an H.265 CRA (its leading pictures refer to the
+    /// pictures before it), a keyframe without its parameter sets (given once at the start).
+    #[test]
+    fn groups_start_at_closed_keyframes_with_their_parameter_sets_only() {
+        let h265 = |types: &[u8]| -> Vec<u8> {
+            types
+                .iter()
+                .flat_map(|t| [0, 0, 0, 1, t << 1, 1, 0xAA])
+                .collect()
+        };
+        assert!(VideoFormat::H265.starts_group(&h265(&[32, 33, 34, 19])));
+        assert!(VideoFormat::H265.is_keyframe(&h265(&[32, 33, 34, 21])));
+        assert!(
+            !VideoFormat::H265.starts_group(&h265(&[32, 33, 34, 21])),
+            "a CRA"
+        );
+        assert!(
+            !VideoFormat::H265.starts_group(&h265(&[19])),
+            "no parameter sets"
+        );
+        let idr = [0, 0, 0, 1, 0x65, 0x88];
+        let with_sets = [&[0, 0, 0, 1, 0x67, 0x42, 0, 0, 0, 1, 0x68, 0xCE][..], &idr].concat();
+        assert!(VideoFormat::H264.starts_group(&with_sets));
+        assert!(VideoFormat::H264.is_keyframe(&idr));
+        assert!(!VideoFormat::H264.starts_group(&idr), "no SPS and PPS");
+    }
 
     /// Catches a VP9 inter frame or a shown-existing frame taken for a key frame.
     #[test]

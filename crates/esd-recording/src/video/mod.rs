@@ -1,5 +1,6 @@
 //! Video in: a recorded video stream decoded sample by sample, in order (a sample needs the ones
-//! before it), on the reader's thread ahead of the workers. Every `CompressedVideo` format
+//! before it): by one decoder on the reader's thread ([`StreamDecoder`]), or group of pictures
+//! by group on decoding threads, each with its own decoder ([`GroupDecoder`]). Every `CompressedVideo` format
 //! (H.264, H.265, VP9, AV1) through FFmpeg's libavcodec in a build with the `ffmpeg` feature;
 //! H.264 (B-frames included) through the embedded openh264 in every build
 //! (docs/design.md#video-decoders). Pictures come out in presentation order; decoding starts at
@@ -10,19 +11,53 @@ mod encode;
 #[cfg(feature = "ffmpeg")]
 pub mod ffmpeg;
 mod format;
+mod groups;
 pub mod h264;
 mod openh264;
 
 pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
 pub use format::VideoFormat;
+pub use groups::{COMPRESSED_AHEAD_BYTES, DECODED_AHEAD_BYTES_PER_WORKER, Decoded, GroupDecoder};
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use image::RgbImage;
 
 use crate::messages::{ImagePayload, Message};
 use crate::source::problems::{LossCause, ProblemKind};
 use crate::source::{McapFile, ReadOptions, SchemaRegistry, Source};
+use esd_core::image::resize_bilinear;
+
+/// A decoded video picture and its context image (at the trajectory model's size, or the
+/// picture itself), shared, not copied, by the frames that show or refer to it.
+#[derive(Debug, Clone)]
+pub struct Picture {
+    pub rgb: Arc<RgbImage>,
+    pub context: Arc<RgbImage>,
+}
+
+impl Picture {
+    /// `rgb` and its context image at `context_px` (`None`: the picture itself).
+    pub fn new(rgb: RgbImage, context_px: Option<(u32, u32)>) -> Picture {
+        let rgb = Arc::new(rgb);
+        let context = match context_px {
+            Some((w, h)) => Arc::new(resize_bilinear(&rgb, w, h)),
+            None => Arc::clone(&rgb),
+        };
+        Picture { rgb, context }
+    }
+
+    /// The bytes its pixels take (the context image counted apart when it is one).
+    pub fn bytes(&self) -> usize {
+        let context = if Arc::ptr_eq(&self.rgb, &self.context) {
+            0
+        } else {
+            self.context.as_raw().len()
+        };
+        self.rgb.as_raw().len() + context
+    }
+}
 
 /// What a build without FFmpeg says of a format only FFmpeg decodes: what to install, how to build.
 pub const FFMPEG_BUILD_HINT: &str = "build with FFmpeg for H.265, VP9 and AV1: apt-get install \
@@ -218,6 +253,16 @@ impl<T> StreamDecoder<T> {
             Backend::OpenH264(d) => d.reorders(),
             #[cfg(feature = "ffmpeg")]
             Backend::Ffmpeg(d) => d.reorders(),
+            _ => false,
+        }
+    }
+
+    /// Whether a picture came out (a later sample before a keyframe is after damage).
+    pub fn started(&self) -> bool {
+        match &self.backend {
+            Backend::OpenH264(d) => d.started(),
+            #[cfg(feature = "ffmpeg")]
+            Backend::Ffmpeg(d) => d.started(),
             _ => false,
         }
     }

@@ -68,6 +68,11 @@ impl<T> OpenH264Stream<T> {
         self.reordering
     }
 
+    /// Whether a picture came out.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     /// Decodes the stream's next sample (`stamp_ns`: its presentation time, `log_time_ns` its
     /// log time); gives what became of it and of the samples before it whose pictures it
     /// completed, in presentation order.
