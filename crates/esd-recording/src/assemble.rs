@@ -192,7 +192,7 @@ const MESSAGES_AHEAD: usize = 1 << 16;
 
 /// What was read ahead of the outcomes taken back from the decoding threads, in stream order.
 enum Ahead {
-    Message(DecodedMessage),
+    Message(Box<DecodedMessage>),
     /// A video sample given to its group's thread, at its log time.
     Sample(u64),
 }
@@ -741,7 +741,7 @@ impl<'a> Frames<'a> {
         if self.ahead.is_empty() || video_sample {
             self.on_message(m);
         } else {
-            self.ahead.push_back(Ahead::Message(m));
+            self.ahead.push_back(Ahead::Message(Box::new(m)));
         }
     }
 
@@ -754,7 +754,7 @@ impl<'a> Frames<'a> {
             Some(Ahead::Sample(t)) => *t,
             Some(Ahead::Message(_)) => {
                 if let Some(Ahead::Message(m)) = self.ahead.pop_front() {
-                    self.on_message(m);
+                    self.on_message(*m);
                 }
                 return true;
             }
