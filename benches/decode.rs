@@ -9,8 +9,9 @@
 //! the same 1920x1080 content with a keyframe a second and with one keyframe only (the caps on
 //! compressed and decoded frames ahead of the reader).
 //!
-//! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`; the recordings are
-//! made once in `target/bench-data/`). Needs `.venv` (`bash tests/python/setup.sh`) for PyAV.
+//! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`, `--threads-only`
+//! for the second part; the recordings are made once in `target/bench-data/`). Needs `.venv`
+//! (`bash tests/python/setup.sh`) for PyAV.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -171,6 +172,10 @@ fn main() {
             .map_or(default, |v| v.parse().unwrap())
     };
     let (frames, rounds) = (flag("--frames", 90), flag("--rounds", 3));
+    if args.iter().any(|a| a == "--threads-only") {
+        threads(&root, frames.max(300), rounds);
+        return;
+    }
     println!(
         "decode CPU per frame, 1920x1080, {frames} frames, {rounds} rounds interleaved (one thread each)"
     );

@@ -19,9 +19,10 @@ use esd_core::cpu_clock::ThreadCpu;
 
 /// Compressed bytes read ahead of the samples whose outcomes the reader has taken.
 pub const COMPRESSED_AHEAD_BYTES: usize = 32 << 20;
-/// Decoded bytes (RGB and context images) ahead of the reader, per decoding thread: 16 frames
-/// of 1920x1080, 4 of 3840x2160.
-pub const DECODED_AHEAD_BYTES_PER_WORKER: usize = 96 << 20;
+/// Decoded bytes (RGB and context images) ahead of the reader, per decoding thread: 10 frames
+/// of 1920x1080, 2.5 of 3840x2160. Two threads run at twice one's speed while the group ahead
+/// may hold half a group (a 30-frame group of 1920x1080); less, and the second waits.
+pub const DECODED_AHEAD_BYTES_PER_WORKER: usize = 64 << 20;
 /// Groups given out and not yet taken back, per decoding thread.
 const GROUPS_PER_WORKER: usize = 2;
 /// The fewest samples of a group: a stream of keyframes only (intra) is not cut at every one.
