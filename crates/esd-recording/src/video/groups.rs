@@ -20,8 +20,8 @@ use esd_core::cpu_clock::ThreadCpu;
 /// Compressed bytes read ahead of the samples whose outcomes the reader has taken.
 pub const COMPRESSED_AHEAD_BYTES: usize = 32 << 20;
 /// Decoded bytes (RGB and context images) ahead of the reader, per decoding thread: 10 frames
-/// of 1920x1080, 2.5 of 3840x2160. Two threads run at twice one's speed while the group ahead
-/// may hold half a group (a 30-frame group of 1920x1080); less, and the second waits.
+/// of 1920x1080, 2.5 of 3840x2160. A second thread keeps pace only while the group ahead may
+/// hold half a group (15 frames of a 30-frame group); with less it waits for room.
 pub const DECODED_AHEAD_BYTES_PER_WORKER: usize = 64 << 20;
 /// Groups given out and not yet taken back, per decoding thread.
 const GROUPS_PER_WORKER: usize = 2;
