@@ -1,7 +1,8 @@
 //! Video in and out (#12): H.264 recordings written by an outside encoder (FFmpeg's libx264 and
 //! libx265 through PyAV, `tests/python/make_video.py`) decoded to FFmpeg's own pictures, their
 //! damage, mid-GOP starts, B-frames (in presentation order) and H.265 handled as the profile says,
-//! frames lost failing the run; the replay's
+//! frames lost failing the run, the groups of pictures decoded on 1, 2 and 4 threads giving the
+//! serial decoder's frames; the replay's
 //! `VideoStream` read back with rerun-sdk and its samples decoded by FFmpeg
 //! (`tests/python/rrd_video.py`); synth's video recordings read by the official MCAP readers.
 
