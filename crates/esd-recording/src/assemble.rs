@@ -223,21 +223,6 @@ impl VideoDecode {
     }
 }
 
-/// One decoder's outcomes with their pictures' context images at `context_px`.
-fn with_context(
-    outcomes: Vec<video::Outcome<VideoSample>>,
-    context_px: Option<(u32, u32)>,
-) -> Vec<Decoded<VideoSample>> {
-    outcomes
-        .into_iter()
-        .map(|o| Decoded {
-            tag: o.tag,
-            log_time_ns: o.log_time_ns,
-            picture: o.picture.map(|rgb| Picture::new(rgb, context_px)),
-        })
-        .collect()
-}
-
 /// The kinematics and camera model a frame takes: the latest at or before it.
 #[derive(Debug, Clone, Default)]
 struct State {
@@ -669,7 +654,7 @@ impl<'a> Frames<'a> {
                     match &mut self.video {
                         VideoDecode::Reader(d) => {
                             let outcomes = d.push(sample, t, img.stamp_ns, format, data);
-                            let decoded = with_context(outcomes, self.options.context_size_px);
+                            let decoded = Decoded::all(outcomes, self.options.context_size_px);
                             self.on_decoded(t, decoded);
                         }
                         VideoDecode::Workers(d) => {
@@ -987,7 +972,7 @@ impl<'a> Frames<'a> {
 
     fn finish(&mut self) {
         let drained = match &mut self.video {
-            VideoDecode::Reader(d) => with_context(d.drain(), self.options.context_size_px),
+            VideoDecode::Reader(d) => Decoded::all(d.drain(), self.options.context_size_px),
             VideoDecode::Workers(d) => d.finish(),
         };
         for outcome in drained {

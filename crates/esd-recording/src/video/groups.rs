@@ -37,6 +37,20 @@ pub struct Decoded<T> {
     pub picture: Result<Picture, VideoError>,
 }
 
+impl<T> Decoded<T> {
+    /// One decoder's outcomes, with their pictures' context images at `context_px`.
+    pub fn all(outcomes: Vec<super::Outcome<T>>, context_px: Option<(u32, u32)>) -> Vec<Self> {
+        outcomes
+            .into_iter()
+            .map(|o| Decoded {
+                tag: o.tag,
+                log_time_ns: o.log_time_ns,
+                picture: o.picture.map(|rgb| Picture::new(rgb, context_px)),
+            })
+            .collect()
+    }
+}
+
 /// A sample given to a group's decoder.
 struct Input<T> {
     tag: T,
@@ -396,16 +410,7 @@ fn decode_groups<T>(
     choice: DecoderChoice,
     context_px: Option<(u32, u32)>,
 ) {
-    let pictures = |outcomes: Vec<super::Outcome<T>>| -> Vec<Decoded<T>> {
-        outcomes
-            .into_iter()
-            .map(|o| Decoded {
-                tag: o.tag,
-                log_time_ns: o.log_time_ns,
-                picture: o.picture.map(|rgb| Picture::new(rgb, context_px)),
-            })
-            .collect()
-    };
+    let pictures = |outcomes| Decoded::all(outcomes, context_px);
     for job in jobs.iter() {
         let mut decoder = StreamDecoder::<T>::new(choice);
         for input in job.input.iter() {
