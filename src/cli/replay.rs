@@ -131,16 +131,13 @@ pub fn run(mut args: Args) -> anyhow::Result<ExitCode> {
     let deidentified = args.deid.replace_recordings(
         &mut args.run.select,
         match &destination {
-            Destination::File(path) => Some(path.parent().unwrap_or(Path::new("."))),
+            Destination::File(path) => Some(
+                path.parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .unwrap_or(Path::new(".")),
+            ),
             _ => None,
-        }
-        .map(|p| {
-            if p.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                p
-            }
-        }),
+        },
     )?;
     let mut cfg = config(&args.run)?;
     args.review.apply(&mut cfg);
