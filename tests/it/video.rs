@@ -880,6 +880,17 @@ fn replay(rec: &Path, rrd: &Path, args: &[&str]) -> Value {
     serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap()
 }
 
+/// The NAL unit type of an H.265 sample's first slice (its picture's type: 21 a CRA, 8 and 9
+/// RASL pictures).
+fn h265_picture_type(sample: &[u8]) -> u8 {
+    sample
+        .windows(4)
+        .filter(|w| w[..3] == [0, 0, 1])
+        .map(|w| (w[3] >> 1) & 0x3f)
+        .find(|t| *t < 32)
+        .unwrap_or(u8::MAX)
+}
+
 fn video_samples(path: &Path) -> Vec<Vec<u8>> {
     common::video_samples(path)
         .into_iter()
@@ -1037,27 +1048,80 @@ fn frame_checksums(frames: &[Frame]) -> Vec<String> {
 /// group's last pictures left in its decoder, frames lost to damage or a mid-GOP start counted
 /// otherwise (a damaged keyframe starting a group is after damage, not before the first
 /// keyframe). 60 frames with keyframes every 10 (six groups), without and with B-frames,
-/// cut mid-GOP, damaged at a keyframe and inside a group: with 1, 2 and 4 decoding threads the
-/// frames, their checksums, the problems and the frames lost are the serial decoder's.
+/// cut mid-GOP, damaged at a keyframe and inside a group, with the parameter sets in the first
+/// sample only (a stream never cut: one thread decodes it; or cut where a fresh decoder lacks
+/// them) and, with FFmpeg, H.265 closed and open GOPs (a CRA is cut at when no leading picture
+/// follows it; with B-frames its RASL pictures refer behind it: one group): with 1, 2 and 4
+/// decoding threads the frames, their checksums, the problems and the frames lost are the
+/// serial decoder's, in the groups each stream allows.
 #[test]
 fn group_decoding_on_1_2_and_4_threads_gives_the_serial_decoders_frames() {
     let dir = tempfile::tempdir().unwrap();
     let src = jpeg_recording(dir.path(), 60);
-    let fixtures: [(&str, &[&str]); 4] = [
-        ("gops", &["--gop", "10"]),
+    // (name, make_video.py's options, the groups: a keyframe starts one when the group before
+    // holds 8 samples or more)
+    let mut fixtures: Vec<(&str, &[&str], u64)> = vec![
+        ("gops", &["--gop", "10"], 6),
         (
             "gops_b",
+            // samples 5-9 before the first keyframe go with it: 5 groups
             &["--gop", "10", "--bframes", "2", "--start-at", "5"],
+            5,
         ),
-        ("gops_key_damaged", &["--gop", "10", "--damage", "20"]),
+        ("gops_key_damaged", &["--gop", "10", "--damage", "20"], 6),
         (
             "gops_b_damaged",
             &["--gop", "10", "--bframes", "2", "--damage", "33"],
+            6,
+        ),
+        (
+            "gops_headers_once",
+            &["--gop", "10", "--headers", "once"],
+            6,
         ),
     ];
-    for (name, args) in fixtures {
+    if cfg!(feature = "ffmpeg") {
+        fixtures.extend([
+            (
+                "gops_h265_closed",
+                &[
+                    "--codec",
+                    "h265",
+                    "--gop",
+                    "10",
+                    "--headers",
+                    "once",
+                    "--gop-kind",
+                    "closed",
+                ] as &[&str],
+                6,
+            ),
+            // x265's open GOPs: CRA pictures at samples 10, 20, 29, 40 and 50
+            ("gops_h265_cra", &["--codec", "h265", "--gop", "10"], 6),
+            (
+                // with B-frames x265 put a RASL picture after the CRA at 29 (not cut there)
+                "gops_h265_rasl",
+                &["--codec", "h265", "--gop", "10", "--bframes", "2"],
+                5,
+            ),
+        ]);
+    }
+    for (name, args, groups) in fixtures {
         let fx = Fixture::new(&src, name, args);
         assert!(fx.keyframes().iter().filter(|k| **k).count() >= 5, "{name}");
+        if name == "gops_h265_rasl" {
+            // the fixture holds what it is for: a CRA (21) right before a RASL picture (8, 9)
+            let types: Vec<u8> = video_samples(&fx.path)
+                .iter()
+                .map(|s| h265_picture_type(s))
+                .collect();
+            assert!(
+                types
+                    .windows(2)
+                    .any(|w| w[0] == 21 && matches!(w[1], 8 | 9)),
+                "{name}: no CRA with a leading picture: {types:?}"
+            );
+        }
         let options = AssembleOptions::default().with_context_size_px(Some((40, 32)));
         let assemble = |workers: usize| {
             let recording = Recording::open(&[&fx.path]).unwrap();
@@ -1068,6 +1132,7 @@ fn group_decoding_on_1_2_and_4_threads_gives_the_serial_decoders_frames() {
                 frame_checksums(&out),
                 format!("{:?}", frames.problems()),
                 lost,
+                frames.video_groups(),
             )
         };
         let serial = assemble(0);
@@ -1077,7 +1142,16 @@ fn group_decoding_on_1_2_and_4_threads_gives_the_serial_decoders_frames() {
             for (i, (a, b)) in serial.0.iter().zip(&parallel.0).enumerate() {
                 assert_eq!(a, b, "{name}, {workers} threads: frame {i}");
             }
-            assert_eq!(serial, parallel, "{name}, {workers} threads");
+            assert_eq!(
+                (&serial.0, &serial.1, &serial.2),
+                (&parallel.0, &parallel.1, &parallel.2),
+                "{name}, {workers} threads"
+            );
+            assert_eq!(
+                parallel.3,
+                Some(groups),
+                "{name}, {workers} threads: groups"
+            );
         }
     }
 }

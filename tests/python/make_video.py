@@ -3,11 +3,15 @@ libx264 / libx265 / libvpx-vp9 / libsvtav1 (PyAV), written as `foxglove.Compress
 recording's other channels copied as they are; and the reference decode of the same samples by
 FFmpeg's decoder.
 
-    python tests/python/make_video.py SRC.mcap OUT.mcap --reference REF.rgb [options]
+    python tests/python/make_video.py SRC.mcap OUT.mcap [--reference REF.rgb] [options]
 
 * `--codec h264|h265|h265-10|vp9|av1` (`h265-10`: H.265 Main 10, 10-bit 4:2:0), `--gop N` (a
   keyframe every N frames), `--bframes N` (0: none, and the High profile either way for h264;
-  H.265 only otherwise), SPS/PPS (and VPS) repeated on every keyframe;
+  H.265 only otherwise), SPS/PPS (and VPS) repeated on every keyframe, or with `--headers once`
+  in the first sample only (as recorders that keep the stream's headers at its start write);
+* `--gop-kind open|closed` (H.265): libx265's `open-gop` (its default, open: keyframes after the
+  first are CRA pictures, and with B-frames their leading RASL pictures refer behind them) or
+  closed (IDR pictures);
 * `--size WxH`: the frames resized (bicubic, PIL) before encoding;
 * `--damage K`: sample K's slice data overwritten with garbage (its NAL header kept);
 * `--start-at K`: the samples before K left out (a recording that starts mid-GOP).
@@ -16,7 +20,10 @@ Samples are written in decode order, sample i at the i-th frame's log time (they
 order the encoder gives them), with `timestamp` the presentation time of its picture (its `pts`:
 the log time of the frame it shows); without B-frames both are the same.
 
-The reference is every decoded frame as raw RGB, concatenated, decoded by FFmpeg from the samples
+Frames are encoded as they are read and the reference written as it is decoded: a long HD
+recording (3,600 1920x1080 frames) needs only its compressed samples in memory.
+
+The reference (without `--reference`, none is decoded) is every decoded frame as raw RGB, concatenated, decoded by FFmpeg from the samples
 as written (after the damage and the cut), in FFmpeg's output (presentation) order. Prints JSON:
 per sample its log time, presentation time (`stamp_ns`), keyframe flag, byte length; the frame
 size; per reference frame the log time of its sample and its presentation time (`pts`).
@@ -49,10 +56,10 @@ DECODERS = {"h264": "h264", "h265": "hevc", "h265-10": "hevc", "vp9": "vp9", "av
 FORMATS = {"h264": "h264", "h265": "h265", "h265-10": "h265", "vp9": "vp9", "av1": "av1"}
 
 
-def encode(frames, codec, gop, bframes, fps):
-    """The frames as (packet bytes, keyframe, index of the frame it shows) in decode order, one
-    packet per frame."""
-    h, w = frames[0].shape[:2]
+def encode(frames, size, codec, gop, bframes, fps, gop_kind="open"):
+    """The frames (an iterable of RGB arrays of `size`, (w, h)) as (packet bytes, keyframe,
+    index of the frame it shows) in decode order, one packet per frame."""
+    w, h = size
     ctx = av.CodecContext.create(ENCODERS[codec], "w")
     ctx.width, ctx.height = w, h
     ctx.pix_fmt = "yuv420p10le" if codec == "h265-10" else "yuv420p"
@@ -75,19 +82,22 @@ def encode(frames, codec, gop, bframes, fps):
         }
     else:
         ctx.options = {
-            "x265-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}:min-keyint={gop}"
-                           ":scenecut=0:log-level=error",
+            "x265-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}"
+                           f":min-keyint={gop}:scenecut=0:log-level=error"
+                           f":open-gop={int(gop_kind == 'open')}",
             "crf": "18",
         }
     packets = []
+    count = 0
     for i, rgb in enumerate(frames):
+        count += 1
         frame = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format=ctx.pix_fmt)
         frame.pts = int(i * 1000 / fps)
         packets.extend(ctx.encode(frame))
     packets.extend(ctx.encode(None))
-    assert len(packets) == len(frames), (len(packets), len(frames))
+    assert len(packets) == count, (len(packets), count)
     shown = [round(p.pts * fps / 1000) for p in packets]
-    assert sorted(shown) == list(range(len(frames))), shown
+    assert sorted(shown) == list(range(count)), shown
     return [(bytes(p), bool(p.is_keyframe), k) for p, k in zip(packets, shown)]
 
 
@@ -96,6 +106,27 @@ def is_slice(codec, first_byte):
     if codec == "h264":
         return (first_byte & 0x1F) in (1, 5)
     return ((first_byte >> 1) & 0x3F) <= 21
+
+
+PARAMETER_SETS = {"h264": (7, 8), "h265": (32, 33, 34), "h265-10": (32, 33, 34)}
+
+
+def without_parameter_sets(sample, codec):
+    """The sample without its parameter set NAL units (H.264 SPS and PPS, H.265 VPS, SPS and
+    PPS), each unit kept with the start code before it."""
+    kinds = PARAMETER_SETS.get(codec, ())
+    starts = [i for i in range(len(sample) - 3) if sample[i:i + 3] == b"\x00\x00\x01"]
+    out = bytearray()
+    for k, i in enumerate(starts):
+        begin = i - 1 if i > 0 and sample[i - 1] == 0 else i  # a 4-byte start code
+        end = len(sample) if k + 1 == len(starts) else starts[k + 1]
+        if end < len(sample) and sample[end - 1] == 0:
+            end -= 1  # the next unit's 4-byte start code
+        header = sample[i + 3]
+        kind = header & 0x1F if codec == "h264" else (header >> 1) & 0x3F
+        if kind not in kinds:
+            out += sample[begin:end]
+    return bytes(out)
 
 
 def damage(sample, codec):
@@ -124,12 +155,13 @@ def damage(sample, codec):
     return bytes(out)
 
 
-def reference(samples, stamps, codec):
-    """FFmpeg's decode of the samples in order, each packet given its presentation time: (frames
-    as RGB arrays, index of the sample each came out with, each frame's `pts`)."""
+def reference(samples, stamps, codec, out):
+    """FFmpeg's decode of the samples in order, each packet given its presentation time, each
+    frame written to `out` as raw RGB as it comes: (index of the sample each frame came out with,
+    each frame's `pts`)."""
     ctx = av.CodecContext.create(DECODERS[codec], "r")
     ctx.thread_count = 1
-    frames, owners, pts = [], [], []
+    owners, pts = [], []
     for i, data in enumerate(samples):
         packet = av.Packet(data)
         packet.pts = stamps[i]
@@ -139,62 +171,75 @@ def reference(samples, stamps, codec):
         except av.error.InvalidDataError:
             decoded = []
         for f in decoded:
-            frames.append(f.to_ndarray(format="rgb24"))
+            out.write(np.ascontiguousarray(f.to_ndarray(format="rgb24")).tobytes())
             owners.append(i)
             pts.append(f.pts)
     for f in ctx.decode(None):
-        frames.append(f.to_ndarray(format="rgb24"))
+        out.write(np.ascontiguousarray(f.to_ndarray(format="rgb24")).tobytes())
         owners.append(len(samples) - 1)
         pts.append(f.pts)
-    return frames, owners, pts
+    return owners, pts
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("src")
     ap.add_argument("out")
-    ap.add_argument("--reference", required=True)
+    ap.add_argument("--reference")
     ap.add_argument("--codec", choices=sorted(ENCODERS), default="h264")
     ap.add_argument("--size", help="WxH: the frames resized before encoding")
     ap.add_argument("--gop", type=int, default=10)
     ap.add_argument("--bframes", type=int, default=0)
     ap.add_argument("--damage", type=int)
     ap.add_argument("--start-at", type=int, default=0)
+    ap.add_argument("--headers", choices=["every", "once"], default="every")
+    ap.add_argument("--gop-kind", choices=["open", "closed"], default="open")
     args = ap.parse_args()
 
+    # first pass: the frames' log times, size and frame id, and every other message
+    stamps, others, frame_id, size = [], [], "", None
     with open(args.src, "rb") as f:
-        reader = make_reader(f)
-        images, others = [], []
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.topic == IMAGE_TOPIC:
-                images.append(message)
-            else:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if channel.topic != IMAGE_TOPIC:
                 others.append((schema, channel, message))
-    frames, stamps, frame_id = [], [], ""
-    for m in images:
-        img = CompressedImage()
-        img.ParseFromString(m.data)
-        picture = Image.open(io.BytesIO(img.data)).convert("RGB")
-        if args.size:
-            w, h = (int(v) for v in args.size.split("x"))
-            picture = picture.resize((w, h), Image.BICUBIC)
-        frames.append(np.asarray(picture))
-        stamps.append(m.log_time)
-        frame_id = img.frame_id
+                continue
+            stamps.append(message.log_time)
+            if size is None:
+                img = CompressedImage()
+                img.ParseFromString(message.data)
+                frame_id = img.frame_id
+                size = Image.open(io.BytesIO(img.data)).size
+    if args.size:
+        size = tuple(int(v) for v in args.size.split("x"))
+
+    def frames():
+        """Second pass: each frame decoded (and resized) as the encoder asks for it."""
+        with open(args.src, "rb") as f:
+            for _, _, m in make_reader(f).iter_messages(topics=[IMAGE_TOPIC],
+                                                          log_time_order=True):
+                img = CompressedImage()
+                img.ParseFromString(m.data)
+                picture = Image.open(io.BytesIO(img.data)).convert("RGB")
+                if picture.size != size:
+                    picture = picture.resize(size, Image.BICUBIC)
+                yield np.asarray(picture)
+
     fps = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
-    packets = encode(frames, args.codec, args.gop, args.bframes, fps)
+    packets = encode(frames(), size, args.codec, args.gop, args.bframes, fps, args.gop_kind)
     samples = [p for p, _, _ in packets]
+    if args.headers == "once":
+        samples[1:] = [without_parameter_sets(p, args.codec) for p in samples[1:]]
     keyframes = [k for _, k, _ in packets]
     shown_ns = [stamps[s] for _, _, s in packets]
     if args.damage is not None:
         samples[args.damage] = damage(samples[args.damage], args.codec)
     kept = range(args.start_at, len(samples))
 
-    ref_frames, owners, ref_pts = reference(
-        [samples[i] for i in kept], [shown_ns[i] for i in kept], args.codec)
-    with open(args.reference, "wb") as f:
-        for rgb in ref_frames:
-            f.write(np.ascontiguousarray(rgb).tobytes())
+    owners, ref_pts = [], []
+    if args.reference:
+        with open(args.reference, "wb") as f:
+            owners, ref_pts = reference(
+                [samples[i] for i in kept], [shown_ns[i] for i in kept], args.codec, f)
 
     writer = Writer(open(args.out, "wb"))
     raw = writer._writer  # the mcap writer under it: the other channels are copied unchanged
@@ -218,7 +263,7 @@ def main():
                         message.publish_time, message.sequence)
     writer.finish()
 
-    h, w = frames[0].shape[:2]
+    w, h = size
     print(json.dumps({
         "width": w,
         "height": h,

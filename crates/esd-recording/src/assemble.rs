@@ -549,6 +549,15 @@ impl<'a> Frames<'a> {
         }
     }
 
+    /// The groups of pictures the video was cut into so far, to decode apart on the decoding
+    /// threads; `None` when it is decoded on this thread (or there is none).
+    pub fn video_groups(&self) -> Option<u64> {
+        match &self.video {
+            VideoDecode::Reader(_) => None,
+            VideoDecode::Workers(d) => Some(d.groups_started()),
+        }
+    }
+
     /// Annotations in the recording (whether or not their frames are selected).
     pub fn annotation_count(&self) -> usize {
         self.annotated.len()

@@ -1,5 +1,6 @@
 //! Decoding on worker threads: the reader cuts a stream into groups of pictures at keyframes that
-//! a fresh decoder can start from ([`VideoFormat::starts_group`]) and hands each group to the
+//! a fresh decoder can start from ([`VideoFormat::group_start`]; given first the parameter sets
+//! seen before when the keyframe lacks them) and hands each group to the
 //! next free decoding thread, which decodes it with a decoder of its own (a new
 //! [`StreamDecoder`] per group, drained at the group's end) and makes each picture's small
 //! context image there. The reader takes the outcomes back in stream order, sample by sample,
@@ -13,6 +14,7 @@ use std::thread::JoinHandle;
 
 use crossbeam_channel::{Receiver, Sender, TryRecvError, unbounded};
 
+use super::format::{GroupStart, ParameterSets};
 use super::{DecoderChoice, Picture, StreamDecoder, VideoError, VideoFormat};
 use crate::messages::{ImageMsg, ImagePayload};
 use esd_core::cpu_clock::ThreadCpu;
@@ -56,6 +58,9 @@ struct Input<T> {
     tag: T,
     log_time_ns: u64,
     image: Arc<ImageMsg>,
+    /// The stream's parameter sets to give the decoder first (Annex B), when a group starts at
+    /// this sample and it lacks them.
+    prefix: Option<Vec<u8>>,
 }
 
 /// What a decoding thread sends back for its group, in order.
@@ -171,6 +176,11 @@ pub struct GroupDecoder<T> {
     /// A picture came out of an earlier group: a sample before a keyframe is after damage.
     stream_started: bool,
     decoder_name: Option<String>,
+    /// The parameter sets the stream carried so far.
+    parameter_sets: ParameterSets,
+    /// A CRA that may start a group, held until the next sample shows whether leading pictures
+    /// (which refer behind it) follow.
+    held: Option<Input<T>>,
 }
 
 impl<T> std::fmt::Debug for GroupDecoder<T> {
@@ -180,6 +190,14 @@ impl<T> std::fmt::Debug for GroupDecoder<T> {
             .field("groups", &self.groups.len())
             .field("compressed_ahead_bytes", &self.compressed_ahead_bytes)
             .finish()
+    }
+}
+
+/// A video sample's format (one of those `CompressedVideo` names) and data.
+fn video_of(image: &ImageMsg) -> Option<(VideoFormat, &[u8])> {
+    match &image.payload {
+        ImagePayload::Video { format, data } => Some((VideoFormat::parse(format)?, data)),
+        _ => None,
     }
 }
 
@@ -218,7 +236,14 @@ impl<T: Send + 'static> GroupDecoder<T> {
             carried: Vec::new(),
             stream_started: false,
             decoder_name: None,
+            parameter_sets: ParameterSets::default(),
+            held: None,
         }
+    }
+
+    /// The groups the stream was cut into so far.
+    pub fn groups_started(&self) -> u64 {
+        self.next_index
     }
 
     /// The decoder that ran (the first group's, once it ended).
@@ -241,26 +266,49 @@ impl<T: Send + 'static> GroupDecoder<T> {
     /// Hands the stream's next sample (its `image` a video sample) to its group's thread; a
     /// keyframe a fresh decoder can start from begins a new group.
     pub fn push(&mut self, tag: T, log_time_ns: u64, image: Arc<ImageMsg>) {
-        let (cut, bytes) = match &image.payload {
-            ImagePayload::Video { format, data } => (
-                VideoFormat::parse(format).is_some_and(|f| f.starts_group(data)),
-                data.len(),
-            ),
-            _ => (false, 0),
+        let mut input = Input {
+            tag,
+            log_time_ns,
+            image,
+            prefix: None,
         };
+        let image = Arc::clone(&input.image);
+        let Some((format, data)) = video_of(&image) else {
+            return self.send(input, false);
+        };
+        if let Some(held) = self.held.take() {
+            self.send(held, format.no_leading_picture_at(data));
+        }
+        let start = format.group_start(data, &self.parameter_sets);
+        if start != GroupStart::No && !ParameterSets::of(format, data).covers(format) {
+            input.prefix = Some(self.parameter_sets.annex_b());
+        }
+        self.parameter_sets.remember(format, data);
+        match start {
+            GroupStart::No => self.send(input, false),
+            GroupStart::Here => self.send(input, true),
+            GroupStart::UnlessLeading => self.held = Some(input),
+        }
+    }
+
+    /// Gives `input` to the group being filled, or to a new group when `cut` (and the group has
+    /// its fewest samples) or when none is being filled.
+    fn send(&mut self, mut input: Input<T>, cut: bool) {
         let current_open = self
             .groups
             .back()
             .is_some_and(|g| g.input.is_some() && !(cut && g.sent >= MIN_GROUP_SAMPLES));
         if !current_open {
-            self.end_input();
+            self.close_group();
             self.start_group();
         }
         let group = self.groups.back_mut().expect("a group was started");
-        let input = Input {
-            tag,
-            log_time_ns,
-            image,
+        if group.sent > 0 {
+            input.prefix = None;
+        }
+        let bytes = match &input.image.payload {
+            ImagePayload::Video { data, .. } => data.len(),
+            _ => 0,
         };
         if group.input.as_ref().is_some_and(|s| s.send(input).is_ok()) {
             group.sent += 1;
@@ -269,8 +317,15 @@ impl<T: Send + 'static> GroupDecoder<T> {
         }
     }
 
-    /// Ends the group being filled (the stream ended).
+    /// Ends the group being filled (the stream ended); a held CRA goes into it.
     pub fn end_input(&mut self) {
+        if let Some(held) = self.held.take() {
+            self.send(held, false);
+        }
+        self.close_group();
+    }
+
+    fn close_group(&mut self) {
         if let Some(g) = self.groups.back_mut() {
             g.input = None;
         }
@@ -327,6 +382,17 @@ impl<T: Send + 'static> GroupDecoder<T> {
     /// they are not there yet and `block` is false, or when no sample waits.
     pub fn take(&mut self, block: bool) -> Option<Vec<Decoded<T>>> {
         loop {
+            // the sample waited for may be a held CRA: it goes on in its group
+            let waits_for_input = self
+                .groups
+                .front()
+                .is_none_or(|g| g.input.is_some() && g.taken == g.sent);
+            if block
+                && waits_for_input
+                && let Some(held) = self.held.take()
+            {
+                self.send(held, false);
+            }
             let group = self.groups.front()?;
             let ended = group.input.is_none() && group.taken == group.sent;
             if !ended && group.taken == group.sent {
@@ -418,6 +484,14 @@ fn decode_groups<T>(
             let (format, data) = match &input.image.payload {
                 ImagePayload::Video { format, data } => (format.as_str(), data.as_slice()),
                 _ => ("", &[][..]),
+            };
+            let with_prefix;
+            let data = match &input.prefix {
+                Some(prefix) => {
+                    with_prefix = [prefix.as_slice(), data].concat();
+                    with_prefix.as_slice()
+                }
+                None => data,
             };
             let batch = pictures(decoder.push(
                 input.tag,

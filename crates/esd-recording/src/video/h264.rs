@@ -8,8 +8,8 @@ use h264_reader::rbsp::{BitRead, BitReader, ByteReader};
 /// NAL unit types (ITU-T H.264 Table 7-1).
 const NON_IDR_SLICE: u8 = 1;
 const IDR_SLICE: u8 = 5;
-const SPS: u8 = 7;
-const PPS: u8 = 8;
+pub const SPS: u8 = 7;
+pub const PPS: u8 = 8;
 
 /// The NAL units of an Annex B sample, each without its start code.
 pub fn nal_units(sample: &[u8]) -> impl Iterator<Item = &[u8]> {
@@ -92,17 +92,6 @@ pub fn inspect(sample: &[u8]) -> SampleInfo {
     info
 }
 
-/// The SPS and PPS NAL units of a sample, with Annex B start codes (to give a keyframe that lacks
-/// them the ones seen last).
-pub fn parameter_sets(sample: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    for nal in nal_units(sample).filter(|n| matches!(nal_type(n), SPS | PPS)) {
-        out.extend_from_slice(&[0, 0, 0, 1]);
-        out.extend_from_slice(nal);
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,10 +109,6 @@ mod tests {
         );
         let info = inspect(&sample);
         assert!(info.keyframe && info.parameter_sets && !info.b_slices);
-        assert_eq!(
-            parameter_sets(&sample),
-            [0, 0, 0, 1, 0x67, 1, 2, 0, 0, 0, 1, 0x68, 3]
-        );
     }
 
     /// Catches a B slice taken for a P slice: slice_type is the second ue(v) of the header

@@ -16,7 +16,7 @@ pub mod h264;
 mod openh264;
 
 pub use encode::{EncodeOptions, EncodedSample, H264Encoder};
-pub use format::VideoFormat;
+pub use format::{GroupStart, ParameterSets, VideoFormat};
 pub use groups::{COMPRESSED_AHEAD_BYTES, DECODED_AHEAD_BYTES_PER_WORKER, Decoded, GroupDecoder};
 
 use std::collections::VecDeque;

@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use image::RgbImage;
 use openh264::decoder::{DecodeOptions, DecoderConfig, Flush};
 
-use super::{Outcome, VideoError, Waiting, h264, lose_all};
+use super::{Outcome, ParameterSets, VideoError, VideoFormat, Waiting, h264, lose_all};
 
 /// One stream's decoder state. Pictures come out in presentation order: a stream whose SPS
 /// allows reordering (B-frames) is decoded with openh264's reorder buffer, each picture given to
@@ -16,8 +16,8 @@ use super::{Outcome, VideoError, Waiting, h264, lose_all};
 pub struct OpenH264Stream<T> {
     /// Running since the last keyframe; `None` before the first one and after a damaged sample.
     decoder: Option<openh264::decoder::Decoder>,
-    /// The SPS and PPS seen last (given to a keyframe that comes without them).
-    parameter_sets: Vec<u8>,
+    /// The SPS and PPS seen last, by id (given to a keyframe that comes without them).
+    parameter_sets: ParameterSets,
     /// The last SPS allows reordering: pictures wait in openh264's reorder buffer.
     reordering: bool,
     /// B slices were seen: pictures are matched to samples by presentation time.
@@ -34,7 +34,7 @@ impl<T> Default for OpenH264Stream<T> {
     fn default() -> Self {
         OpenH264Stream {
             decoder: None,
-            parameter_sets: Vec::new(),
+            parameter_sets: ParameterSets::default(),
             reordering: false,
             b_frames: false,
             started: false,
@@ -92,18 +92,19 @@ impl<T> OpenH264Stream<T> {
         };
         let info = h264::inspect(sample);
         if info.parameter_sets {
-            self.parameter_sets = h264::parameter_sets(sample);
             self.reordering = info.reordering;
         }
+        let lacks_sets = !ParameterSets::of(VideoFormat::H264, sample).covers(VideoFormat::H264);
+        self.parameter_sets.remember(VideoFormat::H264, sample);
         self.b_frames |= info.b_slices;
         let mut out = Vec::new();
         if info.keyframe && self.decoder.is_none() {
             match new_decoder() {
                 Ok(mut decoder) => {
-                    if !info.parameter_sets && !self.parameter_sets.is_empty() {
+                    if lacks_sets && self.parameter_sets.covers(VideoFormat::H264) {
                         // Parameter sets alone give no picture; an error shows in the keyframe's
                         // decode.
-                        let _ = decoder.decode(&self.parameter_sets);
+                        let _ = decoder.decode(&self.parameter_sets.annex_b());
                     }
                     self.decoder = Some(decoder);
                 }
