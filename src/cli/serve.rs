@@ -196,8 +196,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
     let viewer = WebViewer::start(&options)?;
     for path in &args.recordings {
-        let messages = viewer.forward_rrd(path)?;
-        eprintln!("loaded {} ({messages} messages)", path.display());
+        let forwarded = viewer.forward_rrd(path)?;
+        for warning in forwarded.warnings(path) {
+            eprintln!("{warning}");
+        }
+        eprintln!(
+            "loaded {} ({} messages)",
+            path.display(),
+            forwarded.messages
+        );
     }
     announce(&viewer, &options);
     wait_for_stop(&stop);

@@ -95,6 +95,13 @@ pub fn chromium_available(what: &str) -> bool {
     false
 }
 
+/// Where a browser test keeps its screenshots: `ESD_REPLAY_BROWSER_SHOTS=DIR`'s `DIR/SUB` when
+/// set (to look at them after the run), else `tmp/shots`.
+pub fn browser_shots(tmp: &Path, sub: &str) -> PathBuf {
+    std::env::var_os("ESD_REPLAY_BROWSER_SHOTS")
+        .map_or_else(|| tmp.join("shots"), |d| PathBuf::from(d).join(sub))
+}
+
 /// The `rerun` program of the test environment's rerun-sdk (what `serve --catalog` runs).
 pub fn rerun_program() -> PathBuf {
     python().with_file_name("rerun")

@@ -346,9 +346,7 @@ fn chromium_shows_the_endoscope_view_with_its_overlays() {
         &["--backend", "tract", "--opacity", "0"],
     );
     let (with, without) = (serve_bound(&with, None), serve_bound(&without, None));
-    // ESD_REPLAY_BROWSER_SHOTS=DIR keeps the screenshots and the difference picture
-    let shots = std::env::var_os("ESD_REPLAY_BROWSER_SHOTS")
-        .map_or_else(|| dir.path().join("shots"), PathBuf::from);
+    let shots = common::browser_shots(dir.path(), "");
     let frame = LAST_FRAME.to_string();
     let stats: serde_json::Value = serde_json::from_str(&python_script(
         "web_viewer.py",
@@ -430,4 +428,42 @@ fn chromium_shows_the_endoscope_view_with_its_overlays() {
         (0.45..=0.65).contains(&opacity),
         "the overlay is not blended at --opacity 0.55: {opacity} at most (99th percentile): {o}"
     );
+}
+
+/// Bug caught: `serve` of an `.rrd` whose endoscope view is H.265 video (a replay for the native
+/// viewer keeps it as recorded) silently shows an empty view in browsers without H.265 (Linux
+/// Chromium, Firefox): it warns once, in one line naming the file, the entity and what to do
+/// (replay with --serve-web, or --video h264), and still serves the rest; an H.264 stream, which
+/// every browser plays, gets no warning.
+#[test]
+fn serve_warns_once_of_h265_video_the_web_viewer_cannot_play() {
+    let dir = tempfile::tempdir().unwrap();
+    for codec in ["H265", "H264"] {
+        let rrd = dir.path().join(format!("{codec}.rrd"));
+        python_script(
+            "write_video_rrd.py",
+            &[rrd.as_os_str(), "--codec".as_ref(), codec.as_ref()],
+        );
+        let server = serve_bound(&rrd, None);
+        let warnings: Vec<&str> = server
+            .stderr
+            .lines()
+            .filter(|l| l.starts_with("warning:"))
+            .collect();
+        if codec == "H264" {
+            assert!(warnings.is_empty(), "{}", server.stderr);
+            continue;
+        }
+        assert_eq!(warnings.len(), 1, "{}", server.stderr);
+        let warning = warnings[0];
+        for needed in [
+            &format!("{}:", rrd.display()),
+            "/endoscope/image is H265 video",
+            "--serve-web",
+            "--video h264",
+        ] {
+            assert!(warning.contains(needed), "{needed:?} missing: {warning}");
+        }
+        assert!(server.url.starts_with("http://"), "still served");
+    }
 }

@@ -434,6 +434,11 @@ fn a_b_frame_replay_encodes_the_view_again_and_says_so_once() {
             !recorded.iter().any(|r| r == sha),
             "sample {i} passed through"
         );
+        let slices = row["slice_types"].as_array().unwrap();
+        assert!(
+            !slices.is_empty() && !slices.iter().any(|t| t == "B"),
+            "sample {i}: slices {slices:?} (the view's samples hold no B-frame)"
+        );
     }
     assert_eq!(rows[0]["keyframe"], true);
     assert_eq!(v["decoded"]["frames"], 30);
@@ -775,6 +780,83 @@ fn ffmpeg_h265_is_encoded_again_as_h264_for_the_web_viewer_and_said_once() {
         report["video_note"]
     );
     drop(server);
+}
+
+/// Catches a view the web viewer cannot draw (B-frames or H.265 passed through: an empty view in
+/// Linux Chromium, whose WebCodecs has no H.265 and Rerun's `VideoStream` no B-frames), or one
+/// encoded again at the wrong frame: `replay --serve-web` of a libx264 `bframes=2` stream (and,
+/// with FFmpeg, of a libx265 one) shows, paused at a B-frame, the picture FFmpeg decodes there
+/// (nearer to it than to either neighbour) in headless Chromium, with no console errors beyond
+/// the known offline ones.
+#[cfg(feature = "web")]
+#[test]
+fn chromium_draws_the_view_encoded_again_at_the_frame_ffmpeg_decodes() {
+    if !common::chromium_available("the web viewer's video test") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 12);
+    let mut codecs = vec![("h264", "webb264")];
+    if cfg!(feature = "ffmpeg") {
+        codecs.push(("h265", "webb265"));
+    }
+    // a B-frame in both streams (frames 0 and 6 keyframes, each P with the two B before it)
+    const FRAME: usize = 4;
+    for (codec, name) in codecs {
+        let fx = Fixture::new(
+            &src,
+            name,
+            &["--codec", codec, "--gop", "6", "--bframes", "2"],
+        );
+        let server = common::serve_until(
+            bin()
+                .arg("replay")
+                .arg(&fx.path)
+                .args(["--backend", "mock", "--serve-web", "--opacity", "0"])
+                .args(["--port", &common::free_port().to_string()])
+                .args(["--grpc-port", &common::free_port().to_string()]),
+            "serving until Ctrl-C",
+        );
+        let shots = common::browser_shots(dir.path(), name);
+        let (w, h) = fx.reference[0].dimensions();
+        let stats: Value = serde_json::from_str(&python_script(
+            "web_video.py",
+            &[
+                shots.as_os_str(),
+                src.with_file_name(format!("{name}.rgb")).as_os_str(),
+                format!("{w}x{h}").as_ref(),
+                "--frame".as_ref(),
+                FRAME.to_string().as_ref(),
+                "--timeout-s".as_ref(),
+                "540".as_ref(),
+                server.url.as_ref(),
+            ],
+        ))
+        .unwrap();
+        eprintln!("{name}: {stats}");
+        let page = &stats["pages"][0];
+        assert_eq!(page["ready"], true, "{name}: {}", page["note"]);
+        assert_eq!(page["frame_shown"], FRAME, "{name}: {page}");
+        let unexpected = page["unexpected_console_errors"].as_array().unwrap();
+        assert!(
+            unexpected.is_empty(),
+            "{name}: console errors {unexpected:?}"
+        );
+        let view = &page["view"];
+        assert_eq!(
+            view["best_frame"], FRAME,
+            "{name}: the view shows another frame: {view}"
+        );
+        let (at, next) = (
+            view["frame_error"].as_f64().unwrap(),
+            view["neighbour_error"].as_f64().unwrap(),
+        );
+        assert!(
+            at < 12.0 && at < next,
+            "{name}: {at} levels off, neighbours {next}: {view}"
+        );
+        drop(server);
+    }
 }
 
 /// `eval REC --json` with the mock models: the exit code, stderr and the report.

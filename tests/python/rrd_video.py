@@ -5,8 +5,8 @@
 
 Prints JSON: `codec` (the static VideoStream codec, Rerun's enum name), `samples`: per
 VideoStream row in `frame` order its frame, capture time (ns), keyframe flag, byte length and
-SHA-256 and NAL unit types; `decoded`: the number of frames FFmpeg decoded from the samples in order, and their
-width and height. With `--decoded`, the decoded frames are written there as raw RGB, concatenated.
+SHA-256, NAL unit types and (H.264) slice types (`P`, `B`, `I`, `SP`, `SI`); `decoded`: the
+number of frames FFmpeg decoded from the samples in order, and their width and height. With `--decoded`, the decoded frames are written there as raw RGB, concatenated.
 """
 
 import argparse
@@ -30,12 +30,37 @@ def blob(cell):
     return values[0].values.to_numpy(zero_copy_only=False).tobytes()
 
 
+def nal_units(sample):
+    """The NAL units of an Annex B sample (each from its header byte to the next start code), in
+    order."""
+    units, i = [], sample.find(b"\x00\x00\x01")
+    while 0 <= i < len(sample) - 3:
+        j = sample.find(b"\x00\x00\x01", i + 3)
+        units.append(sample[i + 3 : len(sample) if j < 0 else j])
+        i = j
+    return units
+
+
 def nal_types(sample):
     """The H.264 NAL unit types of an Annex B sample, in order."""
-    types, i = [], sample.find(b"\x00\x00\x01")
-    while 0 <= i < len(sample) - 3:
-        types.append(sample[i + 3] & 0x1F)
-        i = sample.find(b"\x00\x00\x01", i + 3)
+    return [unit[0] & 0x1F for unit in nal_units(sample)]
+
+
+def slice_types(sample):
+    """The H.264 slice types (P, B, I, SP, SI) of an Annex B sample's coded slices (NAL types 1
+    and 5), in order: the slice header's second Exp-Golomb value, after first_mb_in_slice."""
+    types = []
+    for unit in nal_units(sample):
+        if unit[0] & 0x1F not in (1, 5):
+            continue
+        rbsp = unit[1:].replace(b"\x00\x00\x03", b"\x00\x00")
+        bits = "".join(f"{b:08b}" for b in rbsp[:16])
+        values, pos = [], 0
+        for _ in range(2):
+            zeros = bits.index("1", pos) - pos
+            values.append(int(bits[pos + zeros : pos + 2 * zeros + 1], 2) - 1)
+            pos += 2 * zeros + 1
+        types.append(["P", "B", "I", "SP", "SI"][values[1] % 5])
     return types
 
 
@@ -87,6 +112,8 @@ def main():
                 "_data": data,
             })
     rows.sort(key=lambda r: r["frame"])
+    for r in rows:
+        r["slice_types"] = slice_types(r["_data"]) if codec == "H264" else None
 
     decoders = {"H264": "h264", "H265": "hevc", "AV1": "libdav1d", "VP9": "vp9"}
     ctx = av.CodecContext.create(decoders.get(codec, "h264"), "r")

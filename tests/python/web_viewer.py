@@ -204,11 +204,17 @@ class Console:
         return dict(allowed), unexpected
 
 
-def settle(page, out, deadline, shots, unlike=None):
+def tissue_shown(rgb):
+    """Whether the frame's image is on screen: the synthetic tissue on 1% of the page or more."""
+    return tissue_mask(rgb).mean() >= 0.01
+
+
+def settle(page, out, deadline, shots, shown, unlike=None):
     """Screenshots (a second apart) until the page differs from `unlike` (when given: the viewer
     has drawn what it was told to show since), then until STABLE_SHOTS in a row are the same with
-    the frame's image on screen (or `deadline`): the viewer has drawn everything it holds for where
-    its time cursor is. Each screenshot is appended to `shots` ([seconds, changed, image shown]).
+    the frame's image on screen (`shown` of the screenshot's pixels) or `deadline`: the viewer has
+    drawn everything it holds for where its time cursor is. Each screenshot is appended to
+    `shots` ([seconds, changed, image shown]).
     Returns the last screenshot's pixels, or None at the deadline."""
     previous, same = None, 0
     t0 = time.time()
@@ -216,25 +222,26 @@ def settle(page, out, deadline, shots, unlike=None):
         page.wait_for_timeout(1_000)
         page.screenshot(path=out, timeout=max(1_000, int((deadline - time.time()) * 1000)))
         rgb = rgb_of(out)
-        shown = tissue_mask(rgb).mean() >= 0.01
+        on_screen = shown(rgb)
         changed = previous is None or not np.array_equal(previous, rgb)
-        shots.append([round(time.time() - t0, 1), bool(changed), bool(shown)])
+        shots.append([round(time.time() - t0, 1), bool(changed), bool(on_screen)])
         previous = rgb
         if unlike is not None:
             if not (np.abs(rgb - unlike).max(axis=2) > CHANGED).any():
                 continue  # not drawn anew yet
             unlike = None
-        same = 0 if changed or not shown else same + 1
+        same = 0 if changed or not on_screen else same + 1
         if same >= STABLE_SHOTS - 1:
             return rgb
     return None
 
 
-def show(browser, url, out, frame, timeout_s):
+def show(browser, url, out, frame, timeout_s, shown=tissue_shown):
     """Opens `url`, waits until the recording's frame timeline reaches `frame`, pauses the viewer
-    there and lets it settle; then moves the time cursor to frame 0 and back and lets it settle
-    again (every view queried afresh, with all the data the viewer holds by then), until two such
-    rounds give the same picture (or the timeout). The last screenshot is `out`."""
+    there and lets it settle (`shown`: whether a screenshot's pixels show the frame's image);
+    then moves the time cursor to frame 0 and back and lets it settle again (every view queried
+    afresh, with all the data the viewer holds by then), until two such rounds give the same
+    picture (or the timeout). The last screenshot is `out`."""
     start = time.time()
     deadline = start + timeout_s
     page = browser.new_page(viewport={"width": 1600, "height": 1000})
@@ -262,13 +269,17 @@ def show(browser, url, out, frame, timeout_s):
             shots = []
             if previous is None:
                 page.evaluate(PAUSE_AT_JS, [state["rec"], "frame", frame])
-                rgb = settle(page, out, deadline, shots)
+                rgb = settle(page, out, deadline, shots, shown)
             else:
                 # away and back, each waited for until drawn: the views drawn afresh at `frame`
                 page.evaluate(PAUSE_AT_JS, [state["rec"], "frame", 0])
-                away = settle(page, out, deadline, shots, unlike=previous)
+                away = settle(page, out, deadline, shots, shown, unlike=previous)
                 page.evaluate(PAUSE_AT_JS, [state["rec"], "frame", frame])
-                rgb = None if away is None else settle(page, out, deadline, shots, unlike=away)
+                rgb = (
+                    None
+                    if away is None
+                    else settle(page, out, deadline, shots, shown, unlike=away)
+                )
             if rgb is None:
                 note = f"the frame's image did not show, or kept changing, within {timeout_s} s"
                 break

@@ -14,6 +14,10 @@ use crate::sdk::{MemoryLimit, PlaybackBehavior, ServerOptions};
 use re_log_encoding::DecoderApp;
 
 use crate::error::{Error, Result};
+use crate::sdk::VideoStream;
+use crate::sdk::components::VideoCodec;
+use crate::sdk::log::{Chunk, LogMsg};
+use crate::video::Viewer;
 
 /// The most recording data a browser's viewer is given: the viewer is 32-bit Wasm (4 GiB of
 /// address space at most, shared with its own caches, decoded images and the GPU's staging
@@ -174,12 +178,29 @@ impl WebViewer {
     }
 
     /// Forwards every message of an `.rrd` file to the server (its recording, blueprint and
-    /// store ids as written); the messages forwarded.
-    pub fn forward_rrd(&self, path: &Path) -> Result<u64> {
+    /// store ids as written): how many, and the video streams among them the web viewer cannot
+    /// play.
+    pub fn forward_rrd(&self, path: &Path) -> Result<Forwarded> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let bad = |e: &dyn std::fmt::Display| Error::BadRrd(format!("{}: {e}", path.display()));
         let mut messages = 0u64;
+        let mut unplayable = Vec::new();
         for msg in DecoderApp::decode_lazy(BufReader::new(file)) {
-            let msg = msg.map_err(|e| Error::BadRrd(format!("{}: {e}", path.display())))?;
+            let msg = msg.map_err(|e| bad(&e))?;
+            if let LogMsg::ArrowMsg(store, arrow) = &msg
+                && store.is_recording()
+            {
+                let chunk = Chunk::from_arrow_msg(arrow).map_err(|e| bad(&e))?;
+                for codec in chunk
+                    .iter_component::<VideoCodec>(VideoStream::descriptor_codec().component)
+                    .flat_map(|codecs| codecs.to_vec())
+                {
+                    let stream = (chunk.entity_path().to_string(), codec);
+                    if !Viewer::Web.plays_codec(codec) && !unplayable.contains(&stream) {
+                        unplayable.push(stream);
+                    }
+                }
+            }
             self.grpc.send(msg);
             messages += 1;
         }
@@ -192,7 +213,37 @@ impl WebViewer {
         self.grpc
             .flush_blocking(std::time::Duration::from_secs(60))
             .map_err(|e| Error::Rerun(format!("{}: {e}", path.display())))?;
-        Ok(messages)
+        Ok(Forwarded {
+            messages,
+            unplayable,
+        })
+    }
+}
+
+/// What [`WebViewer::forward_rrd`] sent of a file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Forwarded {
+    pub messages: u64,
+    /// The `VideoStream`s (entity, codec) the web viewer cannot play (H.265: browsers on Linux
+    /// have no H.265 decoder), each once: their views stay empty in such a browser.
+    pub unplayable: Vec<(String, VideoCodec)>,
+}
+
+impl Forwarded {
+    /// One warning line per unplayable stream of `path`, saying what to do instead.
+    pub fn warnings(&self, path: &Path) -> Vec<String> {
+        self.unplayable
+            .iter()
+            .map(|(entity, codec)| {
+                format!(
+                    "warning: {}: {entity} is {codec} video, which the web viewer plays only in \
+                     browsers with an {codec} decoder (not Chromium or Firefox on Linux): there \
+                     the view stays empty; replay the recording with --serve-web, or with \
+                     --video h264 -o OUT.rrd, for H.264 the browsers play",
+                    path.display()
+                )
+            })
+            .collect()
     }
 }
 

@@ -63,7 +63,13 @@ pub enum Viewer {
 impl Viewer {
     /// Whether this viewer plays recorded `format` (without B-frames) as a `VideoStream`.
     pub fn plays(self, format: VideoFormat) -> bool {
-        !(self == Viewer::Web && format == VideoFormat::H265)
+        self.plays_codec(codec(format))
+    }
+
+    /// Whether this viewer plays a `VideoStream` of `codec` (without B-frames): what `serve`
+    /// checks of the `.rrd` files it is given.
+    pub fn plays_codec(self, codec: sdk::components::VideoCodec) -> bool {
+        !(self == Viewer::Web && codec == sdk::components::VideoCodec::H265)
     }
 }
 
