@@ -9,9 +9,10 @@
 //! the same 1920x1080 content with a keyframe a second and with one keyframe only (the caps on
 //! compressed and decoded frames ahead of the reader).
 //!
-//! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`, `--threads-only`
-//! for the second part; the recordings are made once in `target/bench-data/`). Needs `.venv`
-//! (`bash tests/python/setup.sh`) for PyAV.
+//! `cargo bench --features ffmpeg --bench decode` (`-- --frames N --rounds R`, `--size WxH` for
+//! another frame size than 1920x1080, e.g. 3840x2160, `--threads-only` for the second part,
+//! `--decode-only` for the first; the recordings are made once in `target/bench-data/`). Needs
+//! `.venv` (`bash tests/python/setup.sh`) for PyAV.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -44,26 +45,32 @@ fn python(root: &Path) -> PathBuf {
         .unwrap_or_else(|_| root.join(".venv/bin/python"))
 }
 
-/// `frames` frames at 1920x1080, 30 fps, as `codec` (a keyframe a second), made once.
-fn recording(root: &Path, codec: &str, frames: u32) -> PathBuf {
-    recording_gop(root, codec, frames, 30)
+/// `frames` frames of `size` (`WxH`), 30 fps, as `codec` (a keyframe a second), made once.
+fn recording(root: &Path, codec: &str, frames: u32, size: &str) -> PathBuf {
+    recording_gop(root, codec, frames, 30, size)
 }
 
-/// `frames` frames at 1920x1080, 30 fps, as `codec`, a keyframe every `gop`, made once.
-fn recording_gop(root: &Path, codec: &str, frames: u32, gop: u32) -> PathBuf {
+/// `frames` frames of `size` (`WxH`), 30 fps, as `codec`, a keyframe every `gop`, made once.
+fn recording_gop(root: &Path, codec: &str, frames: u32, gop: u32, size: &str) -> PathBuf {
     let dir = common::data_dir(root);
-    let src = dir.join(format!("decode_src_{frames}.mcap"));
+    // the 1920x1080 files keep their names of before the option
+    let at = if size == "1920x1080" {
+        String::new()
+    } else {
+        format!("_{size}")
+    };
+    let src = dir.join(format!("decode_src_{frames}{at}.mcap"));
     if !src.exists() {
         run(Command::new(common::binary())
             .arg("synth")
             .arg("-o")
             .arg(&src)
             .args(["--frames", &frames.to_string(), "--fps", "30"])
-            .args(["--size", "1920x1080", "--seed", "12"]));
+            .args(["--size", size, "--seed", "12"]));
     }
     let name = match gop {
-        30 => format!("decode_{codec}_{frames}.mcap"),
-        _ => format!("decode_{codec}_{frames}_gop{gop}.mcap"),
+        30 => format!("decode_{codec}_{frames}{at}.mcap"),
+        _ => format!("decode_{codec}_{frames}_gop{gop}{at}.mcap"),
     };
     let out = dir.join(name);
     if !out.exists() {
@@ -172,15 +179,20 @@ fn main() {
             .map_or(default, |v| v.parse().unwrap())
     };
     let (frames, rounds) = (flag("--frames", 90), flag("--rounds", 3));
+    let size = args
+        .iter()
+        .position(|a| a == "--size")
+        .and_then(|i| args.get(i + 1))
+        .map_or("1920x1080", String::as_str);
     if args.iter().any(|a| a == "--threads-only") {
-        threads(&root, frames.max(300), rounds);
+        threads(&root, frames.max(300), rounds, size);
         return;
     }
     println!(
-        "decode CPU per frame, 1920x1080, {frames} frames, {rounds} rounds interleaved (one thread each)"
+        "decode CPU per frame, {size}, {frames} frames, {rounds} rounds interleaved (one thread each)"
     );
     for codec in ["h264", "h265"] {
-        let rec = recording(&root, codec, frames);
+        let rec = recording(&root, codec, frames, size);
         let samples = samples(&rec);
         let mut runs: Vec<(&str, Vec<f64>)> = vec![("ffmpeg", vec![]), ("pyav", vec![])];
         if codec == "h264" {
@@ -207,20 +219,23 @@ fn main() {
             let all: Vec<String> = times.iter().map(|t| format!("{t:.2}")).collect();
             let ms = median(&mut times.clone());
             println!(
-                "  {name:<9} {ms:6.2} ms/frame (runs {})  {:.2}x PyAV",
+                "  {name:<9} {ms:6.2} ms/frame (runs {}), {:.1} frames/s  {:.2}x PyAV",
                 all.join(", "),
+                1e3 / ms,
                 ms / pyav_ms
             );
         }
     }
-    threads(&root, frames.max(300), rounds);
+    if !args.iter().any(|a| a == "--decode-only") {
+        threads(&root, frames.max(300), rounds, size);
+    }
 }
 
 /// The decoding threads: throughput on 1 and 2 threads, and the memory with rare keyframes.
-fn threads(root: &Path, frames: u32, rounds: u32) {
-    let rec = recording(root, "h264", frames);
+fn threads(root: &Path, frames: u32, rounds: u32, size: &str) {
+    let rec = recording(root, "h264", frames, size);
     println!(
-        "decoding threads, 1920x1080 H.264, {frames} frames, keyframe a second, {rounds} rounds \
+        "decoding threads, {size} H.264, {frames} frames, keyframe a second, {rounds} rounds \
          interleaved (frames/s of the assembler, wall clock)"
     );
     for (name, choice) in [
@@ -248,7 +263,7 @@ fn threads(root: &Path, frames: u32, rounds: u32) {
             ratios.join(", ")
         );
     }
-    let rare = recording_gop(root, "h264", frames, frames);
+    let rare = recording_gop(root, "h264", frames, frames, size);
     println!(
         "peak RSS, eval --backend mock --workers 2, {frames} frames: keyframe a second {:.0} MiB, \
          one keyframe {:.0} MiB (caps: {} MiB compressed, {} MiB decoded a thread ahead)",
