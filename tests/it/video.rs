@@ -1241,7 +1241,10 @@ fn group_decoding_on_1_2_and_4_threads_gives_the_serial_decoders_frames() {
 /// Catches the models fed other frames or context frames depending on `--workers` now that
 /// the workers decode the video: `eval --dump-inputs` of a B-frame H.264 stream writes the same
 /// input tensors (checksums of every file) and the same per-frame metrics with 1, 2 and 4
-/// workers.
+/// workers; and each frame's own planes of the trajectory model's input (the decoding thread's
+/// small picture, taken as it is) are FFmpeg's picture of that frame resized, nearer to it than
+/// to either neighbour's (a picture of another frame, or one not resized from its own decode,
+/// fails).
 #[test]
 fn eval_inputs_and_metrics_of_a_video_do_not_depend_on_the_workers() {
     let dir = tempfile::tempdir().unwrap();
@@ -1274,6 +1277,33 @@ fn eval_inputs_and_metrics_of_a_video_do_not_depend_on_the_workers() {
     let one = run("1");
     assert_eq!(one.1.len(), 40);
     assert!(one.0.len() >= 80, "two tensors a frame: {}", one.0.len());
+    let (w, h) = fx.reference[0].dimensions();
+    let v: Value = serde_json::from_str(&python_script(
+        "check_video_inputs.py",
+        &[
+            dir.path().join("inputs1").as_os_str(),
+            src.with_file_name("eval_gops.rgb").as_os_str(),
+            format!("{w}x{h}").as_ref(),
+            common::repo_root()
+                .join("models/trajectory.json")
+                .as_os_str(),
+        ],
+    ))
+    .unwrap();
+    assert_eq!(v["frames"], 40, "{v}");
+    for (i, e) in v["error"].as_array().unwrap().iter().enumerate() {
+        let at = e[1].as_f64().unwrap();
+        assert!(
+            at < 2.0,
+            "frame {i}: {at} levels from FFmpeg's picture resized: {e}"
+        );
+        for neighbour in [&e[0], &e[2]].into_iter().filter_map(|n| n.as_f64()) {
+            assert!(
+                at < neighbour,
+                "frame {i} is nearer a neighbour's picture: {e}"
+            );
+        }
+    }
     for workers in ["2", "4"] {
         let other = run(workers);
         assert_eq!(one.0, other.0, "input checksums, 1 vs {workers} workers");

@@ -569,7 +569,15 @@ fn trajectory_stack(
     let mut decode_ns = 0;
     let (w, h) = (card.width, card.height);
     let t = ThreadCpu::start();
-    let current = Arc::new(resize_bilinear(rgb, w, h));
+    // A video frame's picture at the model's size, made by the decoding thread: as it is.
+    let current = match frame
+        .context_pixels
+        .as_ref()
+        .filter(|p| corruption.is_none() && p.dimensions() == (w, h))
+    {
+        Some(pixels) => Arc::clone(pixels),
+        None => Arc::new(resize_bilinear(rgb, w, h)),
+    };
     let mut resize_ns = t.elapsed_ns();
     if share_context {
         cache.insert(frame.log_time_ns, Arc::clone(&current));

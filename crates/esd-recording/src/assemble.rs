@@ -161,6 +161,10 @@ pub struct Frame {
     pub image: Arc<ImageMsg>,
     /// A video frame's decoded pixels (its sample, in `image`, has none of its own).
     pub pixels: Option<Arc<RgbImage>>,
+    /// A video frame's picture at `AssembleOptions::context_size_px`, made by the decoding
+    /// thread for the context of later frames (the trajectory model takes it for this frame
+    /// too, instead of resizing the picture again).
+    pub context_pixels: Option<Arc<RgbImage>>,
     /// Image size from its header (or raw fields, or the decoded video frame).
     pub width: u32,
     pub height: u32,
@@ -893,6 +897,7 @@ impl<'a> Frames<'a> {
             gt_confidence: self.gt_maps.get(&t).cloned(),
             image,
             pixels,
+            context_pixels,
         });
     }
 
