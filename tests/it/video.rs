@@ -501,6 +501,55 @@ fn without_ffmpeg_h265_is_refused_in_one_line_and_the_run_exits_1_with_the_lost_
     );
 }
 
+/// Catches interlaced H.264 refused or its fields woven otherwise than FFmpeg does: a libx264
+/// MBAFF stream (top field first) at 1920x1080 decodes to PyAV's pictures
+/// ([`assert_ffmpeg_decodes_to_pyavs_pictures`]; libx264 codes interlaced video only at heights
+/// that are multiples of 4, so not at 1302x1022).
+#[cfg(feature = "ffmpeg")]
+#[test]
+fn ffmpeg_decodes_interlaced_h264_to_pyavs_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 12);
+    let args = ["--gop", "6", "--size", "1920x1080", "--interlaced"];
+    let fx = Fixture::new(&src, "interlaced1080", &args);
+    let ran = assert_ffmpeg_decodes_to_pyavs_pictures(&fx, "interlaced H.264 at 1920x1080");
+    assert!(ran.starts_with("ffmpeg h264"), "{ran}");
+}
+
+/// Catches interlaced H.264 given to openh264 (which takes its field-coded slices for damage:
+/// the frames were lost as `damaged_sample` and `after_damage`, and the message blamed the file):
+/// `eval --decoder openh264` of a libx264 MBAFF stream exits 1, saying once that interlaced
+/// H.264 needs FFmpeg and how to build with it, with every frame lost as unsupported video.
+#[test]
+fn openh264_refuses_interlaced_h264_as_unsupported_video_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = jpeg_recording(dir.path(), 10);
+    let fx = Fixture::new(&src, "interlaced", &["--gop", "5", "--interlaced"]);
+    let out = bin()
+        .arg("eval")
+        .arg(&fx.path)
+        .args(["--backend", "mock", "--decoder", "openh264"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(
+        stderr
+            .matches("interlaced H.264 (field or MBAFF coding) is not decoded by openh264")
+            .count(),
+        1,
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("--decoder ffmpeg") && stderr.contains("--features ffmpeg"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("10 frames lost (unsupported_video 10)"),
+        "{stderr}"
+    );
+}
+
 /// Mean and largest absolute difference of two pictures, in levels.
 #[cfg(feature = "ffmpeg")]
 fn level_diff(a: &RgbImage, b: &RgbImage) -> (f64, u8) {
@@ -785,9 +834,9 @@ fn ffmpeg_h265_is_encoded_again_as_h264_for_the_web_viewer_and_said_once() {
 /// Catches a view the web viewer cannot draw (B-frames or H.265 passed through: an empty view in
 /// Linux Chromium, whose WebCodecs has no H.265 and Rerun's `VideoStream` no B-frames), or one
 /// encoded again at the wrong frame: `replay --serve-web` of a libx264 `bframes=2` stream (and,
-/// with FFmpeg, of a libx265 one) shows, paused at a B-frame, the picture FFmpeg decodes there
-/// (nearer to it than to either neighbour) in headless Chromium, with no console errors beyond
-/// the known offline ones.
+/// with FFmpeg, of a libx265 one without B-frames: encoded again only for being H.265) shows,
+/// paused at a B-frame of the first, the picture FFmpeg decodes there (nearer to it than to
+/// either neighbour) in headless Chromium, with no console errors beyond the known offline ones.
 #[cfg(feature = "web")]
 #[test]
 fn chromium_draws_the_view_encoded_again_at_the_frame_ffmpeg_decodes() {
@@ -796,17 +845,17 @@ fn chromium_draws_the_view_encoded_again_at_the_frame_ffmpeg_decodes() {
     }
     let dir = tempfile::tempdir().unwrap();
     let src = jpeg_recording(dir.path(), 12);
-    let mut codecs = vec![("h264", "webb264")];
+    let mut codecs = vec![("h264", "webb264", "2")];
     if cfg!(feature = "ffmpeg") {
-        codecs.push(("h265", "webb265"));
+        codecs.push(("h265", "web265", "0"));
     }
-    // a B-frame in both streams (frames 0 and 6 keyframes, each P with the two B before it)
+    // a B-frame of the H.264 stream (frames 0 and 6 keyframes, each P with the two B before it)
     const FRAME: usize = 4;
-    for (codec, name) in codecs {
+    for (codec, name, bframes) in codecs {
         let fx = Fixture::new(
             &src,
             name,
-            &["--codec", codec, "--gop", "6", "--bframes", "2"],
+            &["--codec", codec, "--gop", "6", "--bframes", bframes],
         );
         let server = common::serve_until(
             bin()

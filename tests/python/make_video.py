@@ -12,6 +12,8 @@ FFmpeg's decoder.
 * `--gop-kind open|closed` (H.265): libx265's `open-gop` (its default, open: keyframes after the
   first are CRA pictures, and with B-frames their leading RASL pictures refer behind them) or
   closed (IDR pictures);
+* `--interlaced` (h264): libx264's MBAFF interlaced coding, top field first (the SPS's
+  `frame_mbs_only_flag` 0), as broadcast-grade cameras record;
 * `--size WxH`: the frames resized (bicubic, PIL) before encoding;
 * `--damage K`: sample K's slice data overwritten with garbage (its NAL header kept);
 * `--start-at K`: the samples before K left out (a recording that starts mid-GOP).
@@ -56,7 +58,7 @@ DECODERS = {"h264": "h264", "h265": "hevc", "h265-10": "hevc", "vp9": "vp9", "av
 FORMATS = {"h264": "h264", "h265": "h265", "h265-10": "h265", "vp9": "vp9", "av1": "av1"}
 
 
-def encode(frames, size, codec, gop, bframes, fps, gop_kind="open"):
+def encode(frames, size, codec, gop, bframes, fps, gop_kind="open", interlaced=False):
     """The frames (an iterable of RGB arrays of `size`, (w, h)) as (packet bytes, keyframe,
     index of the frame it shows) in decode order, one packet per frame."""
     w, h = size
@@ -77,7 +79,7 @@ def encode(frames, size, codec, gop, bframes, fps, gop_kind="open"):
         ctx.profile = "high"
         ctx.options = {
             "x264-params": f"repeat-headers=1:bframes={bframes}:keyint={gop}:min-keyint={gop}"
-                           ":scenecut=0",
+                           ":scenecut=0" + (":interlaced=1:tff=1" if interlaced else ""),
             "crf": "18",
         }
     else:
@@ -193,6 +195,7 @@ def main():
     ap.add_argument("--damage", type=int)
     ap.add_argument("--start-at", type=int, default=0)
     ap.add_argument("--headers", choices=["every", "once"], default="every")
+    ap.add_argument("--interlaced", action="store_true")
     ap.add_argument("--gop-kind", choices=["open", "closed"], default="open")
     args = ap.parse_args()
 
@@ -225,7 +228,8 @@ def main():
                 yield np.asarray(picture)
 
     fps = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
-    packets = encode(frames(), size, args.codec, args.gop, args.bframes, fps, args.gop_kind)
+    packets = encode(frames(), size, args.codec, args.gop, args.bframes, fps, args.gop_kind,
+                     args.interlaced)
     samples = [p for p, _, _ in packets]
     if args.headers == "once":
         samples[1:] = [without_parameter_sets(p, args.codec) for p in samples[1:]]

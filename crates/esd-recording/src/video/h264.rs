@@ -1,8 +1,9 @@
 //! What the decoder needs to know of an H.264 Annex B sample before decoding it: its NAL units,
 //! whether it is a keyframe (an IDR picture), its parameter sets, whether it holds B slices, and
-//! whether its sequence may show pictures in another order than it codes them.
+//! whether its sequence may show pictures in another order than it codes them, and whether it
+//! codes fields (interlaced video).
 
-use h264_reader::nal::sps::SeqParameterSet;
+use h264_reader::nal::sps::{FrameMbsFlags, SeqParameterSet};
 use h264_reader::rbsp::{BitRead, BitReader, ByteReader};
 
 /// NAL unit types (ITU-T H.264 Table 7-1).
@@ -39,23 +40,30 @@ pub struct SampleInfo {
     /// Holds an SPS that lets pictures be shown in another order than coded: not Baseline and
     /// not `max_num_reorder_frames` 0 (an SPS that does not say counts as reordering).
     pub reordering: bool,
+    /// Holds an SPS of interlaced video: `frame_mbs_only_flag` 0 (field pictures, or MBAFF
+    /// frames of field macroblock pairs), which openh264 does not decode.
+    pub interlaced: bool,
 }
 
 /// Baseline (and Constrained Baseline): no B slices, pictures shown as coded.
 const PROFILE_BASELINE: u8 = 66;
 
-/// Whether the SPS NAL `nal` lets pictures be shown in another order than coded.
-fn sps_reorders(nal: &[u8]) -> bool {
+/// Whether the SPS NAL `nal` lets pictures be shown in another order than coded, and whether
+/// it codes fields; an SPS that does not parse counts as reordering, not as interlaced.
+fn sps_reorders_interlaced(nal: &[u8]) -> (bool, bool) {
     let Ok(sps) = SeqParameterSet::from_bits(BitReader::new(ByteReader::skipping_h264_header(nal)))
     else {
-        return true;
+        return (true, false);
     };
     let declared = sps
         .vui_parameters
         .as_ref()
         .and_then(|v| v.bitstream_restrictions.as_ref())
         .map(|b| b.max_num_reorder_frames);
-    u8::from(sps.profile_idc) != PROFILE_BASELINE && declared != Some(0)
+    (
+        u8::from(sps.profile_idc) != PROFILE_BASELINE && declared != Some(0),
+        !matches!(sps.frame_mbs_flags, FrameMbsFlags::Frames),
+    )
 }
 
 /// The slice type of a slice NAL: `first_mb_in_slice` then `slice_type`, both ue(v).
@@ -82,7 +90,9 @@ pub fn inspect(sample: &[u8]) -> SampleInfo {
             }
             SPS => {
                 sps = true;
-                info.reordering |= sps_reorders(nal);
+                let (reordering, interlaced) = sps_reorders_interlaced(nal);
+                info.reordering |= reordering;
+                info.interlaced |= interlaced;
             }
             PPS => pps = true,
             _ => {}

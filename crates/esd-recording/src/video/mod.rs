@@ -73,6 +73,11 @@ pub enum VideoError {
     )]
     UnsupportedFormat { format: String },
     #[error(
+        "interlaced H.264 (field or MBAFF coding) is not decoded by openh264: decode it with \
+         FFmpeg (`--decoder ffmpeg`; {FFMPEG_BUILD_HINT})"
+    )]
+    UnsupportedInterlaced,
+    #[error(
         "{format:?} is not a CompressedVideo format (h264, h265, vp9, av1): the stream is not \
          decoded"
     )]
@@ -91,9 +96,9 @@ impl VideoError {
     /// The recording problem this is.
     pub fn problem_kind(&self) -> ProblemKind {
         match self {
-            VideoError::UnsupportedFormat { .. } | VideoError::UnknownFormat { .. } => {
-                ProblemKind::UnsupportedVideo
-            }
+            VideoError::UnsupportedFormat { .. }
+            | VideoError::UnsupportedInterlaced
+            | VideoError::UnknownFormat { .. } => ProblemKind::UnsupportedVideo,
             VideoError::BeforeKeyframe => ProblemKind::BeforeKeyframe,
             VideoError::AwaitingKeyframe
             | VideoError::Damaged { .. }
@@ -104,9 +109,9 @@ impl VideoError {
     /// Why the sample's frame is lost.
     pub fn loss_cause(&self) -> LossCause {
         match self {
-            VideoError::UnsupportedFormat { .. } | VideoError::UnknownFormat { .. } => {
-                LossCause::UnsupportedVideo
-            }
+            VideoError::UnsupportedFormat { .. }
+            | VideoError::UnsupportedInterlaced
+            | VideoError::UnknownFormat { .. } => LossCause::UnsupportedVideo,
             VideoError::BeforeKeyframe => LossCause::BeforeFirstKeyframe,
             VideoError::AwaitingKeyframe => LossCause::AfterDamage,
             VideoError::Damaged { .. } => LossCause::DamagedSample,

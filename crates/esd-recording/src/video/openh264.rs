@@ -20,6 +20,8 @@ pub struct OpenH264Stream<T> {
     parameter_sets: ParameterSets,
     /// The last SPS allows reordering: pictures wait in openh264's reorder buffer.
     reordering: bool,
+    /// The last SPS codes fields, which openh264 does not decode: every sample is refused.
+    interlaced: bool,
     /// B slices were seen: pictures are matched to samples by presentation time.
     b_frames: bool,
     /// Whether a keyframe was decoded (later gaps wait for a keyframe after damage).
@@ -36,6 +38,7 @@ impl<T> Default for OpenH264Stream<T> {
             decoder: None,
             parameter_sets: ParameterSets::default(),
             reordering: false,
+            interlaced: false,
             b_frames: false,
             started: false,
             waiting: Vec::new(),
@@ -93,6 +96,16 @@ impl<T> OpenH264Stream<T> {
         let info = h264::inspect(sample);
         if info.parameter_sets {
             self.reordering = info.reordering;
+            self.interlaced = info.interlaced;
+        }
+        if self.interlaced {
+            // openh264 takes field-coded slices for damage: refused as unsupported instead
+            self.decoder = None;
+            let mut out = lose_all(&mut self.waiting, &mut self.log_times_ns, || {
+                VideoError::UnsupportedInterlaced
+            });
+            out.extend(lost(tag, VideoError::UnsupportedInterlaced));
+            return out;
         }
         let lacks_sets = !ParameterSets::of(VideoFormat::H264, sample).covers(VideoFormat::H264);
         self.parameter_sets.remember(VideoFormat::H264, sample);
