@@ -273,12 +273,15 @@ impl<T: Send + 'static> GroupDecoder<T> {
             prefix: None,
         };
         let image = Arc::clone(&input.image);
-        let Some((format, data)) = video_of(&image) else {
+        let video = video_of(&image);
+        if let Some(held) = self.held.take() {
+            // the CRA starts a group if this sample shows no leading picture after it
+            let cut = video.is_some_and(|(format, data)| format.no_leading_picture_at(data));
+            self.send(held, cut);
+        }
+        let Some((format, data)) = video else {
             return self.send(input, false);
         };
-        if let Some(held) = self.held.take() {
-            self.send(held, format.no_leading_picture_at(data));
-        }
         let start = format.group_start(data, &self.parameter_sets);
         if start != GroupStart::No && !ParameterSets::of(format, data).covers(format) {
             input.prefix = Some(self.parameter_sets.annex_b());
