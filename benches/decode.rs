@@ -172,18 +172,14 @@ fn median(v: &mut [f64]) -> f64 {
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let args: Vec<String> = std::env::args().collect();
-    let flag = |name: &str, default: u32| {
+    let value = |name: &str| {
         args.iter()
             .position(|a| a == name)
             .and_then(|i| args.get(i + 1))
-            .map_or(default, |v| v.parse().unwrap())
     };
-    let (frames, rounds) = (flag("--frames", 90), flag("--rounds", 3));
-    let size = args
-        .iter()
-        .position(|a| a == "--size")
-        .and_then(|i| args.get(i + 1))
-        .map_or("1920x1080", String::as_str);
+    let number = |name: &str, default: u32| value(name).map_or(default, |v| v.parse().unwrap());
+    let (frames, rounds) = (number("--frames", 90), number("--rounds", 3));
+    let size = value("--size").map_or("1920x1080", String::as_str);
     if args.iter().any(|a| a == "--threads-only") {
         threads(&root, frames.max(300), rounds, size);
         return;

@@ -1014,10 +1014,8 @@ fn replay(rec: &Path, rrd: &Path, args: &[&str]) -> Value {
 /// The NAL unit type of an H.265 sample's first slice (its picture's type: 21 a CRA, 8 and 9
 /// RASL pictures).
 fn h265_picture_type(sample: &[u8]) -> u8 {
-    sample
-        .windows(4)
-        .filter(|w| w[..3] == [0, 0, 1])
-        .map(|w| (w[3] >> 1) & 0x3f)
+    esd_recording::video::h264::nal_units(sample)
+        .map(|nal| (nal[0] >> 1) & 0x3f)
         .find(|t| *t < 32)
         .unwrap_or(u8::MAX)
 }

@@ -568,16 +568,18 @@ fn trajectory_stack(
 ) -> Stack {
     let mut decode_ns = 0;
     let (w, h) = (card.width, card.height);
-    let t = ThreadCpu::start();
-    // A video frame's picture at the model's size, made by the decoding thread: as it is.
-    let current = match frame
-        .context_pixels
-        .as_ref()
-        .filter(|p| corruption.is_none() && p.dimensions() == (w, h))
-    {
-        Some(pixels) => Arc::clone(pixels),
-        None => Arc::new(resize_bilinear(rgb, w, h)),
+    // A video frame decoded at the model's size (by the decoding thread, for the context of
+    // later frames): used as it is. (Under a corruption it is corrupted at that size, not at
+    // the frame's: made afresh.)
+    let at_model_size = |pixels: &Option<Arc<RgbImage>>| {
+        pixels
+            .as_ref()
+            .filter(|p| corruption.is_none() && p.dimensions() == (w, h))
+            .cloned()
     };
+    let t = ThreadCpu::start();
+    let current = at_model_size(&frame.context_pixels)
+        .unwrap_or_else(|| Arc::new(resize_bilinear(rgb, w, h)));
     let mut resize_ns = t.elapsed_ns();
     if share_context {
         cache.insert(frame.log_time_ns, Arc::clone(&current));
@@ -596,17 +598,11 @@ fn trajectory_stack(
             stack.push(cached);
             continue;
         }
-        // A video context frame decoded by the reader at the model's size: used as it is.
-        // (Under a corruption it is corrupted at that size, not at the frame's.)
-        if let Some(pixels) = ctx
-            .pixels
-            .as_ref()
-            .filter(|p| corruption.is_none() && p.dimensions() == (w, h))
-        {
+        if let Some(pixels) = at_model_size(&ctx.pixels) {
             if share_context {
-                cache.insert(ctx.log_time_ns, Arc::clone(pixels));
+                cache.insert(ctx.log_time_ns, Arc::clone(&pixels));
             }
-            stack.push(Arc::clone(pixels));
+            stack.push(pixels);
             continue;
         }
         let d = ThreadCpu::start();

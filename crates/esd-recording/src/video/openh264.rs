@@ -107,14 +107,13 @@ impl<T> OpenH264Stream<T> {
             out.extend(lost(tag, VideoError::UnsupportedInterlaced));
             return out;
         }
-        let lacks_sets = !ParameterSets::of(VideoFormat::H264, sample).covers(VideoFormat::H264);
         self.parameter_sets.remember(VideoFormat::H264, sample);
         self.b_frames |= info.b_slices;
         let mut out = Vec::new();
         if info.keyframe && self.decoder.is_none() {
             match new_decoder() {
                 Ok(mut decoder) => {
-                    if lacks_sets && self.parameter_sets.covers(VideoFormat::H264) {
+                    if !info.parameter_sets && self.parameter_sets.covers(VideoFormat::H264) {
                         // Parameter sets alone give no picture; an error shows in the keyframe's
                         // decode.
                         let _ = decoder.decode(&self.parameter_sets.annex_b());
