@@ -3,7 +3,8 @@
 //! because `fast_image_resize`'s SIMD kernels, instantiated here, were 85% of esd-core's build
 //! (docs/design.md#crates).
 
-use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer, images::Image};
+use fast_image_resize::images::{TypedImage, TypedImageRef};
+use fast_image_resize::{FilterType, ResizeAlg, ResizeOptions, Resizer, pixels::U8x3};
 use image::RgbImage;
 
 /// `image` resized to `width` x `height` with a bilinear (triangle) convolution, as PIL's
@@ -12,12 +13,18 @@ pub fn resize_bilinear(image: &RgbImage, width: u32, height: u32) -> RgbImage {
     if image.dimensions() == (width, height) {
         return image.clone();
     }
-    let mut dst = Image::new(width, height, PixelType::U8x3);
+    // `resize_typed` with the one pixel type we resize: `Resizer::resize` matches the pixel type at
+    // run time and so instantiates the kernels of all 13 of them here (docs/design.md#crates).
+    let src = TypedImageRef::<U8x3>::from_buffer(image.width(), image.height(), image.as_raw())
+        .expect("an RgbImage holds width x height RGB pixels");
+    let mut pixels = vec![0u8; width as usize * height as usize * 3];
+    let mut dst = TypedImage::<U8x3>::from_buffer(width, height, &mut pixels)
+        .expect("the buffer has width x height RGB pixels");
     let options = ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::Bilinear));
     Resizer::new()
-        .resize(image, &mut dst, &options)
+        .resize_typed(&src, &mut dst, &options)
         .expect("RGB to RGB with non-zero sizes always resizes");
-    RgbImage::from_raw(width, height, dst.into_vec()).expect("the buffer has width x height pixels")
+    RgbImage::from_raw(width, height, pixels).expect("the buffer has width x height pixels")
 }
 
 /// Why a frame could not be encoded: a bug (the encoder takes any RGB frame up to 65535 pixels a
