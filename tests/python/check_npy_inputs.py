@@ -11,18 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
+from model_inputs import levels as levels_of
+
 folder, traj_card, conf_card, step = Path(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4])
 cards = {"trajectory": json.load(open(traj_card)), "confidence": json.load(open(conf_card))}
 out = {}
 for task, card in cards.items():
     files = sorted((folder / task).glob("*.npy"))
     arrays = {int(f.stem): np.load(f) for f in files}
-    norm = card["normalization"]
-    mean, std = np.array(norm["mean"]), np.array(norm["std"])
     worst = 0.0
     for a in arrays.values():
         planes = a.reshape(-1, 3, a.shape[2], a.shape[3])
-        levels = (planes * std[None, :, None, None] + mean[None, :, None, None]) / norm["scale"]
+        levels = levels_of(planes, card)
         worst = max(worst, float(np.abs(levels - np.round(levels)).max()))
         worst = max(worst, float(max(-levels.min(), levels.max() - 255.0, 0.0)))
     entry = {

@@ -12,13 +12,13 @@ import sys
 import numpy as np
 from PIL import Image
 
+from model_inputs import levels as levels_of
+
 jpeg, npy, card_path = sys.argv[1], sys.argv[2], sys.argv[3]
 card = json.load(open(card_path))
 w, h = card["width"], card["height"]
-norm = card["normalization"]
-mean, std = np.array(norm["mean"]), np.array(norm["std"])
 tensor = np.load(npy)[0]
-levels = np.rint((tensor * std[:, None, None] + mean[:, None, None]) / norm["scale"])
+levels = np.rint(levels_of(tensor, card))
 seen = levels.transpose(1, 2, 0)
 
 out = {}

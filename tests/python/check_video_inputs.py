@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from model_inputs import levels
+
 folder, reference, size, card_path = Path(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
 card = json.load(open(card_path))
 w, h = (int(v) for v in size.split("x"))
 pictures = np.fromfile(reference, np.uint8).reshape(-1, h, w, 3)
-norm = card["normalization"]
-mean, std = np.array(norm["mean"]), np.array(norm["std"])
 resized = [
     np.asarray(Image.fromarray(p).resize((card["width"], card["height"]), Image.BILINEAR),
                dtype=np.float64)
@@ -29,7 +29,7 @@ errors = []
 for f in sorted((folder / "trajectory").glob("*.npy")):
     i = int(f.stem)
     current = np.load(f)[0][-3:]
-    seen = ((current * std[:, None, None] + mean[:, None, None]) / norm["scale"]).transpose(1, 2, 0)
+    seen = levels(current, card).transpose(1, 2, 0)
     errors.append([
         round(float(np.abs(seen - resized[j]).mean()), 3) if 0 <= j < len(resized) else None
         for j in (i - 1, i, i + 1)
