@@ -61,6 +61,9 @@ step "cargo test --release -p esd-core" cargo test --release -p esd-core
 metric_file=$(grep -rl 'pub fn higher_is_worse(self) -> bool {' crates/esd-core/src)
 sed -i 's|    pub fn higher_is_worse(self) -> bool {|    pub fn higher_is_worse(self) -> bool {\n        let _touched = ();|' "$metric_file"
 step "edit metrics: test -p esd-core" cargo test --release -p esd-core
+# The rest of the workspace after that edit (every crate above esd-core and every test binary
+# built again), so that the CLI's figure below is of the CLI's edit alone.
+step "edit metrics: test --no-run" cargo test --release --no-run
 # The CLI touched: until the whole suite starts (every test binary built).
 sed -i 's|pub fn main() -> ExitCode {|pub fn main() -> ExitCode {\n    let _touched = ();|' src/cli/mod.rs
 step "edit CLI: test --no-run" cargo test --release --no-run
