@@ -186,13 +186,13 @@ pub fn video_samples(path: &Path) -> Vec<(u64, Vec<u8>)> {
         .collect()
 }
 
-/// The Python interpreter of the interop tests' environment (official MCAP/Rerun tooling),
-/// created by `tests/python/setup.sh` on first use; `ESD_REPLAY_PYTHON` overrides it.
 /// A JSON file written by the binary (a report, a dataset, a table).
 pub fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
+/// The Python interpreter of the interop tests' environment (official MCAP/Rerun tooling),
+/// created by `tests/python/setup.sh` on first use; `ESD_REPLAY_PYTHON` overrides it.
 pub fn python() -> PathBuf {
     static PYTHON: OnceLock<PathBuf> = OnceLock::new();
     PYTHON

@@ -10,6 +10,7 @@ use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::process::Output;
 
 use esd_recording::assemble::{AssembleOptions, Frame, Frames, TimeBound};
 use esd_recording::messages::Message;
@@ -466,12 +467,7 @@ fn without_ffmpeg_h265_is_refused_in_one_line_and_the_run_exits_1_with_the_lost_
             && !unsupported[0].contains('\n'),
         "{unsupported:?}"
     );
-    let out = bin()
-        .arg("eval")
-        .arg(&fx.path)
-        .args(["--backend", "mock"])
-        .output()
-        .unwrap();
+    let out = eval_mock(&fx.path, &[]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("\"h265\" video is not decoded"), "{stderr}");
@@ -484,12 +480,7 @@ fn without_ffmpeg_h265_is_refused_in_one_line_and_the_run_exits_1_with_the_lost_
         1,
         "the refusal, once: {stderr}"
     );
-    let out = bin()
-        .arg("eval")
-        .arg(&fx.path)
-        .args(["--backend", "mock", "--decoder", "ffmpeg"])
-        .output()
-        .unwrap();
+    let out = eval_mock(&fx.path, &["--decoder", "ffmpeg"]);
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("--features ffmpeg"), "{stderr}");
@@ -525,12 +516,7 @@ fn openh264_refuses_interlaced_h264_as_unsupported_video_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let src = jpeg_recording(dir.path(), 10);
     let fx = Fixture::new(&src, "interlaced", &["--gop", "5", "--interlaced"]);
-    let out = bin()
-        .arg("eval")
-        .arg(&fx.path)
-        .args(["--backend", "mock", "--decoder", "openh264"])
-        .output()
-        .unwrap();
+    let out = eval_mock(&fx.path, &["--decoder", "openh264"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert_eq!(
@@ -908,15 +894,20 @@ fn chromium_draws_the_view_encoded_again_at_the_frame_ffmpeg_decodes() {
     }
 }
 
-/// `eval REC --json` with the mock models: the exit code, stderr and the report.
-fn eval_report(rec: &Path, json: &Path) -> (Option<i32>, String, Value) {
-    let out = bin()
+/// `eval REC EXTRA...` with the mock models.
+fn eval_mock(rec: &Path, extra: &[&str]) -> Output {
+    bin()
         .arg("eval")
         .arg(rec)
-        .args(["--backend", "mock", "--json"])
-        .arg(json)
+        .args(["--backend", "mock"])
+        .args(extra)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// `eval REC --json` with the mock models: the exit code, stderr and the report.
+fn eval_report(rec: &Path, json: &Path) -> (Option<i32>, String, Value) {
+    let out = eval_mock(rec, &["--json", json.to_str().unwrap()]);
     let report = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
     (
         out.status.code(),
